@@ -1,0 +1,57 @@
+"""The ``af`` command line.
+
+Subcommands are plug-ins: every package of the project registers modules in the ``af.commands`` entry-point
+group, and each module provides ``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int``.
+This keeps ``af_core`` free of dependencies on the science packages (which depend on it).
+
+Exit codes: 0 success, 1 a run that failed, 2 bad input (the message names it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from importlib.metadata import entry_points
+from types import ModuleType
+
+GROUP = "af.commands"
+
+
+class UsageError(Exception):
+    """Bad input from the user: printed as one line, exit code 2."""
+
+
+def load_commands() -> dict[str, ModuleType]:
+    """The registered subcommands by name, sorted."""
+    return {ep.name: ep.load() for ep in sorted(entry_points(group=GROUP), key=lambda ep: ep.name)}
+
+
+def build_parser(commands: dict[str, ModuleType]) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="af",
+        description="Action-Frame mirror system: simulate, perceive, record, train, evaluate and run the graph.",
+    )
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name, module in commands.items():
+        sub = subparsers.add_parser(name, help=module.HELP, description=module.__doc__ or module.HELP,
+                                    formatter_class=argparse.RawDescriptionHelpFormatter)
+        module.add_arguments(sub)
+        sub.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser(load_commands()).parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except UsageError as error:
+        print(f"af {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"af {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

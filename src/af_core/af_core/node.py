@@ -1,0 +1,48 @@
+"""Start-up, spin and clean shut-down of one rclpy node, shared by every node executable."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from af_core import ros_env
+
+
+def declare(node: Any, name: str, default: Any, description: str, *, read_only: bool = False) -> Any:
+    """Declare a typed parameter with a description and return its value.
+
+    The parameter type is the type of ``default`` (bool, int, float, str or a list of one of them); ROS
+    rejects an override of another type at start-up with a message naming the parameter.
+    """
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    return node.declare_parameter(name, default, descriptor).value
+
+
+def run(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:
+    """Configure the environment, init rclpy, spin the node made by ``node_factory`` until shut down.
+
+    Ctrl-C and ``SIGTERM``-style external shut-down end the spin quietly; a ``ValueError`` raised while the
+    node is built (bad parameters) is printed as one line and gives exit code 2.
+    """
+    ros_env.configure()
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=list(sys.argv if args is None else args))
+    node = None
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,1 @@
+"""Action Frame and egocentric frame construction (pure numpy) and the transformer node."""
