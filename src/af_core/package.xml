@@ -3,7 +3,7 @@
 <package format="3">
   <name>af_core</name>
   <version>0.1.0</version>
-  <description>Shared plumbing of the AF mirror system: the loopback DDS profile, node start-up and shut-down, topic names, and the af command line.</description>
+  <description>Shared plumbing of the AF mirror system: loopback DDS, node start-up, topic names, processes, the af CLI.</description>
   <maintainer email="maintainers@af-mirror.org">AF mirror maintainers</maintainer>
   <license>Apache-2.0</license>
 

@@ -14,9 +14,9 @@ setup(
     zip_safe=False,
     maintainer="AF mirror maintainers",
     maintainer_email="maintainers@af-mirror.org",
-    description="Shared plumbing of the AF mirror system: the loopback DDS profile, node start-up and shut-down, topic names, and the af command line.",
+    description="Shared plumbing of the AF mirror system: loopback DDS, node start-up, topic names, processes, the af CLI.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ['af = af_core.cli:main'],
+        "console_scripts": ["af = af_core.cli:main"],
     },
 )

@@ -14,7 +14,7 @@ setup(
     zip_safe=False,
     maintainer="AF mirror maintainers",
     maintainer_email="maintainers@af-mirror.org",
-    description="Data sets from recorded bags, the predictive network ensemble, training, evaluation, the predictor node and bag replay.",
+    description="Data sets from bags, the predictive network ensemble, training, evaluation, predictor node, replay.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [],

@@ -1,1 +1,1 @@
-"""Shared plumbing of the AF mirror system: the loopback DDS profile, node start-up and shut-down, topic names, and the af command line."""
+"""Shared plumbing of the AF mirror system: loopback DDS, node start-up, topic names, processes, the af CLI."""

@@ -9,13 +9,18 @@ Users who run a graph across machines set ``AF_DDS_LOOPBACK=0`` and provide thei
 
 from __future__ import annotations
 
+import fcntl
 import os
 import sys
-from collections.abc import MutableMapping
+import tempfile
+from collections.abc import Iterator, MutableMapping
+from contextlib import contextmanager
 from importlib import resources
+from pathlib import Path
 
 LOOPBACK_SWITCH = "AF_DDS_LOOPBACK"
 PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+DISCOVERY_OVERRIDES = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY")
 
 
 def loopback_profile_path() -> str:
@@ -45,5 +50,40 @@ def configure(environ: MutableMapping[str, str] | None = None) -> MutableMapping
         profile = loopback_profile_path()
         for name in PROFILE_VARIABLES:
             environ[name] = profile
-        environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        # rmw_fastrtps's own localhost mode and static peers add transports of their own on top of the
+        # profile, and those bind 0.0.0.0 and the external interface (measured): the profile alone decides.
+        for name in DISCOVERY_OVERRIDES:
+            environ.pop(name, None)
     return environ
+
+
+DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "af-ros-domains"
+DOMAIN_RANGE = range(1, 101)
+"""Domain ids handed out by :func:`reserve_domain`; their RTPS ports (7400 + 250 * id + offsets) stay below
+the Linux ephemeral port range."""
+
+
+@contextmanager
+def reserve_domain() -> Iterator[int]:
+    """Reserve a ``ROS_DOMAIN_ID`` no other process of this machine holds, for the ``with`` block.
+
+    Tests, benchmarks and demos each run in their own domain, so parallel runs never see each other's
+    nodes. The reservation is an advisory file lock, released when the block ends or the process dies.
+    """
+    DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    start = os.getpid() % len(DOMAIN_RANGE)
+    for offset in range(len(DOMAIN_RANGE)):
+        domain = DOMAIN_RANGE[(start + offset) % len(DOMAIN_RANGE)]
+        handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "w")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.close()
+            continue
+        try:
+            yield domain
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            handle.close()
+        return
+    raise RuntimeError(f"every ROS domain id in {DOMAIN_RANGE.start}..{DOMAIN_RANGE.stop - 1} is reserved")

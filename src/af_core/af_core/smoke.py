@@ -23,48 +23,93 @@ SMOKE_TOPIC_PREFIX = f"{topics.NAMESPACE}/smoke"
 
 def sample_messages(index: int, stamp_ns: int) -> dict[str, Any]:
     """One message of each ``af_msgs`` type whose every field depends on ``index`` (so a mix-up shows)."""
-    from af_msgs.msg import Detection, FrameWindow, Prediction, TrialEvent, WorldState
     from geometry_msgs.msg import Point
+
+    from af_msgs.msg import Detection, FrameWindow, Prediction, TrialEvent, WorldState
 
     def stamp(header):
         header.stamp.sec, header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
         return header
 
     k = float(index)
-    event = TrialEvent(event=TrialEvent.END, trial_id=index, study="multi", setting="fixed", action="push",
-                       object_type="sphere", action_angle_deg=-90.0 + k, seed=7 + index, sample_period=1 / 16,
-                       grasped=bool(index % 2))
+    event = TrialEvent(
+        event=TrialEvent.END,
+        trial_id=index,
+        study="multi",
+        setting="fixed",
+        action="push",
+        object_type="sphere",
+        action_angle_deg=-90.0 + k,
+        seed=7 + index,
+        sample_period=1 / 16,
+        grasped=bool(index % 2),
+    )
     stamp(event.header).frame_id = "world"
     event.object_initial_pose.position.x = 0.516
     event.object_final_pose.position.x = 0.516 + 0.001 * k
     event.effect.x = 0.001 * k
     event.end_stamp.sec = index
 
-    state = WorldState(tick=10 + index, trial_id=index, object_type="vertical_cylinder",
-                       joint_names=[f"joint_{j}" for j in range(3)],
-                       joint_positions=[0.1 * k, -0.2 * k, math.pi])
+    state = WorldState(
+        tick=10 + index,
+        trial_id=index,
+        object_type="vertical_cylinder",
+        joint_names=[f"joint_{j}" for j in range(3)],
+        joint_positions=[0.1 * k, -0.2 * k, math.pi],
+    )
     stamp(state.header).frame_id = "world"
     state.gripper_pose.orientation.w = 1.0
 
-    detection = Detection(tick=10 + index, trial_id=index, viewpoint_deg=-90, source="depth",
-                          hand=Point(x=k, y=-k, z=0.5), hand_visible=True, hand_pixels=100 + index,
-                          object=Point(x=float("nan"), y=float("nan"), z=float("nan")), object_visible=False)
+    detection = Detection(
+        tick=10 + index,
+        trial_id=index,
+        viewpoint_deg=-90,
+        source="depth",
+        hand=Point(x=k, y=-k, z=0.5),
+        hand_visible=True,
+        hand_pixels=100 + index,
+        object=Point(x=float("nan"), y=float("nan"), z=float("nan")),
+        object_visible=False,
+    )
     stamp(detection.header).frame_id = topics.observer_name(-90)
 
-    window = FrameWindow(trial_id=index, viewpoint_deg=180, frame_kind="af", source="sim",
-                         object_type="horizontal_cylinder", hand=[Point(x=0.01 * j, y=k, z=0.02) for j in range(5)],
-                         entry_index=3 + index, missing_samples=index % 3, sample_period=0.1)
+    window = FrameWindow(
+        trial_id=index,
+        viewpoint_deg=180,
+        frame_kind="af",
+        source="sim",
+        object_type="horizontal_cylinder",
+        hand=[Point(x=0.01 * j, y=k, z=0.02) for j in range(5)],
+        entry_index=3 + index,
+        missing_samples=index % 3,
+        sample_period=0.1,
+    )
     stamp(window.header).frame_id = topics.observer_name(180)
     window.x_axis.x = window.y_axis.y = window.z_axis.z = 1.0
 
-    prediction = Prediction(trial_id=index, viewpoint_deg=30, frame_kind="ef", object_type="sphere",
-                            action_names=["push", "move_away"], action_scores=[0.25, 0.75], action="move_away",
-                            confidence=0.5, angle_deg=-60.0 + k, angle_std_deg=1.5, out_of_range=False)
+    prediction = Prediction(
+        trial_id=index,
+        viewpoint_deg=30,
+        frame_kind="ef",
+        object_type="sphere",
+        action_names=["push", "move_away"],
+        action_scores=[0.25, 0.75],
+        action="move_away",
+        confidence=0.5,
+        angle_deg=-60.0 + k,
+        angle_std_deg=1.5,
+        out_of_range=False,
+    )
     stamp(prediction.header).frame_id = topics.observer_name(30)
     prediction.effect.y = -k
 
-    return {"trial_event": event, "world_state": state, "detection": detection, "window": window,
-            "prediction": prediction}
+    return {
+        "trial_event": event,
+        "world_state": state,
+        "detection": detection,
+        "window": window,
+        "prediction": prediction,
+    }
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -74,15 +119,19 @@ def _same(a: Any, b: Any) -> bool:
     if isinstance(a, dict) and isinstance(b, dict):
         return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
     if isinstance(a, list) and isinstance(b, list):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
     return a == b
 
 
 def _reliable_qos(depth: int):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
 
 
 def talk(count: int, period: float, wait_timeout: float) -> int:
@@ -92,8 +141,10 @@ def talk(count: int, period: float, wait_timeout: float) -> int:
 
     node = rclpy.create_node("af_smoke_talker")
     names = list(sample_messages(0, 0))
-    publishers = {name: node.create_publisher(type(msg), f"{SMOKE_TOPIC_PREFIX}/{name}", _reliable_qos(count))
-                  for name, msg in sample_messages(0, 0).items()}
+    publishers = {
+        name: node.create_publisher(type(msg), f"{SMOKE_TOPIC_PREFIX}/{name}", _reliable_qos(count))
+        for name, msg in sample_messages(0, 0).items()
+    }
     deadline = time.monotonic() + wait_timeout
     while any(p.get_subscription_count() == 0 for p in publishers.values()):
         if time.monotonic() > deadline:
@@ -125,11 +176,13 @@ def listen(count: int, timeout: float) -> dict[str, Any]:
             sent_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             latency_ms[name].append((time.time_ns() - sent_ns) / 1e6)
             received[name].append(msg)
+
         return callback
 
-    subscriptions = [node.create_subscription(type(msg), f"{SMOKE_TOPIC_PREFIX}/{name}", callback_for(name),
-                                              _reliable_qos(count))
-                     for name, msg in sample_messages(0, 0).items()]
+    subscriptions = [
+        node.create_subscription(type(msg), f"{SMOKE_TOPIC_PREFIX}/{name}", callback_for(name), _reliable_qos(count))
+        for name, msg in sample_messages(0, 0).items()
+    ]
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and any(len(received[n]) < count for n in sample_messages(0, 0)):
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -142,8 +195,13 @@ def listen(count: int, timeout: float) -> dict[str, Any]:
             actual["header"]["stamp"] = expected["header"]["stamp"]
             intact += _same(actual, expected)
         lat = sorted(latency_ms[name])
-        result[name] = {"type": type_name(msg), "expected": count, "received": len(received[name]),
-                        "intact": intact, "latency_ms_p50": lat[len(lat) // 2] if lat else None}
+        result[name] = {
+            "type": type_name(msg),
+            "expected": count,
+            "received": len(received[name]),
+            "intact": intact,
+            "latency_ms_p50": lat[len(lat) // 2] if lat else None,
+        }
     del subscriptions
     node.destroy_node()
     return result

@@ -1,1 +1,1 @@
-"""Data sets from recorded bags, the predictive network ensemble, training, evaluation, the predictor node and bag replay."""
+"""Data sets from bags, the predictive network ensemble, training, evaluation, predictor node, replay."""

@@ -1,0 +1,34 @@
+import xml.etree.ElementTree as ET
+
+from af_core import ros_env
+
+
+def test_configure_sets_loopback_profile():
+    env = ros_env.configure({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_STATIC_PEERS": "10.0.0.1"})
+    profile = ros_env.loopback_profile_path()
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == profile
+    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == profile
+    assert "ROS_AUTOMATIC_DISCOVERY_RANGE" not in env and "ROS_STATIC_PEERS" not in env
+    assert env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp"
+
+
+def test_opt_out_leaves_profile_alone():
+    env = ros_env.configure(
+        {"AF_DDS_LOOPBACK": "0", "FASTRTPS_DEFAULT_PROFILES_FILE": "/mine.xml", "ROS_STATIC_PEERS": "10.0.0.1"}
+    )
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == "/mine.xml"
+    assert env["ROS_STATIC_PEERS"] == "10.0.0.1"
+
+
+def test_profile_names_only_loopback_addresses():
+    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    root = ET.parse(ros_env.loopback_profile_path()).getroot()
+    addresses = [a.text for a in root.iter(f"{{{ns['f']}}}address")]
+    assert addresses and set(addresses) == {"127.0.0.1"}
+    assert root.find(".//f:useBuiltinTransports", ns).text == "false"
+
+
+def test_reserved_domains_are_distinct():
+    with ros_env.reserve_domain() as first, ros_env.reserve_domain() as second:
+        assert first != second
+        assert first in ros_env.DOMAIN_RANGE and second in ros_env.DOMAIN_RANGE
