@@ -3,7 +3,7 @@
 <package format="3">
   <name>af_core</name>
   <version>0.1.0</version>
-  <description>Shared plumbing of the AF mirror system: loopback DDS, node start-up, topic names, processes, the af CLI.</description>
+  <description>Shared plumbing of the AF mirror system: loopback DDS, node start-up, topics, processes, af CLI.</description>
   <maintainer email="maintainers@af-mirror.org">AF mirror maintainers</maintainer>
   <license>Apache-2.0</license>
 

@@ -14,7 +14,7 @@ setup(
     zip_safe=False,
     maintainer="AF mirror maintainers",
     maintainer_email="maintainers@af-mirror.org",
-    description="Shared plumbing of the AF mirror system: loopback DDS, node start-up, topic names, processes, the af CLI.",
+    description="Shared plumbing of the AF mirror system: loopback DDS, node start-up, topics, processes, af CLI.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": ["af = af_core.cli:main"],

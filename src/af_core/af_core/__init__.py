@@ -1,1 +1,1 @@
-"""Shared plumbing of the AF mirror system: loopback DDS, node start-up, topic names, processes, the af CLI."""
+"""Shared plumbing of the AF mirror system: loopback DDS, node start-up, topics, processes, af CLI."""
