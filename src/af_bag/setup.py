@@ -1,0 +1,22 @@
+from setuptools import find_packages, setup
+
+package_name = "af_bag"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="AF mirror maintainers",
+    maintainer_email="maintainers@af-mirror.org",
+    description="rosbag2-compatible mcap bags: writer, reader, repair, recorder node, replay, bag tools.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [],
+    },
+)
