@@ -7,7 +7,10 @@
   <maintainer email="maintainers@af-mirror.org">AF mirror maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>af_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-psutil</exec_depend>

@@ -6,6 +6,7 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
+    package_data={"af_core": ["data/*.xml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -18,5 +19,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": ["af = af_core.cli:main"],
+        "af.commands": [
+            "env = af_core.commands.env",
+            "smoke = af_core.commands.smoke",
+        ],
     },
 )
