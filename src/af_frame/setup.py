@@ -17,6 +17,6 @@ setup(
     description="Action Frame and egocentric frame construction (pure numpy) and the transformer node.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": ["transformer_node = af_frame.transformer_node:main"],
     },
 )

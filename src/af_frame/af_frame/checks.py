@@ -37,6 +37,14 @@ def positive(name: str, value: float, unit: str) -> float:
     return number
 
 
+def non_negative(name: str, value: float, unit: str) -> float:
+    """``value`` as a finite float >= 0."""
+    number = float(value)
+    if not math.isfinite(number) or number < 0.0:
+        raise FrameError(f"{name} must be a finite number >= 0 {unit}, got {value!r}")
+    return number
+
+
 def count(name: str, value: int, minimum: int) -> int:
     """``value`` as an int >= ``minimum`` (bools are rejected: ``True`` is not a sample count)."""
     if isinstance(value, bool) or int(value) != value or value < minimum:

@@ -29,7 +29,7 @@ class WindowSettings:
     min_speed: float = 0.01
 
     def __post_init__(self) -> None:
-        checks.count("length", self.length, 1)
+        checks.count("window length", self.length, 1)
         checks.positive("vicinity", self.vicinity, "m")
         checks.count("max_gap", self.max_gap, 0)
         checks.count("max_filled", self.max_filled, 0)

@@ -1,0 +1,282 @@
+"""The transformer node: each observer's detections in, its AF and EF windows and the AF as markers out.
+
+Subscribes ``/af/observer_<k>/detections`` (af_msgs/Detection) for the configured viewpoints and
+``/af/trial_events`` (af_msgs/TrialEvent); publishes ``/af/observer_<k>/window`` (af_msgs/FrameWindow, one "af"
+and one "ef" message per trial and source), ``/af/observer_<k>/action_frame_markers``
+(visualization_msgs/MarkerArray, thesis figure 11) and ``/diagnostics`` (the drop counts). The logic lives in
+:class:`af_frame.assembly.TrialAssembler`; this module converts messages. Run it with
+``ros2 run af_frame transformer_node --ros-args -p viewpoints:="[0, 180]"``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, Vector3
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from visualization_msgs.msg import Marker, MarkerArray
+
+from af_core import node as af_node
+from af_core import topics
+from af_frame.assembly import TrackFailure, TrackKey, TrackWindows, TrialAssembler, TrialInfo
+from af_frame.errors import FrameError
+from af_frame.frames import Frame
+from af_frame.windows import Window, WindowSettings
+from af_msgs.msg import Detection, FrameWindow, TrialEvent
+
+NODE_NAME = "af_transformer"
+INFORMATION_COUNTS = frozenset({"windows_published", "hand_occluded", "object_occluded", "out_of_order"})
+"""Counts that describe normal data; every other count is a dropped or unusable input."""
+AXIS_COLOURS = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+"""Red x, green y, blue z, as in thesis figure 11 and RViz."""
+EXPIRE_PERIOD_S = 0.1
+THROTTLE_S = 5.0
+
+
+def _reliable(depth: int) -> QoSProfile:
+    # Volatile on purpose: a volatile subscription matches volatile and transient-local publishers alike, and a
+    # missed START is recovered from END, which carries the same trial information.
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+def _declare(node: Node, name: str, default, description: str):
+    try:
+        return af_node.declare(node, name, default, description)
+    except ParameterException as error:  # a wrong type on the command line: one clear line, no traceback
+        raise ValueError(f"bad parameter {name!r}: {error}") from None
+
+
+def _viewpoints(values: list[int]) -> list[int]:
+    canonical = [topics.canonical_viewpoint(value) for value in values]
+    bad = [value for value, k in zip(values, canonical, strict=True) if k not in topics.VIEWPOINTS_DEG]
+    if not values or bad or len(set(canonical)) != len(canonical):
+        raise ValueError(
+            f"bad parameter 'viewpoints': must list distinct viewpoints from {sorted(topics.VIEWPOINTS_DEG)}, "
+            f"got {list(values)}"
+        )
+    return canonical
+
+
+def _stamp_ns(stamp: Time) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def _time(stamp_ns: int) -> Time:
+    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def _point(xyz: np.ndarray) -> Point:
+    return Point(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2]))
+
+
+def _vector(xyz: np.ndarray) -> Vector3:
+    return Vector3(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2]))
+
+
+def window_message(result: TrackWindows, window: Window) -> FrameWindow:
+    """The af_msgs/FrameWindow of one window of ``result``; origin and axes in the observer frame."""
+    frame = window.frame
+    msg = FrameWindow(
+        trial_id=result.key.trial_id,
+        viewpoint_deg=result.key.viewpoint_deg,
+        frame_kind=frame.kind,
+        source=result.key.source,
+        object_type=result.info.object_type,
+        hand=[_point(p) for p in window.points],
+        origin=_point(frame.origin),
+        x_axis=_vector(frame.x_axis),
+        y_axis=_vector(frame.y_axis),
+        z_axis=_vector(frame.z_axis),
+        entry_index=window.entry_index,
+        missing_samples=window.filled,
+        sample_period=result.info.sample_period,
+    )
+    msg.header.stamp = _time(result.stamp_ns)
+    msg.header.frame_id = topics.observer_name(result.key.viewpoint_deg)
+    return msg
+
+
+def frame_markers(frame: Frame, frame_id: str, stamp_ns: int, length: float) -> MarkerArray:
+    """Three arrows of ``length`` metres along the frame's axes, from its origin (red x, green y, blue z)."""
+    markers = MarkerArray()
+    for index, (axis, colour) in enumerate(zip(frame.rotation, AXIS_COLOURS, strict=True)):
+        marker = Marker(ns="action_frame", id=index, type=Marker.ARROW, action=Marker.ADD)
+        marker.header.frame_id = frame_id
+        marker.header.stamp = _time(stamp_ns)
+        marker.points = [_point(frame.origin), _point(frame.origin + length * axis)]
+        marker.scale = Vector3(x=0.08 * length, y=0.16 * length, z=0.25 * length)  # shaft, head diameter, head
+        marker.color.r, marker.color.g, marker.color.b = colour
+        marker.color.a = 1.0
+        marker.pose.orientation.w = 1.0
+        markers.markers.append(marker)
+    return markers
+
+
+class TransformerNode(Node):
+    """Thin adapter around :class:`TrialAssembler`; ``counts`` holds every count by reason."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        self.viewpoints = _viewpoints(
+            _declare(self, "viewpoints", list(topics.VIEWPOINTS_DEG), "Observer viewpoints to transform, degrees.")
+        )
+        try:
+            settings = WindowSettings(
+                length=_declare(self, "window_length", 5, "Hand samples per window (thesis: 5)."),
+                vicinity=_declare(self, "vicinity", 0.20, "Radius around the object whose entry starts a window, m."),
+                max_gap=_declare(self, "max_gap", 2, "Longest run of missing samples filled by interpolation."),
+                max_filled=_declare(self, "max_filled", 2, "Most interpolated samples one window may hold."),
+                min_speed=_declare(self, "min_speed", 0.01, "Smallest horizontal entry speed for an AF, m/s."),
+            )
+            self.assembler = TrialAssembler(
+                settings,
+                Counter(),
+                object_samples=_declare(
+                    self, "object_samples", 5, "First visible object samples whose median is the frame origin."
+                ),
+                end_grace_s=_declare(self, "end_grace_s", 0.5, "Wait after a trial END for detections in flight, s."),
+                unknown_trial_timeout_s=_declare(
+                    self, "unknown_trial_timeout_s", 5.0, "Drop detections of a trial no event announced after, s."
+                ),
+                max_open_trials=_declare(self, "max_open_trials", 4, "Trials buffered at once; the oldest is ended."),
+            )
+        except FrameError as error:  # the library names the setting: same name as the parameter
+            raise ValueError(f"bad parameter: {error}") from None
+        depth = _declare(self, "queue_depth", 100, "Reliable keep-last depth of the subscriptions.")
+        self.marker_length = _declare(self, "marker_length", 0.10, "Length of the action-frame marker arrows, m.")
+        summary_period = _declare(self, "summary_period_s", 10.0, "Period of the count log line and /diagnostics, s.")
+        for name, value in (("queue_depth", depth), ("marker_length", self.marker_length)):
+            if not value > 0:
+                raise ValueError(f"bad parameter {name!r}: must be > 0, got {value!r}")
+        if not (math.isfinite(summary_period) and summary_period > 0):
+            raise ValueError(f"bad parameter 'summary_period_s': must be a finite number > 0 s, got {summary_period!r}")
+        self.counts = self.assembler.counts
+        self._logged_counts: Counter = Counter()
+
+        self._window_publishers = {
+            k: self.create_publisher(FrameWindow, topics.observer_topic(k, "window"), _reliable(50))
+            for k in self.viewpoints
+        }
+        self._marker_publishers = {
+            k: self.create_publisher(MarkerArray, topics.observer_topic(k, "action_frame_markers"), _reliable(10))
+            for k in self.viewpoints
+        }
+        self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", _reliable(10))
+        self._inputs = [
+            self.create_subscription(
+                Detection,
+                topics.observer_topic(k, "detections"),
+                lambda msg, k=k: self._on_detection(k, msg),
+                _reliable(depth),
+            )
+            for k in self.viewpoints
+        ]
+        self._inputs.append(
+            self.create_subscription(TrialEvent, topics.TRIAL_EVENTS, self._on_trial_event, _reliable(50))
+        )
+        self.create_timer(EXPIRE_PERIOD_S, lambda: self._publish(self.assembler.expire(time.monotonic())))
+        self.create_timer(summary_period, self._summarise)
+        self.get_logger().info(
+            f"transforming viewpoints {self.viewpoints}: {settings.length}-sample windows from the "
+            f"{settings.vicinity * 100:.0f} cm vicinity entry"
+        )
+
+    def _position(self, point: Point, visible: bool, name: str, viewpoint: int) -> np.ndarray:
+        xyz = np.array([point.x, point.y, point.z])
+        if not visible:
+            self.counts[f"{name}_occluded"] += 1
+        elif not np.isfinite(xyz).all():
+            self.counts["nan_position"] += 1
+            self.get_logger().warning(
+                f"{topics.observer_name(viewpoint)}: {name} marked visible but not finite {xyz.tolist()}; "
+                "treated as missing",
+                throttle_duration_sec=THROTTLE_S,
+            )
+        else:
+            return xyz
+        return np.full(3, np.nan)
+
+    def _on_detection(self, viewpoint: int, msg: Detection) -> None:
+        if topics.canonical_viewpoint(msg.viewpoint_deg) != viewpoint:
+            self.counts["viewpoint_mismatch"] += 1
+            self.get_logger().warning(
+                f"dropped a detection with viewpoint_deg={msg.viewpoint_deg} on the topic of "
+                f"{topics.observer_name(viewpoint)}",
+                throttle_duration_sec=THROTTLE_S,
+            )
+            return
+        hand = self._position(msg.hand, msg.hand_visible, "hand", viewpoint)
+        obj = self._position(msg.object, msg.object_visible, "object", viewpoint)
+        key = TrackKey(msg.trial_id, viewpoint, msg.source)
+        self._publish(self.assembler.add(key, msg.tick, _stamp_ns(msg.header.stamp), hand, obj, time.monotonic()))
+
+    def _on_trial_event(self, msg: TrialEvent) -> None:
+        if not (math.isfinite(msg.sample_period) and msg.sample_period > 0):
+            self.counts["bad_trial_event"] += 1
+            self.get_logger().warning(
+                f"dropped trial event of trial {msg.trial_id}: sample_period {msg.sample_period} is not > 0",
+                throttle_duration_sec=THROTTLE_S,
+            )
+            return
+        info = TrialInfo(sample_period=msg.sample_period, object_type=msg.object_type)
+        if msg.event == TrialEvent.START:
+            self._publish(self.assembler.start(msg.trial_id, info, time.monotonic()))
+        elif msg.event == TrialEvent.END:
+            self._publish(self.assembler.end(msg.trial_id, info, time.monotonic()))
+        else:
+            self.counts["bad_trial_event"] += 1
+            self.get_logger().warning(f"dropped trial event with unknown event code {msg.event}")
+
+    def _publish(self, results: list[TrackWindows | TrackFailure]) -> None:
+        for result in results:
+            name = topics.observer_name(result.key.viewpoint_deg)
+            if isinstance(result, TrackFailure):
+                self.get_logger().warning(
+                    f"trial {result.key.trial_id} {name} ({result.key.source}): no window ({result.reason}): "
+                    f"{result.message}"
+                )
+                continue
+            publisher = self._window_publishers[result.key.viewpoint_deg]
+            publisher.publish(window_message(result, result.windows.af))
+            publisher.publish(window_message(result, result.windows.ef))
+            self._marker_publishers[result.key.viewpoint_deg].publish(
+                frame_markers(result.windows.af.frame, name, result.stamp_ns, self.marker_length)
+            )
+
+    def _summarise(self) -> None:
+        drops = {key: value for key, value in self.counts.items() if key not in INFORMATION_COUNTS}
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if drops else DiagnosticStatus.OK,
+            name=f"{NODE_NAME}: inputs",
+            message=f"{sum(drops.values())} inputs dropped or unusable" if drops else "all inputs used",
+            hardware_id=NODE_NAME,
+            values=[KeyValue(key=key, value=str(value)) for key, value in sorted(self.counts.items())],
+        )
+        diagnostics = DiagnosticArray(status=[status])
+        diagnostics.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics.publish(diagnostics)
+        if self.counts != self._logged_counts:  # one line per change, not one per period
+            self._logged_counts = Counter(self.counts)
+            counts = ", ".join(f"{key}={value}" for key, value in sorted(self.counts.items()))
+            self.get_logger().info(f"counts: {counts}; open trials {self.assembler.open_trials}")
+
+
+def main(args: list[str] | None = None) -> int:
+    return af_node.run(TransformerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
