@@ -1,0 +1,74 @@
+"""What the ensemble makes of inputs: every member's raw outputs, and the ensemble's combined prediction."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from af_predictor.dataset import encode
+from af_predictor.modelfile import PredictorModel
+
+RANGE_MARGIN = 0.05
+"""Fraction of each input's training span allowed beyond its training min/max before a window is flagged."""
+
+
+def member_outputs(model: PredictorModel, X: np.ndarray) -> np.ndarray:
+    """Raw inputs ``X`` (N, n_inputs) -> every member's unscaled outputs (S, N, n_outputs), float64."""
+    X = np.asarray(X)
+    if X.ndim != 2 or X.shape[1] != model.layout.n_inputs:
+        raise ValueError(f"inputs have shape {X.shape}, the model expects (N, {model.layout.n_inputs})")
+    scaled = model.ensemble.predict(torch.from_numpy(model.x_scaler.transform(X))).numpy()
+    return model.y_scaler.inverse(scaled)
+
+
+def out_of_range(model: PredictorModel, x: np.ndarray, margin: float = RANGE_MARGIN) -> bool:
+    """Whether any input of ``x`` (n_inputs,) lies beyond the training min/max by more than ``margin`` of its span."""
+    slack = margin * (model.x_scaler.hi - model.x_scaler.lo)
+    return bool(np.any(x < model.x_scaler.lo - slack) or np.any(x > model.x_scaler.hi + slack))
+
+
+@dataclass(frozen=True)
+class EnsemblePrediction:
+    """The ensemble's prediction for one window: means over members and their spread (population std).
+
+    ``action_scores`` (A,) is the mean action block; ``action`` its argmax; ``confidence`` the fraction of
+    members whose own argmax is ``action``. ``effect``, ``effect_std`` (3,) metres in the window's frame;
+    ``object_position``, ``object_position_std`` (3,) metres in the world frame.
+    """
+
+    action_scores: np.ndarray
+    action: str
+    confidence: float
+    angle_deg: float
+    angle_std_deg: float
+    effect: np.ndarray
+    effect_std: np.ndarray
+    object_position: np.ndarray
+    object_position_std: np.ndarray
+    out_of_range: bool
+
+
+def predict_window(
+    model: PredictorModel, hand: np.ndarray, object_type: str, margin: float = RANGE_MARGIN
+) -> EnsemblePrediction:
+    """Predict from one hand window (W, 3) in the model's frame; raises ``ValueError`` for a bad window."""
+    layout = model.layout
+    x = encode(layout, hand, object_type)
+    out = member_outputs(model, x[None, :])[:, 0, :]  # (S, n_outputs)
+    scores = out[:, layout.action]
+    mean_scores = scores.mean(axis=0)
+    best = int(np.argmax(mean_scores))
+    return EnsemblePrediction(
+        action_scores=mean_scores,
+        action=layout.actions[best],
+        confidence=float(np.mean(np.argmax(scores, axis=1) == best)),
+        angle_deg=float(out[:, layout.angle].mean()),
+        angle_std_deg=float(out[:, layout.angle].std()),
+        effect=out[:, layout.effect].mean(axis=0),
+        effect_std=out[:, layout.effect].std(axis=0),
+        object_position=out[:, layout.position].mean(axis=0),
+        object_position_std=out[:, layout.position].std(axis=0),
+        out_of_range=out_of_range(model, x, margin),
+    )
