@@ -1,0 +1,142 @@
+"""Colour-blob detection of the red object and the green gripper in an RGB-D image, with 3D positions in the EF.
+
+Per target: HSV thresholds (``cv2.inRange``; red needs two hue bands, OpenCV hue runs 0..180 and red wraps
+around 0), connected blobs (``cv2.findContours``; specks below ``min_blob_pixels`` are dropped), the pixel
+centroid (``cv2.moments``), the mask eroded by one pixel so that mixed pixels at the silhouette (foreground
+colour, background depth) are not used, back-projection of the remaining pixels with valid depth, a depth
+gate around their median (rejects stray background depth), then the centre estimate of :mod:`af_perception.shapes`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from af_perception.camera import CameraModel
+from af_perception.geometry import Pose
+from af_perception.shapes import ShapePrior, centre_estimate
+
+HsvBand = tuple[tuple[int, int, int], tuple[int, int, int]]
+"""``((h_low, s_low, v_low), (h_high, s_high, v_high))`` in OpenCV's HSV (H 0..180, S and V 0..255)."""
+
+RED_BANDS: tuple[HsvBand, ...] = (((0, 120, 60), (10, 255, 255)), ((170, 120, 60), (180, 255, 255)))
+GREEN_BANDS: tuple[HsvBand, ...] = (((40, 120, 60), (85, 255, 255)),)
+DEPTH_GATE = 0.15
+"""Blob points further than this (m) from the blob's median depth are background seen through or beside it."""
+_ERODE_KERNEL = np.ones((3, 3), np.uint8)
+
+
+@dataclass(frozen=True)
+class Target:
+    """One thing to find: its name, HSV bands and shape prior."""
+
+    name: str
+    bands: tuple[HsvBand, ...]
+    prior: ShapePrior = field(default_factory=ShapePrior)
+
+
+@dataclass(frozen=True)
+class DetectorSettings:
+    min_blob_pixels: int = 4
+    """Connected colour regions smaller than this are noise."""
+    min_points: int = 3
+    """Fewer back-projected points than this and the target counts as not visible."""
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One target in one image: ``position`` (3,) in the EF (NaN when not ``visible``), blob ``pixels``,
+    ``points`` used, and the blob's pixel ``centroid`` (u, v) (NaN when there is no blob)."""
+
+    visible: bool
+    position: np.ndarray
+    pixels: int
+    points: int
+    centroid: tuple[float, float]
+
+    @classmethod
+    def unseen(cls, pixels: int = 0, centroid: tuple[float, float] = (math.nan, math.nan)) -> Detection:
+        return cls(False, np.full(3, np.nan), pixels, 0, centroid)
+
+
+def hsv_mask(hsv: np.ndarray, bands: tuple[HsvBand, ...]) -> np.ndarray:
+    """uint8 mask (H, W) of the pixels of ``hsv`` (H, W, 3) inside any of ``bands``."""
+    mask = cv2.inRange(hsv, np.array(bands[0][0], np.uint8), np.array(bands[0][1], np.uint8))
+    for low, high in bands[1:]:
+        mask |= cv2.inRange(hsv, np.array(low, np.uint8), np.array(high, np.uint8))
+    return mask
+
+
+def blob_mask(mask: np.ndarray, min_blob_pixels: int) -> np.ndarray:
+    """``mask`` (H, W) uint8 restricted to its connected regions of at least ``min_blob_pixels`` pixels.
+
+    All large-enough regions are kept: the gripper's fingers or an occluded object break into several blobs.
+    """
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    small = [c for c in contours if cv2.contourArea(c) + cv2.arcLength(c, True) / 2 + 1 < min_blob_pixels]
+    if small:
+        mask = mask.copy()
+        cv2.drawContours(mask, small, -1, 0, thickness=cv2.FILLED)
+    return mask
+
+
+def detect_target(
+    hsv: np.ndarray,
+    depth: np.ndarray,
+    camera: CameraModel,
+    camera_pose: Pose,
+    target: Target,
+    settings: DetectorSettings,
+) -> Detection:
+    """Find ``target`` in ``hsv`` (H, W, 3) uint8 with ``depth`` (H, W) m.
+
+    ``camera_pose`` is the optical frame's pose in the output frame, which must have z up (a levelled frame such
+    as the observer frame): the shape fits assume a vertical z.
+    """
+    mask = blob_mask(hsv_mask(hsv, target.bands), settings.min_blob_pixels)
+    moments = cv2.moments(mask, binaryImage=True)
+    pixels = int(round(moments["m00"]))
+    if pixels == 0:
+        return Detection.unseen()
+    centroid = (moments["m10"] / moments["m00"], moments["m01"] / moments["m00"])
+    inner = cv2.erode(mask, _ERODE_KERNEL)
+    # Small or thin blobs (far, or mostly hidden) would vanish under erosion: use them whole.
+    rows, cols = np.nonzero(inner if cv2.countNonZero(inner) >= settings.min_points else mask)
+    z = depth[rows, cols]
+    valid = np.isfinite(z) & (z >= camera.near) & (z <= camera.far)
+    if np.count_nonzero(valid) < settings.min_points:
+        return Detection.unseen(pixels, centroid)
+    rows, cols, z = rows[valid], cols[valid], z[valid]
+    near = np.abs(z - np.median(z)) <= DEPTH_GATE
+    rows, cols, z = rows[near], cols[near], z[near]
+    # The fits want the camera at the origin: rotate into the output frame here, translate after.
+    points = camera.back_project(cols, rows, z) @ np.asarray(camera_pose.rotation).T
+    position = centre_estimate(points, target.prior) + np.asarray(camera_pose.position)
+    return Detection(True, position, pixels, len(points), centroid)
+
+
+def detect(
+    rgb: np.ndarray,
+    depth: np.ndarray,
+    camera: CameraModel,
+    camera_pose: Pose,
+    targets: tuple[Target, ...],
+    settings: DetectorSettings | None = None,
+) -> dict[str, Detection]:
+    """Detect every target in ``rgb`` (H, W, 3) uint8 and ``depth`` (H, W) float m; results by target name,
+    positions in the frame in which ``camera_pose`` is the optical frame's pose (z up).
+
+    Raises ``ValueError`` naming the problem when the images do not match each other or the camera.
+    """
+    settings = settings or DetectorSettings()
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise ValueError(f"colour image must be (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
+    if depth.shape != rgb.shape[:2]:
+        raise ValueError(f"depth image {depth.shape[::-1]} and colour image {rgb.shape[1::-1]} differ in size (W, H)")
+    if depth.shape != (camera.height, camera.width):
+        raise ValueError(f"images are {depth.shape[::-1]} (W, H) but the camera is {camera.width} x {camera.height}")
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+    return {t.name: detect_target(hsv, depth, camera, camera_pose, t, settings) for t in targets}

@@ -1,0 +1,91 @@
+"""The simulated scene as the observer cameras see it: af_sim's world, in a pybullet client of its own.
+
+One implementation of the scene: :class:`af_sim.world.World` builds it (robot, table, objects); this module only
+poses it from a world state (joint positions and object pose) and reads the actor's head camera from it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pybullet
+
+from af_perception.geometry import ObserverGeometry, Pose, quaternion_to_matrix
+from af_perception.shapes import ShapePrior
+from af_sim import robot
+from af_sim.actions import START_JOINTS
+from af_sim.world import TABLE_TOP_Z, World, object_spec, resting_height
+
+FIXED_OBJECT_XY = (0.516, 0.0)
+"""The multi-object study's fixed object position on the table (thesis 4.3.2), world x and y, m."""
+
+
+def fixed_pivot() -> np.ndarray:
+    """The pivot of the viewpoints (3,): the fixed object position on af_sim's table top, world m."""
+    return np.array([*FIXED_OBJECT_XY, TABLE_TOP_Z])
+
+
+def object_prior(object_type: str, study: str = "multi") -> ShapePrior:
+    """The detector's shape prior for af_sim's object ``object_type`` (its kind, radius and length)."""
+    spec = object_spec(object_type, study)
+    return ShapePrior(spec.name, spec.radius, spec.length)
+
+
+class SimScene:
+    """af_sim's world in its own DIRECT pybullet client, posed by :meth:`apply`; use as a context manager.
+
+    ``study`` picks the object bodies ("multi": the 2.89 cm vertical cylinder; "single": the 3 cm one).
+    """
+
+    def __init__(self, study: str = "multi"):
+        self.world = World(START_JOINTS)
+        self.study = study
+        object_spec("sphere", study)  # validates ``study`` with af_sim's own message
+        position, quaternion = self.world.link_pose(robot.HEAD_CAMERA_OPTICAL_LINK)
+        self.geometry = ObserverGeometry(Pose(position, quaternion_to_matrix(quaternion)), fixed_pivot())
+        self._shown: int | None = None
+        self._park = {body: self.world.body_pose(body) for body in self.world.objects.values()}
+
+    @property
+    def client(self) -> int:
+        return self.world.client
+
+    def apply(self, joint_names: Sequence[str], joint_positions: Sequence[float], object_type: str, object_pose):
+        """Pose the robot (joints by name) and show ``object_type`` at ``object_pose`` = (position (3,),
+        quaternion (4,) x, y, z, w); other objects stay parked off the table. Unknown names raise ``ValueError``."""
+        if len(joint_names) != len(joint_positions):
+            raise ValueError(f"{len(joint_names)} joint names but {len(joint_positions)} joint positions")
+        unknown = sorted(set(joint_names) - set(self.world.joint_index))
+        if unknown:
+            raise ValueError(f"unknown joints {unknown}; the robot has {', '.join(self.world.joint_names)}")
+        key = (self.study, object_type)
+        if key not in self.world.objects:
+            raise ValueError(f"unknown object type {object_type!r} in study {self.study!r}")
+        self.world.set_joints(dict(zip(joint_names, (float(v) for v in joint_positions), strict=True)))
+        body = self.world.objects[key]
+        if self._shown is not None and self._shown != body:
+            self._place(self._shown, *self._park[self._shown])
+        position, quaternion = object_pose
+        self._place(body, position, quaternion)
+        self._shown = body
+
+    def _place(self, body: int, position, quaternion) -> None:
+        pybullet.resetBasePositionAndOrientation(
+            body, [float(v) for v in position], [float(v) for v in quaternion], physicsClientId=self.client
+        )
+
+    def close(self) -> None:
+        self.world.close()
+
+    def __enter__(self) -> SimScene:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+
+def resting_object_pose(object_type: str, study: str = "multi") -> tuple[np.ndarray, np.ndarray]:
+    """Position (3,) and quaternion (4,) of ``object_type`` resting at the fixed position (tests, benchmarks)."""
+    spec = object_spec(object_type, study)
+    return np.array([*FIXED_OBJECT_XY, resting_height(spec)]), np.array([0.0, 0.0, 0.0, 1.0])
