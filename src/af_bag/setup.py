@@ -17,6 +17,11 @@ setup(
     description="rosbag2-compatible mcap bags: writer, reader, repair, recorder node, replay, bag tools.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": ["recorder_node = af_bag.recorder_node:main"],
+        "af.commands": [
+            "bag = af_bag.commands.bag",
+            "record = af_bag.commands.record",
+            "replay = af_bag.commands.replay",
+        ],
     },
 )

@@ -1,0 +1,1 @@
+"""``af`` subcommands of af_bag: record, replay, bag (info, repair)."""

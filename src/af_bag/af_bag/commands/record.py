@@ -1,0 +1,42 @@
+"""Record topics of the running graph into a rosbag2-compatible mcap bag (runs the recorder node).
+
+By default everything under /af/ except images is recorded; --images adds sensor_msgs/Image topics.
+Ctrl-C (SIGINT) or SIGTERM finishes the bag; after a SIGKILL, 'af bag repair BAG' completes it."""
+
+from __future__ import annotations
+
+import argparse
+
+from af_core.cli import UsageError
+
+HELP = "record /af/ topics of the running graph into a rosbag2 mcap bag"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("-o", "--output", default="", help="bag directory to create (default: af_<date>-<time>)")
+    parser.add_argument("--topics", default="/af/*", help="comma-separated topic patterns (default '/af/*')")
+    parser.add_argument("--exclude", default="", help="comma-separated topic patterns not to record")
+    parser.add_argument("--images", action="store_true", help="also record sensor_msgs/Image topics")
+    parser.add_argument("--max-bag-size", type=float, default=0.0, metavar="MB", help="split files past this size")
+    parser.add_argument("--split-on-trial", action="store_true", help="start a new file at every trial START")
+    parser.add_argument("--duration", type=float, default=0.0, metavar="S", help="stop after S seconds")
+
+
+def run(args: argparse.Namespace) -> int:
+    from rclpy.parameter import Parameter
+
+    from af_bag.recorder_node import RecorderNode
+    from af_core.node import run as run_node
+
+    if args.max_bag_size < 0 or args.duration < 0:
+        raise UsageError(f"--max-bag-size and --duration must be >= 0, got {args.max_bag_size}, {args.duration}")
+    overrides = [
+        Parameter("output", value=args.output),
+        Parameter("topics", value=args.topics),
+        Parameter("exclude", value=args.exclude),
+        Parameter("images", value=args.images),
+        Parameter("max_bag_size_mb", value=float(args.max_bag_size)),
+        Parameter("split_on_trial", value=args.split_on_trial),
+        Parameter("duration", value=float(args.duration)),
+    ]
+    return run_node(lambda: RecorderNode(overrides), ["af-record"])

@@ -1,0 +1,200 @@
+"""The recorder node: records topics of the running graph into a rosbag2-compatible mcap bag.
+
+Topics are chosen by name pattern (default: everything under /af/ except images) and discovered from the graph
+every ``discovery_period`` seconds; each is subscribed with the QoS its publishers offer (reliable and
+transient-local where they all are, so latched trial events arrive) and ``raw=True``: callbacks only queue the
+serialized bytes for the writer thread. SIGINT and SIGTERM finish the bag (summary, index, metadata.yaml).
+
+Run: ``af record`` or ``ros2 run af_bag recorder_node --ros-args -p output:=bags/run1``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from datetime import datetime
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from af_bag import qos
+from af_bag.errors import BagError
+from af_bag.reader import topic_matcher
+from af_bag.recording import Recording, RecordingSummary
+from af_bag.schema import message_class
+from af_bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
+from af_core import topics as af_topics
+from af_core.node import declare, run
+
+IMAGE_TYPES = frozenset({"sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"})
+TRIAL_EVENT_TYPE = "af_msgs/msg/TrialEvent"
+
+
+def default_output() -> str:
+    """``af_YYYY_MM_DD-HH_MM_SS`` in the current directory, like rosbag2's default name."""
+    return datetime.now().strftime("af_%Y_%m_%d-%H_%M_%S")
+
+
+def trial_start_detector(trial_topic: str):
+    """A predicate telling whether a serialized message on ``trial_topic`` is a TrialEvent START."""
+    from rclpy.serialization import deserialize_message
+
+    from af_msgs.msg import TrialEvent
+
+    def is_trial_start(topic: str, data: bytes) -> bool:
+        return topic == trial_topic and deserialize_message(data, TrialEvent).event == TrialEvent.START
+
+    return is_trial_start
+
+
+class RecorderNode(Node):
+    def __init__(self, overrides: Sequence[Parameter] = ()):
+        super().__init__("af_recorder", parameter_overrides=list(overrides))
+        self.output = declare(self, "output", "", "bag directory to create (default: af_<date>-<time>)")
+        self.include = declare(self, "topics", f"{af_topics.NAMESPACE}/*", "comma-separated topic patterns")
+        self.exclude = declare(self, "exclude", "", "comma-separated topic patterns never recorded")
+        self.images = declare(self, "images", False, "also record sensor_msgs Image topics that match")
+        period = declare(self, "discovery_period", 0.5, "seconds between looks for new topics")
+        self.depth = declare(self, "depth", 1000, "subscription history depth per topic")
+        max_bag_mb = declare(self, "max_bag_size_mb", 0.0, "start a new file past this size, MB (0: never)")
+        split_on_trial = declare(self, "split_on_trial", False, "start a new file at every TrialEvent START")
+        queue_mb = declare(self, "max_queue_mb", 256.0, "bound of the writer queue, MB; beyond it messages drop")
+        flush_period = declare(self, "flush_period", 0.5, "seconds between flushes to disk (what SIGKILL loses)")
+        chunk_kb = declare(self, "chunk_size_kb", DEFAULT_CHUNK_SIZE // 1024, "mcap chunk size, KiB")
+        duration = declare(self, "duration", 0.0, "stop after this many seconds (0: until SIGINT/SIGTERM)")
+        self._validate(period, max_bag_mb, queue_mb, flush_period, chunk_kb, duration)
+
+        self.output = self.output or default_output()
+        self.trial_topic = af_topics.TRIAL_EVENTS
+        writer = BagWriter(
+            self.output,
+            max_bag_size=int(max_bag_mb * 1e6),
+            chunk_size=chunk_kb * 1024,
+            custom_data={"recorder": "af_bag recorder_node", "topics": self.include, "exclude": self.exclude},
+        )
+        self.recording = Recording(
+            writer,
+            max_queue_bytes=int(queue_mb * 1e6),
+            flush_period=flush_period,
+            is_trial_start=trial_start_detector(self.trial_topic) if split_on_trial else None,
+        )
+        self._wanted = topic_matcher(self.include)
+        self._unwanted = topic_matcher(self.exclude) if self.exclude.strip() else lambda name: False
+        self._recorded: dict[str, Any] = {}
+        self._skipped: set[str] = set()
+        self._reported_drops = 0
+        self.summary: RecordingSummary | None = None
+        self.discover()
+        self.create_timer(period, self.discover)
+        if duration > 0:
+            self.create_timer(duration, lambda: self.context.try_shutdown())
+        self.get_logger().info(f"recording {self.include!r} into {self.output}")
+
+    def _validate(self, period, max_bag_mb, queue_mb, flush_period, chunk_kb, duration) -> None:
+        problems = [
+            f"{name} must be {rule}, got {value}"
+            for name, value, ok, rule in (
+                ("discovery_period", period, period > 0, "> 0"),
+                ("depth", self.depth, self.depth >= 1, ">= 1"),
+                ("max_bag_size_mb", max_bag_mb, max_bag_mb >= 0, ">= 0"),
+                ("max_queue_mb", queue_mb, queue_mb > 0, "> 0"),
+                ("flush_period", flush_period, flush_period > 0, "> 0"),
+                ("chunk_size_kb", chunk_kb, chunk_kb >= 1, ">= 1"),
+                ("duration", duration, duration >= 0, ">= 0"),
+                ("topics", self.include, bool(self.include.strip()), "at least one pattern"),
+            )
+            if not ok
+        ]
+        if problems:
+            raise ValueError("recorder parameters: " + "; ".join(problems))
+
+    def wanted(self, name: str, type_name: str) -> bool:
+        return self._wanted(name) and not self._unwanted(name) and (self.images or type_name not in IMAGE_TYPES)
+
+    def discover(self) -> None:
+        """Subscribe to every new matching topic that has a publisher (its QoS decides ours)."""
+        for name, types in self.get_topic_names_and_types():
+            if name in self._recorded or name in self._skipped or not self.wanted(name, types[0]):
+                continue
+            if len(types) != 1:
+                self._skip(name, f"it has several types {types}")
+                continue
+            publishers = self.get_publishers_info_by_topic(name)
+            if not publishers:
+                continue
+            offered = [p.qos_profile for p in publishers]
+            try:
+                msg_type = message_class(types[0])
+                self.recording.add_topic(name, types[0], qos.profiles_to_yaml(offered))
+            except BagError as error:
+                self._skip(name, str(error))
+                continue
+            self._recorded[name] = self.create_subscription(
+                msg_type,
+                name,
+                self._callback_for(name),
+                qos.recording_profile(offered, self.depth),
+                raw=True,
+                event_callbacks=self._events_for(name),
+            )
+            self.get_logger().info(f"recording {name} [{types[0]}]")
+        self._report_drops()
+
+    def _callback_for(self, topic: str):
+        submit = self.recording.submit
+
+        def callback(data: bytes, info: dict) -> None:
+            submit(topic, data, time.time_ns(), info["source_timestamp"], info["publication_sequence_number"])
+
+        return callback
+
+    def _events_for(self, topic: str):
+        from rclpy.event_handler import SubscriptionEventCallbacks
+
+        return SubscriptionEventCallbacks(
+            message_lost=lambda event: self.recording.report_lost(topic, event.total_count_change)
+        )
+
+    def _skip(self, name: str, why: str) -> None:
+        self._skipped.add(name)
+        self.get_logger().warn(f"not recording {name}: {why}")
+
+    def _report_drops(self) -> None:
+        dropped = sum(self.recording.buffer.dropped.values()) + sum(self.recording.lost_in_transport.values())
+        if dropped > self._reported_drops:
+            self.get_logger().warn(f"{dropped} messages dropped so far (writer queue full or lost in transport)")
+            self._reported_drops = dropped
+        if self.recording.error:
+            self.get_logger().error(self.recording.error)
+
+    def destroy_node(self) -> None:
+        """Finish the bag before the node goes: this runs on SIGINT, SIGTERM and at the end of ``duration``."""
+        if self.summary is None:
+            for subscription in self._recorded.values():
+                self.destroy_subscription(subscription)
+            self.summary = self.recording.stop()
+            print(format_summary(self.output, self.summary), flush=True)
+        super().destroy_node()
+
+
+def format_summary(bag_dir: str, summary: RecordingSummary) -> str:
+    """The lines printed when a recording ends: counts per topic and every kind of loss."""
+    lines = [f"bag {bag_dir}: {summary.recorded} messages in {len(summary.metadata.files)} file(s)"]
+    for topic in summary.metadata.topics:
+        losses = summary.dropped[topic.name] + summary.lost_in_transport[topic.name]
+        lost = f", {losses} dropped" if losses else ""
+        lines.append(f"  {topic.name} [{topic.type}]: {topic.message_count}{lost}")
+    dropped, lost = sum(summary.dropped.values()), sum(summary.lost_in_transport.values())
+    lines.append(f"dropped (writer queue full): {dropped}; lost in transport (middleware report): {lost}")
+    if summary.error:
+        lines.append(f"error: {summary.error}")
+    return "\n".join(lines)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run(RecorderNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,102 @@
+"""One recording in progress: serialized messages go through a bounded queue to a writer thread.
+
+No rclpy here (the recorder node is the adapter): the node declares topics and hands over each message's
+bytes; this class splits files on a new trial when asked, flushes regularly so a killed process loses at most
+``flush_period`` seconds of data, and finishes the bag when stopped.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from af_bag.buffer import WriteBuffer
+from af_bag.metadata import BagMetadata
+from af_bag.writer import BagWriter
+
+
+@dataclass
+class RecordingSummary:
+    metadata: BagMetadata
+    dropped: Counter[str] = field(default_factory=Counter)
+    lost_in_transport: Counter[str] = field(default_factory=Counter)
+    peak_queue_bytes: int = 0
+    error: str = ""
+
+    @property
+    def recorded(self) -> int:
+        return self.metadata.message_count
+
+
+class Recording:
+    """Feed with :meth:`submit` from any thread; :meth:`stop` drains the queue and writes ``metadata.yaml``.
+
+    ``is_trial_start(topic, data)`` says whether a message starts a new trial; when given, a new storage file
+    begins at every trial start (after the first file has messages).
+    """
+
+    def __init__(
+        self,
+        writer: BagWriter,
+        *,
+        max_queue_bytes: int,
+        flush_period: float,
+        is_trial_start: Callable[[str, bytes], bool] | None = None,
+    ):
+        self.writer = writer
+        self.buffer = WriteBuffer(max_queue_bytes)
+        self.flush_period = flush_period
+        self.is_trial_start = is_trial_start
+        self.lost_in_transport: Counter[str] = Counter()
+        self.error = ""
+        self._thread = threading.Thread(target=self._write_loop, name="bag-writer", daemon=True)
+        self._thread.start()
+
+    def add_topic(self, name: str, type_name: str, offered_qos_profiles: str = "") -> None:
+        self.writer.add_topic(name, type_name, offered_qos_profiles)
+
+    def submit(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int = 0, sequence: int = 0) -> bool:
+        """Queue one message for writing; False if it was dropped (queue full or writer failed)."""
+        return self.buffer.put(topic, len(data), (data, log_time_ns, publish_time_ns, sequence))
+
+    def report_lost(self, topic: str, count: int) -> None:
+        """Count messages the middleware reports lost before they reached the recorder."""
+        self.lost_in_transport[topic] += count
+
+    def stop(self) -> RecordingSummary:
+        self.buffer.close()
+        self._thread.join()
+        try:
+            metadata = self.writer.close()
+        except OSError as error:
+            self.error = self.error or f"finishing {self.writer.bag_dir} failed: {error}"
+            metadata = self.writer.metadata
+        return RecordingSummary(
+            metadata, self.buffer.dropped, self.lost_in_transport, self.buffer.peak_bytes, self.error
+        )
+
+    def _write_loop(self) -> None:
+        last_flush = time.monotonic()
+        unflushed = False
+        while True:
+            item = self.buffer.get(timeout=self.flush_period)
+            if item is not None:
+                topic, (data, log_time, publish_time, sequence) = item
+                try:
+                    if self.is_trial_start is not None and self.is_trial_start(topic, data):
+                        self.writer.split()
+                    self.writer.write(topic, data, log_time, publish_time, sequence)
+                except OSError as error:  # disk full, file removed: stop writing, keep counting drops
+                    self.error = f"writing {self.writer.bag_dir} failed: {error}"
+                    self.buffer.close()
+                    self.buffer.dropped[topic] += 1 + len(self.buffer)
+                    return
+                unflushed = True
+            elif self.buffer.closed:
+                return
+            if unflushed and time.monotonic() - last_flush >= self.flush_period:
+                self.writer.flush()
+                last_flush, unflushed = time.monotonic(), False
