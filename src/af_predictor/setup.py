@@ -17,6 +17,10 @@ setup(
     description="Data sets from bags, the predictive network ensemble, training, evaluation, predictor node, replay.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": ["predictor_node = af_predictor.node:main"],
+        "af.commands": [
+            "train = af_predictor.commands.train_model",
+            "eval = af_predictor.commands.eval_model",
+        ],
     },
 )

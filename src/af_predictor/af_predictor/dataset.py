@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from af_frame import observers
 from af_predictor.layout import Layout
 
 TRAIN, TEST = "train", "test"
@@ -88,18 +89,28 @@ class Dataset:
         return digest.hexdigest()
 
 
+class WindowError(ValueError):
+    """A window the network cannot take; ``reason`` is a short key for drop counts."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
+
+
 def encode(layout: Layout, hand: np.ndarray, object_type: str) -> np.ndarray:
     """The network input (n_inputs,) float32 for one window ``hand`` (W, 3) of an object of ``object_type``.
 
-    Raises ``ValueError`` naming the problem for a wrong-length or non-finite window or an unknown object.
+    Raises :class:`WindowError` naming the problem for a wrong-length or non-finite window or an unknown object.
     """
     hand = np.asarray(hand, dtype=np.float64)
     if hand.shape != (layout.window, 3):
-        raise ValueError(f"hand window has shape {hand.shape}, expected ({layout.window}, 3)")
+        raise WindowError("wrong_length", f"hand window has shape {hand.shape}, expected ({layout.window}, 3)")
     if not np.all(np.isfinite(hand)):
-        raise ValueError("hand window has non-finite coordinates")
+        raise WindowError("non_finite", "hand window has non-finite coordinates")
     if object_type not in layout.objects:
-        raise ValueError(f"unknown object type {object_type!r}: the model knows {list(layout.objects)}")
+        raise WindowError(
+            "unknown_object", f"unknown object type {object_type!r}: the model knows {list(layout.objects)}"
+        )
     x = np.zeros(layout.n_inputs, dtype=np.float32)
     x[layout.hand] = hand.reshape(-1)
     if layout.object_input:
@@ -178,17 +189,6 @@ def build_dataset(records: Iterable[Record], layout: Layout, frame: str, source:
     )
 
 
-def observer_from_world(viewpoint_deg: float) -> np.ndarray:
-    """Rotation (3, 3) taking world vectors into the levelled frame of the observer at ``viewpoint_deg``.
-
-    The observer is the actor's pose rotated by ``viewpoint_deg`` about the vertical (counter-clockwise seen
-    from above); the actor's levelled frame is aligned with the world (x forward, z up).
-    """
-    a = np.radians(viewpoint_deg)
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def _field(obj: Any, name: str) -> Any:
     return obj[name] if isinstance(obj, Mapping) else getattr(obj, name)
 
@@ -200,14 +200,14 @@ def _vector(obj: Any) -> np.ndarray:
 def records_from_messages(
     windows: Iterable[Any],
     trial_events: Iterable[Any],
-    observer_rotation: Callable[[float], np.ndarray] = observer_from_world,
+    observer_rotation: Callable[[float], np.ndarray] = observers.observer_rotation,
 ) -> tuple[list[Record], Counter]:
     """Join af_msgs ``FrameWindow`` windows with the ground truth of ``TrialEvent`` END events.
 
     Messages may be message objects or their dicts (``af_core.messages.to_dict``). The world-frame effect is
-    rotated into each window's frame: ``observer_rotation(viewpoint_deg)`` (3, 3) world -> observer frame,
-    then the window's axes (given in the observer frame). Returns the records and a count of dropped windows
-    by reason (no END event for the trial, non-finite window).
+    rotated into each window's frame: ``observer_rotation(viewpoint_deg)`` (3, 3) world -> observer frame (the
+    simulator-provided observers of :mod:`af_frame.observers`), then the window's axes (observer frame).
+    Returns the records and a count of dropped windows by reason (no END event for the trial, non-finite window).
     """
     truth = {}
     for event in trial_events:

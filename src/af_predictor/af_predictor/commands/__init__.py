@@ -1,0 +1,1 @@
+"""``af`` subcommands of the predictor: ``af train`` and ``af eval``."""

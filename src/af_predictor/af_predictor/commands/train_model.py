@@ -1,0 +1,85 @@
+"""Train the predictive network ensemble on self-observation data (the actor's view of the training split).
+
+Every seed's network is trained at once as one vectorised ensemble; each member is the network its seed
+would give trained alone. The model file records the frame, source, layout, scalers, seeds and training
+configuration, and the SHA-256 of the training arrays."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from tqdm import tqdm
+
+from af_core.cli import UsageError
+from af_predictor.commands.data import add_input_arguments, load_dataset
+from af_predictor.layout import STUDIES
+from af_predictor.model import THESIS_HIDDEN, THESIS_SEEDS
+from af_predictor.modelfile import PredictorModel, save_model
+from af_predictor.train import EPOCHS, TrainConfig, train_ensemble
+
+HELP = "train the predictor ensemble from bags or simulated trials into a model file"
+
+
+def int_list(text: str) -> tuple[int, ...]:
+    try:
+        values = tuple(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+    if not values:
+        raise argparse.ArgumentTypeError("expected at least one integer")
+    return values
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_input_arguments(parser)
+    parser.add_argument("--frame", choices=("af", "ef"), required=True, help="representation to train in")
+    parser.add_argument("--source", choices=("sim", "depth"), default="sim", help="perception source (default sim)")
+    parser.add_argument("--study", choices=STUDIES, help="study layout (default: the one the trials declare)")
+    parser.add_argument("--out", required=True, metavar="MODEL", help="model file to write")
+    parser.add_argument("--epochs", type=int, help="epochs (default: thesis, 4000 single / 5000 multi)")
+    parser.add_argument("--seeds", type=int_list, default=THESIS_SEEDS, help="comma-separated seeds (thesis ten)")
+    parser.add_argument("--batch-size", type=int, default=64, help="minibatch size (default 64)")
+    parser.add_argument("--hidden", type=int_list, default=THESIS_HIDDEN, help="hidden layer sizes (default 16,16,16)")
+    parser.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
+    parser.add_argument("--split-seed", type=int, default=0, help="seed of the single-object random split")
+
+
+def run(args: argparse.Namespace) -> int:
+    data, setting = load_dataset(args, args.frame, args.source, args.study, args.split_seed)
+    train = data.training()
+    if len(train) == 0:
+        raise UsageError("the input has no training samples from the actor's viewpoint (0 degrees)")
+    try:
+        config = TrainConfig(
+            epochs=args.epochs or EPOCHS[data.layout.study],
+            batch_size=args.batch_size,
+            lr=args.lr,
+            seeds=args.seeds,
+            hidden=args.hidden,
+        )
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    print(
+        f"training {len(config.seeds)} seeds on {len(train)} samples ({data.layout.n_inputs} -> "
+        f"{data.layout.n_outputs}, {data.frame}, {data.source}, {data.layout.study}), {config.epochs} epochs"
+    )
+    bar = tqdm(total=config.epochs, desc="epochs", unit="epoch")
+
+    def on_epoch(epoch: int, loss) -> None:
+        bar.update()
+        if epoch % 20 == 0 or epoch == config.epochs - 1:
+            bar.set_postfix(loss=f"{loss.mean():.2e}")
+
+    started = time.perf_counter()
+    trained = train_ensemble(train.X, train.Y, config, on_epoch=on_epoch)
+    bar.close()
+    model = PredictorModel.from_training(
+        trained, data.layout, data.frame, data.source, train.sha256(), len(train), setting
+    )
+    model.extra["split_seed"] = args.split_seed
+    path = save_model(model, args.out)
+    loss = trained.loss[-1]
+    print(f"trained in {time.perf_counter() - started:.1f} s; final scaled MSE {loss.min():.2e}..{loss.max():.2e}")
+    print(f"model: {path}")
+    return 0

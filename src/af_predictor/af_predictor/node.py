@@ -1,0 +1,181 @@
+"""The predictor node: every observer's windows in, the ensemble's predictions out.
+
+Subscribes ``/af/observer_<k>/window`` (af_msgs/FrameWindow) for the configured viewpoints and publishes
+``/af/observer_<k>/prediction`` (af_msgs/Prediction): per-action scores, the recognised action with the
+fraction of members voting for it, the action angle, effect and initial object position as ensemble means
+with their ensemble spread, and ``out_of_range`` when the input lies outside what training saw. Counts go
+to the log (one line per change) and to ``/diagnostics``.
+
+The transformer publishes an AF and an EF window per trial; a model uses one kind, so windows of the other
+kind are normal traffic: counted as ``other_frame_kind`` and skipped. With ``strict_frame_kind`` true they are
+counted as rejected and warned about instead (for graphs that should only carry the model's kind). Bad
+windows (NaN, wrong length, unknown object type) are logged (throttled), counted, and get no prediction.
+A model file that does not load stops the node at start-up with exit code 2.
+
+Run it with ``ros2 run af_predictor predictor_node --ros-args -p model_path:=af_sim.afmodel``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, Vector3
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from af_core import node as af_node
+from af_core import topics
+from af_msgs.msg import FrameWindow, Prediction
+from af_predictor.dataset import WindowError
+from af_predictor.modelfile import load_model
+from af_predictor.predict import RANGE_MARGIN, EnsemblePrediction, predict_window
+
+NODE_NAME = "af_predictor"
+INFORMATION_COUNTS = frozenset({"predictions_published", "other_frame_kind", "out_of_range"})
+"""Counts that describe normal traffic; every other count is a rejected window."""
+THROTTLE_S = 5.0
+
+
+def _reliable(depth: int) -> QoSProfile:
+    # Volatile: matches volatile and transient-local publishers (live transformer and bag replay) alike.
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+def _declare(node: Node, name: str, default, description: str):
+    try:
+        return af_node.declare(node, name, default, description)
+    except ParameterException as error:  # a wrong type on the command line: one clear line, no traceback
+        raise ValueError(f"bad parameter {name!r}: {error}") from None
+
+
+def _vector(xyz: np.ndarray, kind=Vector3):
+    return kind(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2]))
+
+
+def prediction_message(window: FrameWindow, actions: tuple[str, ...], p: EnsemblePrediction) -> Prediction:
+    """The Prediction of ``window``: its header, trial, viewpoint, kind and object, and the ensemble's answer."""
+    return Prediction(
+        header=window.header,
+        trial_id=window.trial_id,
+        viewpoint_deg=window.viewpoint_deg,
+        frame_kind=window.frame_kind,
+        object_type=window.object_type,
+        action_names=list(actions),
+        action_scores=[float(s) for s in p.action_scores],
+        action=p.action,
+        confidence=p.confidence,
+        angle_deg=p.angle_deg,
+        angle_std_deg=p.angle_std_deg,
+        effect=_vector(p.effect),
+        effect_std=_vector(p.effect_std),
+        object_position=_vector(p.object_position, Point),
+        object_position_std=_vector(p.object_position_std),
+        out_of_range=p.out_of_range,
+    )
+
+
+class PredictorNode(Node):
+    """Thin adapter around :func:`af_predictor.predict.predict_window`; ``counts`` holds every count by reason."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        path = _declare(self, "model_path", "", "Model file written by 'af train' (required).")
+        viewpoints = _declare(self, "viewpoints", list(topics.VIEWPOINTS_DEG), "Observer viewpoints, degrees.")
+        self.strict = _declare(self, "strict_frame_kind", False, "Reject (warn on) windows of the other frame kind.")
+        self.margin = _declare(self, "range_margin", RANGE_MARGIN, "Slack beyond the training range, of its span.")
+        depth = _declare(self, "queue_depth", 50, "Reliable keep-last depth of subscriptions and publishers.")
+        summary_period = _declare(self, "summary_period_s", 10.0, "Period of the count log line and /diagnostics, s.")
+        if not path:
+            raise ValueError("parameter 'model_path' is required: the model file written by 'af train'")
+        bad = [v for v in viewpoints if v not in topics.VIEWPOINTS_DEG]
+        if bad or not viewpoints:
+            raise ValueError(f"bad parameter 'viewpoints': {bad or 'empty'}; expected some of {topics.VIEWPOINTS_DEG}")
+        if not (math.isfinite(self.margin) and self.margin >= 0):
+            raise ValueError(f"bad parameter 'range_margin': must be a finite number >= 0, got {self.margin!r}")
+        if depth < 1:
+            raise ValueError(f"bad parameter 'queue_depth': must be >= 1, got {depth}")
+        if not (math.isfinite(summary_period) and summary_period > 0):
+            raise ValueError(f"bad parameter 'summary_period_s': must be a finite number > 0 s, got {summary_period!r}")
+        self.model = load_model(path)  # ModelFileError is a ValueError: exit code 2 with the file and the defect
+        self.counts: Counter = Counter()
+        self._logged_counts: Counter = Counter()
+        self._publishers = {
+            k: self.create_publisher(Prediction, topics.observer_topic(k, "prediction"), _reliable(depth))
+            for k in viewpoints
+        }
+        self._inputs = [
+            self.create_subscription(
+                FrameWindow,
+                topics.observer_topic(k, "window"),
+                lambda msg, k=k: self._on_window(k, msg),
+                _reliable(depth),
+            )
+            for k in viewpoints
+        ]
+        self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", _reliable(10))
+        self.create_timer(summary_period, self._summarise)
+        layout = self.model.layout
+        self.get_logger().info(
+            f"model {path}: {self.model.frame} frame, {self.model.source} data, {layout.study}-object study, "
+            f"{self.model.ensemble.size} seeds, actions {list(layout.actions)}; viewpoints {list(viewpoints)}"
+        )
+
+    def _on_window(self, viewpoint: int, msg: FrameWindow) -> None:
+        if msg.frame_kind != self.model.frame:
+            if self.strict:
+                self.counts["rejected_frame_kind"] += 1
+                self.get_logger().warning(
+                    f"rejected {msg.frame_kind!r} window of trial {msg.trial_id} on {topics.observer_name(viewpoint)}:"
+                    f" the model is {self.model.frame!r} and strict_frame_kind is set",
+                    throttle_duration_sec=THROTTLE_S,
+                )
+            else:
+                self.counts["other_frame_kind"] += 1
+            return
+        hand = np.array([[p.x, p.y, p.z] for p in msg.hand], dtype=float).reshape(-1, 3)
+        try:
+            prediction = predict_window(self.model, hand, msg.object_type, self.margin)
+        except WindowError as error:
+            self.counts[error.reason] += 1
+            self.get_logger().warning(
+                f"no prediction for trial {msg.trial_id} on {topics.observer_name(viewpoint)}: {error}",
+                throttle_duration_sec=THROTTLE_S,
+            )
+            return
+        self._publishers[viewpoint].publish(prediction_message(msg, self.model.layout.actions, prediction))
+        self.counts["predictions_published"] += 1
+        if prediction.out_of_range:
+            self.counts["out_of_range"] += 1
+
+    def _summarise(self) -> None:
+        rejected = {key: value for key, value in self.counts.items() if key not in INFORMATION_COUNTS}
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if rejected else DiagnosticStatus.OK,
+            name=f"{NODE_NAME}: windows",
+            message=f"{sum(rejected.values())} windows rejected" if rejected else "all windows used",
+            hardware_id=NODE_NAME,
+            values=[KeyValue(key=key, value=str(value)) for key, value in sorted(self.counts.items())],
+        )
+        diagnostics = DiagnosticArray(status=[status])
+        diagnostics.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics.publish(diagnostics)
+        if self.counts != self._logged_counts:  # one line per change, not one per period
+            self._logged_counts = Counter(self.counts)
+            self.get_logger().info("counts: " + ", ".join(f"{k}={v}" for k, v in sorted(self.counts.items())))
+
+
+def main(args: list[str] | None = None) -> int:
+    return af_node.run(PredictorNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

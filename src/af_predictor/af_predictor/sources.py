@@ -1,0 +1,135 @@
+"""Where records come from: recorded bags (FrameWindow + TrialEvent), or simulated trials as JSON lines.
+
+Bags hold what the live graph saw, windows cut by the transformer node. Trial files (one ``af trial --json``
+object per line: the actor's hand trajectory and the object poses in the world frame) are turned into every
+observer's windows offline with the same :mod:`af_frame` functions the transformer node uses, as the
+simulator-provided observers see them (the actor's data rotated about the vertical through the object).
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from af_core import topics
+from af_frame import errors as frame_errors
+from af_frame import frames, observers, windows
+from af_predictor.dataset import Record, records_from_messages
+
+WINDOW_TOPICS = f"{topics.NAMESPACE}/observer_*/window"
+TRIAL_KEYS = ("hand", "object_initial", "object_final", "action", "object", "angle_deg")
+
+
+@dataclass
+class Source:
+    """Records of one frame kind, the drops by reason, and the study and setting the trials declare."""
+
+    records: list[Record]
+    dropped: Counter
+    studies: set[str]
+    settings: set[str]
+
+
+def records_from_bags(bag_dirs: Sequence[str | Path], frame: str) -> Source:
+    """Records of frame kind ``frame`` from bags recorded with the transformer node's windows and trial events."""
+    from af_bag.reader import read_messages
+
+    windows_seen, events = [], []
+    for bag_dir in bag_dirs:
+        for topic, message, _ in read_messages(bag_dir, [WINDOW_TOPICS, topics.TRIAL_EVENTS]):
+            (events if topic == topics.TRIAL_EVENTS else windows_seen).append(message)
+    wanted = [w for w in windows_seen if w.frame_kind == frame]
+    records, dropped = records_from_messages(wanted, events)
+    ends = [e for e in events if e.event == 1]
+    return Source(records, dropped, {e.study for e in ends}, {e.setting for e in ends})
+
+
+def read_trials(path: str | Path) -> list[dict[str, Any]]:
+    """The trial objects of a JSON-lines file; raises ``ValueError`` naming the line of a bad one."""
+    trials = []
+    with Path(path).open() as handle:
+        for number, line in enumerate(handle, start=1):
+            if not line.strip():
+                continue
+            try:
+                trial = json.loads(line)
+            except json.JSONDecodeError as error:
+                raise ValueError(f"{path}:{number}: not a JSON object ({error})") from None
+            missing = [key for key in TRIAL_KEYS if not isinstance(trial, dict) or key not in trial]
+            if missing:
+                raise ValueError(f"{path}:{number}: trial lacks {missing} (expected the keys of 'af trial --json')")
+            trials.append(trial)
+    return trials
+
+
+def _sample_period(trial: dict[str, Any]) -> float:
+    if "sample_period" in trial:
+        return float(trial["sample_period"])
+    stamps = np.asarray(trial.get("stamps", []), dtype=float)
+    if len(stamps) < 2:
+        raise ValueError("trial has neither 'sample_period' nor two 'stamps' to derive it from")
+    return float(np.median(np.diff(stamps)))
+
+
+def records_from_trial(
+    trial: dict[str, Any],
+    trial_id: int,
+    frame: str,
+    viewpoints: Iterable[int] = topics.VIEWPOINTS_DEG,
+    settings: windows.WindowSettings | None = None,
+) -> tuple[list[Record], Counter]:
+    """Every observer's record of one simulated trial in frame kind ``frame``, and the drops by reason.
+
+    The pivot of the observers is the trial's initial object position (exact in the fixed setting). A trial
+    whose AF cannot be built is dropped in both frames, so that AF and EF are compared on the same samples.
+    """
+    hand = np.asarray(trial["hand"], dtype=float)
+    initial, final = np.asarray(trial["object_initial"], float), np.asarray(trial["object_final"], float)
+    dt = _sample_period(trial)
+    records, dropped = [], Counter()
+    for phi, view in observers.observer_views(hand, initial, viewpoints).items():
+        try:
+            window = getattr(windows.frame_windows(view.hand, view.obj, dt, settings), frame)
+        except frame_errors.FrameError as error:
+            dropped[type(error).__name__] += 1
+            continue
+        final_seen = observers.to_observer_frame(final, phi, initial)
+        records.append(
+            Record(
+                trial_id=trial_id,
+                viewpoint_deg=int(phi),
+                frame_kind=frame,
+                source="sim",
+                action=str(trial["action"]),
+                object_type=str(trial["object"]),
+                hand=window.points,
+                effect=frames.effect_in_frame(view.obj, final_seen, window.frame),
+                angle_deg=float(trial["angle_deg"]),
+                object_position=initial,
+            )
+        )
+    return records, dropped
+
+
+def records_from_trials(
+    path: str | Path, frame: str, progress: Callable[[Iterable], Iterable] = lambda items: items
+) -> Source:
+    """Records of frame kind ``frame`` from a JSON-lines file of simulated trials (trial id: ``trial_id`` or
+    the line's position). ``progress`` wraps the trial loop (a progress bar)."""
+    records, dropped, studies, settings = [], Counter(), set(), set()
+    for index, trial in enumerate(progress(read_trials(path)), start=1):
+        try:
+            more, lost = records_from_trial(trial, int(trial.get("trial_id", index)), frame)
+        except ValueError as error:
+            raise ValueError(f"{path}: trial {index}: {error}") from None
+        records += more
+        dropped += lost
+        studies.add(str(trial.get("study", "")))
+        settings.add(str(trial.get("setting", "")))
+    return Source(records, dropped, studies - {""}, settings - {""})
