@@ -103,3 +103,13 @@ def test_entry_indices_agree_between_observers_when_one_misses_the_first_tick(vi
     assert len(results) == 1  # the first track was published early, the second (tick 0 missing) now
     assert results[0].key.viewpoint_deg == second
     assert results[0].windows.af.entry_index == frame_windows(HAND, OBJ, INFO.sample_period).af.entry_index
+
+
+def test_a_corrupt_tick_far_from_the_trial_is_dropped_instead_of_buffered():
+    asm = assembler(max_trial_samples=1000)
+    asm.start(3, INFO, 0.0)
+    feed(asm, 3, 0, range(3))
+    assert asm.add(TrackKey(3, 0, "sim"), 2**63, 0, HAND[3], OBJ, 0.0) == []
+    assert asm.counts["tick_out_of_range"] == 1
+    (published,) = feed(asm, 3, 0, range(3, len(HAND)))
+    assert published.windows.af.entry_index == frame_windows(HAND, OBJ, INFO.sample_period).af.entry_index

@@ -88,6 +88,11 @@ class _Trial:
     def first_tick(self) -> int:
         return min(min(track.samples) for track in self.tracks.values() if track.samples)
 
+    def span_with(self, tick: int) -> int:
+        """Ticks from the trial's first to its last sample if ``tick`` were added."""
+        ticks = [tick, *(t for track in self.tracks.values() for t in (min(track.samples), max(track.samples)))]
+        return max(ticks) - min(ticks) + 1
+
 
 Result = TrackWindows | TrackFailure
 
@@ -108,6 +113,7 @@ class TrialAssembler:
         end_grace_s: float = 0.5,
         unknown_trial_timeout_s: float = 5.0,
         max_open_trials: int = 4,
+        max_trial_samples: int = 10_000,
     ) -> None:
         self.settings = settings
         self.counts = counts
@@ -115,6 +121,7 @@ class TrialAssembler:
         self.end_grace_s = checks.non_negative("end_grace_s", end_grace_s, "s")
         self.unknown_trial_timeout_s = checks.positive("unknown_trial_timeout_s", unknown_trial_timeout_s, "s")
         self.max_open_trials = checks.count("max_open_trials", max_open_trials, 1)
+        self.max_trial_samples = checks.count("max_trial_samples", max_trial_samples, 1)
         self._trials: dict[int, _Trial] = {}
         self._finished: deque[int] = deque(maxlen=1000)
 
@@ -160,14 +167,18 @@ class TrialAssembler:
             self.counts["late_detection"] += 1
             return []
         trial = self._trials.setdefault(key.trial_id, _Trial(created_s=now_s))
-        track = trial.tracks.setdefault(key, _Track())
+        track = trial.tracks.get(key, _Track())
         if track.published:
             return []
         if tick in track.samples:
             self.counts["duplicate_tick"] += 1
             return []
+        if trial.span_with(tick) > self.max_trial_samples:  # a corrupt tick must not make a huge buffer
+            self.counts["tick_out_of_range"] += 1
+            return []
         if track.samples and tick < max(track.samples):
             self.counts["out_of_order"] += 1
+        trial.tracks[key] = track
         track.samples[tick] = (int(stamp_ns), np.asarray(hand, dtype=float), np.asarray(obj, dtype=float))
         return self._try_early(trial, key) if trial.info is not None else []
 

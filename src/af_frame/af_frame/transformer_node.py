@@ -246,7 +246,8 @@ class TransformerNode(Node):
             if isinstance(result, TrackFailure):
                 self.get_logger().warning(
                     f"trial {result.key.trial_id} {name} ({result.key.source}): no window ({result.reason}): "
-                    f"{result.message}"
+                    f"{result.message}",
+                    throttle_duration_sec=THROTTLE_S,
                 )
                 continue
             publisher = self._window_publishers[result.key.viewpoint_deg]
