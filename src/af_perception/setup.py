@@ -17,6 +17,13 @@ setup(
     description="Observer RGB-D camera model and renderer, colour-blob detector, camera and detector nodes.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "camera_node = af_perception.camera_node:main",
+            "detector_node = af_perception.detector_node:main",
+        ],
+        "af.commands": [
+            "perceive = af_perception.commands.perceive",
+            "perception-errors = af_perception.commands.perception_errors",
+        ],
     },
 )

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 from sensor_msgs.msg import CameraInfo, Image
 
+from af_msgs.msg import Detection
 from af_perception.camera import CameraModel
 
 ENCODINGS: dict[str, tuple[np.dtype, int]] = {
@@ -81,3 +82,28 @@ def camera_from_info(msg: CameraInfo, near: float = 0.1, far: float = 5.0) -> Ca
     """The pinhole model of a ``CameraInfo`` (its K; distortion is ignored: rectified or simulated images)."""
     fx, fy, cx, cy = msg.k[0], msg.k[4], msg.k[2], msg.k[5]
     return CameraModel(int(msg.width), int(msg.height), float(fx), float(fy), float(cx), float(cy), near, far)
+
+
+def detection_message(
+    stamp, frame_id: str, viewpoint_deg: int, source: str, hand, obj, tick: int = 0, trial_id: int = 0
+):
+    """``af_msgs/Detection`` from two :class:`af_perception.detector.Detection` results (hand, object).
+
+    A target that is not visible keeps NaN coordinates and its blob pixel count; nothing is invented for it.
+    """
+    msg = Detection()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.tick, msg.trial_id, msg.viewpoint_deg, msg.source = int(tick), int(trial_id), int(viewpoint_deg), source
+    for name, result in (("hand", hand), ("object", obj)):
+        point = getattr(msg, name)
+        point.x, point.y, point.z = (float(v) for v in result.position)
+        setattr(msg, f"{name}_visible", bool(result.visible))
+        setattr(msg, f"{name}_pixels", int(result.pixels))
+    return msg
+
+
+def pose_tuple(pose) -> tuple[np.ndarray, np.ndarray]:
+    """``geometry_msgs/Pose`` -> (position (3,), quaternion (4,) x, y, z, w)."""
+    p, q = pose.position, pose.orientation
+    return np.array([p.x, p.y, p.z]), np.array([q.x, q.y, q.z, q.w])

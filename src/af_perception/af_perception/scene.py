@@ -15,10 +15,11 @@ from af_perception.geometry import ObserverGeometry, Pose, quaternion_to_matrix
 from af_perception.shapes import ShapePrior
 from af_sim import robot
 from af_sim.actions import START_JOINTS
+from af_sim.trial import FIXED_POSITION
 from af_sim.world import TABLE_TOP_Z, World, object_spec, resting_height
 
-FIXED_OBJECT_XY = (0.516, 0.0)
-"""The multi-object study's fixed object position on the table (thesis 4.3.2), world x and y, m."""
+FIXED_OBJECT_XY = FIXED_POSITION["multi"]
+"""The multi-object study's fixed object position on the table (thesis 4.3.2), world x and y, m: the pivot."""
 
 
 def fixed_pivot() -> np.ndarray:

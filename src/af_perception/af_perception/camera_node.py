@@ -1,0 +1,78 @@
+"""One observer's simulated RGB-D camera: mirrors each ``/af/world_state`` into its own pybullet client, renders
+it and publishes ``/af/observer_<k>/color/image_raw`` (rgb8), ``depth/image_raw`` (32FC1, m) and
+``camera_info``, all stamped with the world state's stamp.
+
+Lockstep contract with the sim node: ``camera_info`` is published last, after both images of a tick, with exactly
+the world state's stamp; a sim node in lockstep mode waits for it before the next tick.
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from sensor_msgs.msg import CameraInfo, Image
+
+from af_core import node as af_node
+from af_core import topics
+from af_msgs.msg import WorldState
+from af_perception import camera as camera_model
+from af_perception.messages import camera_info, numpy_to_image, pose_tuple
+from af_perception.render import Renderer
+from af_perception.scene import SimScene
+
+
+class CameraNode(Node):
+    def __init__(self):
+        super().__init__("camera_node")
+        viewpoint = af_node.declare(self, "viewpoint_deg", 0, "Observer viewpoint, degrees (multiple of 30).")
+        downsample = af_node.declare(
+            self, "downsample", camera_model.DEFAULT_DOWNSAMPLE, "Kinect image (640x480) down-sampling factor."
+        )
+        study = af_node.declare(self, "study", "multi", "Object set: multi (2.89 cm cylinder) or single (3 cm).")
+        world_topic = af_node.declare(self, "world_state_topic", topics.WORLD_STATE, "WorldState input topic.")
+        if topics.canonical_viewpoint(viewpoint) != viewpoint or viewpoint % 30:
+            raise ValueError(f"viewpoint_deg must be one of {sorted(topics.VIEWPOINTS_DEG)}, got {viewpoint}")
+        self.viewpoint = viewpoint
+        self.camera = camera_model.kinect(downsample)
+        self.scene = SimScene(study)
+        self.renderer = Renderer(self.scene.client, self.camera)
+        self.pose = self.scene.geometry.camera_pose(viewpoint)
+        self.frame_id = f"{topics.observer_name(viewpoint)}_optical"
+        self.dropped = 0
+        self.color_pub = self.create_publisher(Image, topics.observer_topic(viewpoint, "color/image_raw"),
+                                               qos_profile_sensor_data)  # fmt: skip
+        self.depth_pub = self.create_publisher(Image, topics.observer_topic(viewpoint, "depth/image_raw"),
+                                               qos_profile_sensor_data)  # fmt: skip
+        self.info_pub = self.create_publisher(CameraInfo, topics.observer_topic(viewpoint, "camera_info"),
+                                              qos_profile_sensor_data)  # fmt: skip
+        self.create_subscription(WorldState, world_topic, self.on_world_state, QoSProfile(depth=10))
+        self.get_logger().info(
+            f"viewpoint {viewpoint} deg, {self.camera.width}x{self.camera.height}, listening on {world_topic}"
+        )
+
+    def on_world_state(self, msg: WorldState) -> None:
+        try:
+            self.scene.apply(msg.joint_names, msg.joint_positions, msg.object_type, pose_tuple(msg.object_pose))
+        except ValueError as error:
+            self.dropped += 1
+            self.get_logger().warning(
+                f"dropped world state ({self.dropped} so far): {error}", throttle_duration_sec=5.0
+            )
+            return
+        image = self.renderer.render(self.pose)
+        stamp = msg.header.stamp
+        self.color_pub.publish(numpy_to_image(image.rgb, "rgb8", stamp, self.frame_id))
+        self.depth_pub.publish(numpy_to_image(image.depth, "32FC1", stamp, self.frame_id))
+        self.info_pub.publish(camera_info(self.camera, stamp, self.frame_id))
+
+    def destroy_node(self):
+        self.scene.close()
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    return af_node.run(CameraNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,236 @@
+"""One observer's detector: ``af_msgs/Detection`` of the green gripper and the red object on
+``/af/observer_<k>/detections``, in the observer frame ``observer_<k>`` (levelled, z up, metres).
+
+``source:=depth`` detects colour blobs in the observer camera's RGB-D images (colour and depth paired by stamp,
+intrinsics from ``camera_info``); ``source:=sim`` turns the simulator's ground truth (``/af/world_state``
+gripper and object poses) into the same messages through the same observer transform, so later stages switch
+between the two with one parameter. Bad input is logged (throttled per reason), counted and dropped.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter, OrderedDict
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from sensor_msgs.msg import CameraInfo, Image
+
+from af_core import node as af_node
+from af_core import topics
+from af_msgs.msg import Detection, WorldState
+from af_perception.detector import GREEN_BANDS, RED_BANDS, DetectorSettings, Target, detect
+from af_perception.geometry import Pose
+from af_perception.ground_truth import ground_truth
+from af_perception.messages import camera_from_info, detection_message, image_to_numpy, pose_tuple
+from af_perception.scene import SimScene, object_prior
+from af_perception.shapes import KINDS, ShapePrior
+
+SOURCES = ("depth", "sim")
+PENDING = 10
+"""Colour or depth images waiting for their partner (by stamp); older ones are dropped as unmatched."""
+LOG_PERIOD = 5.0
+
+
+def flatten_bands(bands) -> list[int]:
+    return [int(v) for low, high in bands for v in (*low, *high)]
+
+
+def parse_bands(name: str, values) -> tuple:
+    """HSV bands from a flat parameter ``[h, s, v, h, s, v, ...]`` (6 numbers per band, low then high)."""
+    values = list(values)
+    if not values or len(values) % 6 or any(not 0 <= v <= 255 for v in values):
+        raise ValueError(f"{name} must be 6 numbers per HSV band (h s v low, h s v high; 0..255), got {values}")
+    return tuple((tuple(values[i : i + 3]), tuple(values[i + 3 : i + 6])) for i in range(0, len(values), 6))
+
+
+def stamp_ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class DetectorNode(Node):
+    def __init__(self):
+        super().__init__("detector_node")
+        declare = af_node.declare
+        vp = declare(self, "viewpoint_deg", 0, "Observer viewpoint, degrees (names the topics and the frame).")
+        if topics.canonical_viewpoint(vp) != vp or vp % 30:
+            raise ValueError(f"viewpoint_deg must be one of {sorted(topics.VIEWPOINTS_DEG)}, got {vp}")
+        self.viewpoint = vp
+        self.source = declare(self, "source", "depth", "depth: colour blobs in RGB-D images; sim: ground truth.")
+        if self.source not in SOURCES:
+            raise ValueError(f"source must be one of {', '.join(SOURCES)}, got {self.source!r}")
+        color_topic = declare(self, "color_topic", topics.observer_topic(vp, "color/image_raw"), "rgb8/bgr8 input.")
+        depth_topic = declare(
+            self, "depth_topic", topics.observer_topic(vp, "depth/image_raw"), "32FC1 (m) or 16UC1 (mm) input."
+        )
+        info_topic = declare(self, "camera_info_topic", topics.observer_topic(vp, "camera_info"), "Intrinsics.")
+        out_topic = declare(self, "detections_topic", topics.observer_topic(vp, "detections"), "Output topic.")
+        world_topic = declare(self, "world_state_topic", topics.WORLD_STATE, "WorldState (sim source, auto shape).")
+        self.frame_id = declare(self, "frame_id", topics.observer_name(vp), "Frame of the published positions.")
+        pose_text = declare(
+            self,
+            "camera_pose",
+            "",
+            "Optical frame in the output frame (z up), 'x y z qx qy qz qw'; empty: the simulated viewpoint.",
+        )
+        red = parse_bands("red_hsv", declare(self, "red_hsv", flatten_bands(RED_BANDS), "Object HSV bands."))
+        green = parse_bands("green_hsv", declare(self, "green_hsv", flatten_bands(GREEN_BANDS), "Hand HSV bands."))
+        self.shape = declare(self, "object_shape", "auto", f"auto (from world state) or one of {', '.join(KINDS)}.")
+        radius = declare(self, "object_radius", 0.0289, "Object radius, m (shapes other than auto).")
+        length = declare(self, "object_length", 0.13, "Cylinder length, m (shapes other than auto).")
+        hand_offset = declare(self, "hand_offset", 0.0, "Push the hand estimate back along the ray by this, m.")
+        self.depth_scale = declare(self, "depth_scale", 0.001, "Metres per unit of 16UC1/mono16 depth.")
+        self.tolerance_ns = int(declare(self, "sync_tolerance", 0.0, "Max colour/depth stamp difference, s.") * 1e9)
+        self.study = declare(self, "study", "multi", "Simulated object set (auto shape): multi or single.")
+        settings_min = declare(self, "min_blob_pixels", DetectorSettings.min_blob_pixels, "Smallest blob, pixels.")
+        if self.shape != "auto" and self.shape not in KINDS:
+            raise ValueError(f"object_shape must be auto or one of {', '.join(KINDS)}, got {self.shape!r}")
+        fixed_prior = ShapePrior(self.shape, radius, length) if self.shape not in ("auto", "none") else ShapePrior()
+        self.settings = DetectorSettings(min_blob_pixels=settings_min)
+        self.hand_target = Target("hand", green, ShapePrior(offset=hand_offset))
+        self.object_target = Target("object", red, fixed_prior)
+        self.geometry = None
+        if self.source == "sim" or not pose_text.strip():
+            with SimScene(self.study) as scene:
+                self.geometry = scene.geometry
+            self.camera_pose = self.geometry.optical_in_observer()
+        if pose_text.strip():
+            try:
+                self.camera_pose = Pose.from_xyz_quaternion([float(v) for v in pose_text.split()])
+            except ValueError as error:
+                raise ValueError(f"camera_pose: {error}") from None
+        self.drops: Counter[str] = Counter()
+        self._last_log: dict[str, float] = {}
+        self.published = 0
+        self.camera = None
+        self.colors: OrderedDict[int, Image] = OrderedDict()
+        self.depths: OrderedDict[int, Image] = OrderedDict()
+        self.world: OrderedDict[int, WorldState] = OrderedDict()
+        self.pub = self.create_publisher(Detection, out_topic, QoSProfile(depth=10))
+        if self.source == "sim" or self.shape == "auto":
+            self.create_subscription(WorldState, world_topic, self.on_world_state, QoSProfile(depth=10))
+        if self.source == "depth":
+            self.create_subscription(Image, color_topic, self.on_color, qos_profile_sensor_data)
+            self.create_subscription(Image, depth_topic, self.on_depth, qos_profile_sensor_data)
+            self.create_subscription(CameraInfo, info_topic, self.on_info, qos_profile_sensor_data)
+        inputs = world_topic if self.source == "sim" else f"{color_topic}, {depth_topic}, {info_topic}"
+        self.get_logger().info(f"source {self.source}, viewpoint {vp}: {inputs} -> {out_topic} ({self.frame_id})")
+
+    # -- bookkeeping ----------------------------------------------------------------------------------------
+    def drop(self, reason: str, detail: str) -> None:
+        """Count a dropped input and log it, at most once per ``LOG_PERIOD`` per reason."""
+        self.drops[reason] += 1
+        now = time.monotonic()
+        if now - self._last_log.get(reason, -math.inf) >= LOG_PERIOD:
+            self._last_log[reason] = now
+            counts = ", ".join(f"{k}={v}" for k, v in sorted(self.drops.items()))
+            self.get_logger().warning(f"dropped input ({reason}): {detail} [drops: {counts}]")
+
+    @staticmethod
+    def _remember(buffer: OrderedDict, key: int, value) -> int:
+        """Store ``value`` under ``key``; returns how many old entries were evicted."""
+        buffer[key] = value
+        evicted = 0
+        while len(buffer) > PENDING:
+            buffer.popitem(last=False)
+            evicted += 1
+        return evicted
+
+    # -- callbacks ------------------------------------------------------------------------------------------
+    def on_world_state(self, msg: WorldState) -> None:
+        if self.source == "sim":
+            self.publish_ground_truth(msg)
+        else:
+            self._remember(self.world, stamp_ns(msg.header.stamp), msg)
+
+    def on_color(self, msg: Image) -> None:
+        if self._remember(self.colors, stamp_ns(msg.header.stamp), msg):
+            self.drop("unmatched", "colour image without a depth image of the same stamp")
+        self.process()
+
+    def on_depth(self, msg: Image) -> None:
+        if self._remember(self.depths, stamp_ns(msg.header.stamp), msg):
+            self.drop("unmatched", "depth image without a colour image of the same stamp")
+        self.process()
+
+    def on_info(self, msg: CameraInfo) -> None:
+        try:
+            self.camera = camera_from_info(msg)
+        except ValueError as error:
+            self.drop("bad_camera_info", str(error))
+            return
+        self.process()
+
+    # -- work -----------------------------------------------------------------------------------------------
+    def _match(self) -> tuple[int, int] | None:
+        for color_key in self.colors:
+            if color_key in self.depths:
+                return color_key, color_key
+            if self.tolerance_ns:
+                nearest = min(self.depths, key=lambda k: abs(k - color_key), default=None)
+                if nearest is not None and abs(nearest - color_key) <= self.tolerance_ns:
+                    return color_key, nearest
+        return None
+
+    def process(self) -> None:
+        while self.camera is not None and (pair := self._match()) is not None:
+            color_msg, depth_msg = self.colors.pop(pair[0]), self.depths.pop(pair[1])
+            self.detect_pair(color_msg, depth_msg)
+
+    def detect_pair(self, color_msg: Image, depth_msg: Image) -> None:
+        if color_msg.encoding not in ("rgb8", "bgr8"):
+            return self.drop("wrong_encoding", f"colour image is {color_msg.encoding!r}, expected rgb8 or bgr8")
+        if depth_msg.encoding not in ("32FC1", "16UC1", "mono16"):
+            return self.drop("wrong_encoding", f"depth image is {depth_msg.encoding!r}, expected 32FC1 or 16UC1")
+        try:
+            rgb = image_to_numpy(color_msg)
+            depth = image_to_numpy(depth_msg)
+        except ValueError as error:
+            return self.drop("bad_image", str(error))
+        if color_msg.encoding == "bgr8":
+            rgb = np.ascontiguousarray(rgb[:, :, ::-1])
+        if depth.dtype == np.uint16:
+            # Real drivers mark "no return" with 0 in integer depth images.
+            depth = np.where(depth == 0, np.nan, depth * self.depth_scale).astype(np.float32)
+        if rgb.shape[:2] != depth.shape or depth.shape != (self.camera.height, self.camera.width):
+            return self.drop(
+                "size_mismatch",
+                f"colour {rgb.shape[1]}x{rgb.shape[0]}, depth {depth.shape[1]}x{depth.shape[0]}, "
+                f"camera_info {self.camera.width}x{self.camera.height}",
+            )
+        invalid = np.count_nonzero(np.isnan(depth) | np.isneginf(depth))
+        if invalid:
+            # Still usable: the detector ignores those pixels; counted so that a broken sensor shows up.
+            self.drop("invalid_depth", f"{invalid} NaN or -inf depth pixels (ignored; the frame is still used)")
+        world = self.world.get(stamp_ns(color_msg.header.stamp))
+        target = self.object_target
+        if self.shape == "auto" and world is not None:
+            try:
+                target = Target("object", target.bands, object_prior(world.object_type, self.study))
+            except ValueError as error:
+                self.drop("unknown_object", str(error))
+        found = detect(rgb, depth, self.camera, self.camera_pose, (self.hand_target, target), self.settings)
+        tick, trial = (world.tick, world.trial_id) if world is not None else (0, 0)
+        self.publish(color_msg.header.stamp, found["hand"], found["object"], tick, trial)
+
+    def publish_ground_truth(self, msg: WorldState) -> None:
+        hand, _ = pose_tuple(msg.gripper_pose)
+        obj, _ = pose_tuple(msg.object_pose)
+        if not (np.isfinite(hand).all() and np.isfinite(obj).all()):
+            return self.drop("bad_world_state", f"non-finite gripper {hand} or object {obj} position")
+        truth = ground_truth(self.geometry, self.viewpoint, hand, obj)
+        self.publish(msg.header.stamp, truth["hand"], truth["object"], msg.tick, msg.trial_id)
+
+    def publish(self, stamp, hand, obj, tick: int, trial: int) -> None:
+        self.pub.publish(detection_message(stamp, self.frame_id, self.viewpoint, self.source, hand, obj, tick, trial))
+        self.published += 1
+
+
+def main(args=None) -> int:
+    return af_node.run(DetectorNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,121 @@
+"""Perception of a whole trial without ROS: render every observer camera at every sample and detect.
+
+The same library calls as the camera and detector nodes (scene mirror, renderer, detector, observer transform),
+so offline numbers are the graph's numbers.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from af_perception import camera as camera_model
+from af_perception.detector import GREEN_BANDS, RED_BANDS, Target, detect
+from af_perception.render import Renderer
+from af_perception.scene import SimScene, object_prior
+
+SOURCES = ("depth", "sim")
+
+
+@dataclass(frozen=True, eq=False)
+class ViewpointPerception:
+    """One observer's view of one trial, observer frame, metres; ``T`` samples.
+
+    ``hand`` and ``object`` (T, 3) are the perceived positions (NaN rows where not visible), ``*_truth`` (T, 3)
+    the simulator's positions in the same frame, ``*_visible`` (T,) bool and ``*_pixels`` (T,) blob sizes.
+    """
+
+    viewpoint_deg: int
+    source: str
+    hand: np.ndarray
+    object: np.ndarray
+    hand_truth: np.ndarray
+    object_truth: np.ndarray
+    hand_visible: np.ndarray
+    object_visible: np.ndarray
+    hand_pixels: np.ndarray
+    object_pixels: np.ndarray
+
+    def errors(self, target: str) -> np.ndarray:
+        """(T,) distance between perceived and simulator position of ``target`` (hand|object), m; NaN if unseen."""
+        return np.linalg.norm(getattr(self, target) - getattr(self, f"{target}_truth"), axis=1)
+
+    def to_json(self) -> dict:
+        def rows(array):
+            return [None if not np.isfinite(row).all() else row.tolist() for row in array]
+
+        return {
+            "viewpoint_deg": self.viewpoint_deg,
+            "source": self.source,
+            "frame": "observer (levelled, z up), m",
+            "hand": rows(self.hand),
+            "object": rows(self.object),
+            "hand_truth": self.hand_truth.tolist(),
+            "object_truth": self.object_truth.tolist(),
+            "hand_visible": self.hand_visible.tolist(),
+            "object_visible": self.object_visible.tolist(),
+            "hand_pixels": self.hand_pixels.tolist(),
+            "object_pixels": self.object_pixels.tolist(),
+        }
+
+
+def perceive_trial(
+    scene: SimScene,
+    result,
+    viewpoints: Iterable[int],
+    source: str = "depth",
+    downsample: int = camera_model.DEFAULT_DOWNSAMPLE,
+) -> dict[int, ViewpointPerception]:
+    """Every viewpoint's perception of ``result`` (an :class:`af_sim.trial.TrialResult`), keyed by viewpoint.
+
+    ``source`` "depth" renders and detects; "sim" transforms the simulator positions (always visible).
+    """
+    if source not in SOURCES:
+        raise ValueError(f"source must be one of {', '.join(SOURCES)}, got {source!r}")
+    viewpoints = list(viewpoints)
+    hand_world = np.asarray(result.hand, dtype=float)
+    object_world = np.asarray(result.object_positions, dtype=float)
+    steps = len(hand_world)
+    truth = {vp: (scene.geometry.world_to_observer(hand_world, vp),
+                  scene.geometry.world_to_observer(object_world, vp)) for vp in viewpoints}  # fmt: skip
+    shape = (len(viewpoints), steps)
+    found = {name: np.full((*shape, 3), np.nan) for name in ("hand", "object")}
+    visible = {name: np.zeros(shape, bool) for name in ("hand", "object")}
+    pixels = {name: np.zeros(shape, np.int64) for name in ("hand", "object")}
+    if source == "sim":
+        for i, vp in enumerate(viewpoints):
+            found["hand"][i], found["object"][i] = truth[vp]
+            visible["hand"][i] = visible["object"][i] = True
+    else:
+        camera = camera_model.kinect(downsample)
+        renderer = Renderer(scene.client, camera)
+        targets = (Target("hand", GREEN_BANDS), Target("object", RED_BANDS, object_prior(result.spec.object_type,
+                                                                                        scene.study)))  # fmt: skip
+        poses = [scene.geometry.camera_pose(vp) for vp in viewpoints]
+        in_observer = scene.geometry.optical_in_observer()
+        for t in range(steps):
+            orientation = result.object_orientations[t]
+            scene.apply(result.joint_names, result.joints[t], result.spec.object_type, (object_world[t], orientation))
+            for i, pose in enumerate(poses):
+                image = renderer.render(pose)
+                for name, detection in detect(image.rgb, image.depth, camera, in_observer, targets).items():
+                    found[name][i, t] = detection.position
+                    visible[name][i, t] = detection.visible
+                    pixels[name][i, t] = detection.pixels
+    return {
+        vp: ViewpointPerception(
+            vp,
+            source,
+            found["hand"][i],
+            found["object"][i],
+            truth[vp][0],
+            truth[vp][1],
+            visible["hand"][i],
+            visible["object"][i],
+            pixels["hand"][i],
+            pixels["object"][i],
+        )
+        for i, vp in enumerate(viewpoints)
+    }

@@ -1,0 +1,98 @@
+"""The detector node drops bad input with a counted, logged reason and keeps detecting good input."""
+
+import time
+
+import numpy as np
+from builtin_interfaces.msg import Time
+
+from af_core.processes import wait_until
+from af_perception.camera import kinect
+from af_perception.messages import camera_info, numpy_to_image
+from conftest import PYTHON
+
+LEVEL_CAMERA = "0 0 1 -0.5 0.5 -0.5 0.5"
+"""Optical frame 1 m above the origin looking along +x, not pitched (a real camera's static transform)."""
+
+
+def _frames(camera, stamp):
+    """A red square at 0.8 m in grey, as rgb8 and 32FC1."""
+    rgb = np.full((camera.height, camera.width, 3), 200, np.uint8)
+    depth = np.full((camera.height, camera.width), np.inf, np.float32)
+    rgb[50:60, 70:80] = (220, 10, 10)
+    depth[50:60, 70:80] = 0.8
+    return rgb, depth
+
+
+def test_bad_input_is_logged_counted_and_survived(processes, rclpy_context):
+    import rclpy
+    from rclpy.qos import QoSProfile, qos_profile_sensor_data
+    from sensor_msgs.msg import CameraInfo, Image
+
+    from af_msgs.msg import Detection
+
+    detector = processes.start(
+        "detector",
+        [PYTHON, "-m", "af_perception.detector_node", "--ros-args", "-p", "viewpoint_deg:=-90",
+         "-p", "object_shape:=none", "-p", f"camera_pose:={LEVEL_CAMERA}"],
+    )  # fmt: skip
+    node = rclpy.create_node("bad_input_test", context=rclpy_context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    color = node.create_publisher(Image, "/af/observer_m90/color/image_raw", qos_profile_sensor_data)
+    depth = node.create_publisher(Image, "/af/observer_m90/depth/image_raw", qos_profile_sensor_data)
+    info = node.create_publisher(CameraInfo, "/af/observer_m90/camera_info", qos_profile_sensor_data)
+    received = []
+    node.create_subscription(Detection, "/af/observer_m90/detections", received.append, QoSProfile(depth=50))
+
+    def spin_until(predicate, timeout):
+        deadline = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        return predicate()
+
+    matched = [color, depth, info]
+    assert spin_until(lambda: all(p.get_subscription_count() for p in matched), 60), detector.log_tail()
+    camera = kinect(4)
+    counter = [0]
+
+    def send(rgb, depth_image, color_encoding="rgb8"):
+        counter[0] += 1
+        stamp = Time(sec=counter[0])
+        color.publish(numpy_to_image(rgb, color_encoding, stamp, "observer_m90_optical"))
+        depth.publish(numpy_to_image(depth_image, "32FC1", stamp, "observer_m90_optical"))
+        info.publish(camera_info(camera, stamp, "observer_m90_optical"))
+        spin_until(lambda: False, 0.1)
+
+    rgb, depth_image = _frames(camera, 0)
+    send(rgb, depth_image, "bgr8")  # legal: swapped channels, the red square turns blue and is not seen
+    grey = np.full((camera.height, camera.width, 3), 7, np.uint8)
+    wrong = numpy_to_image(grey, "rgb8", Time(sec=100), "f")
+    wrong.encoding, wrong.step, wrong.data = "mono8", camera.width, grey[:, :, 0].tobytes()
+    for _ in range(2):
+        color.publish(wrong)
+        depth.publish(numpy_to_image(depth_image, "32FC1", Time(sec=100), "f"))
+        info.publish(camera_info(camera, Time(sec=100), "f"))
+        spin_until(lambda: False, 0.1)
+    send(rgb, depth_image[:-1])  # depth one row short
+    nan_depth = depth_image.copy()
+    nan_depth[:10] = np.nan
+    send(rgb, nan_depth)
+    assert wait_until(
+        lambda: all(word in detector.log_tail(50) for word in ("wrong_encoding", "size_mismatch", "invalid_depth")),
+        timeout=20,
+    ), detector.log_tail(50)
+    assert detector.running(), detector.log_tail()
+
+    def good_detection():
+        return any(m.object_visible and abs(m.object.x - 0.8) < 0.01 for m in received)
+
+    for _ in range(20):
+        send(rgb, depth_image)
+        if spin_until(good_detection, 1.0):
+            break
+    assert good_detection(), (received, detector.log_tail())
+    message = next(m for m in received if m.object_visible)
+    assert message.header.frame_id == "observer_m90" and message.source == "depth" and message.viewpoint_deg == -90
+    assert not message.hand_visible and np.isnan(message.hand.x) and message.hand_pixels == 0
+    assert detector.running(), detector.log_tail()
+    node.destroy_node()

@@ -1,0 +1,79 @@
+"""Perception of real simulated trials: observer geometry, the sim source and the depth detector against af_sim."""
+
+import numpy as np
+import pytest
+
+from af_frame.observers import to_observer_frame
+from af_perception.pipeline import perceive_trial
+from af_perception.scene import SimScene, fixed_pivot
+
+VIEWPOINTS = (0, 90, 180, -120)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    with SimScene() as scene:
+        yield scene
+
+
+@pytest.fixture(scope="module")
+def trials():
+    from af_sim.trial import TrialRunner, make_trial_spec
+
+    with TrialRunner() as runner:
+        yield {
+            obj: runner.run(make_trial_spec("bring_left", obj, study="multi", setting="fixed", angle_deg=-70, seed=3))
+            for obj in ("sphere", "vertical_cylinder", "horizontal_cylinder")
+        }
+
+
+class _Slice:
+    """One sample of a trial result, with the attributes perceive_trial reads."""
+
+    def __init__(self, result, index):
+        self.spec, self.joint_names = result.spec, result.joint_names
+        for name in ("hand", "object_positions", "object_orientations", "joints"):
+            setattr(self, name, getattr(result, name)[index : index + 1])
+
+
+def test_viewpoints_rotate_the_head_camera_about_the_pivot(scene):
+    geometry = scene.geometry
+    for vp in (30, -90, 180):
+        pose = geometry.camera_pose(vp)
+        # Same height and distance from the pivot's vertical line, heading turned by vp.
+        assert np.isclose(pose.position[2], geometry.head_camera.position[2])
+        offset, head = (pose.position - fixed_pivot())[:2], (geometry.head_camera.position - fixed_pivot())[:2]
+        assert np.isclose(np.linalg.norm(offset), np.linalg.norm(head))
+        heading = np.degrees(np.arctan2(pose.rotation[1, 2], pose.rotation[0, 2]))
+        assert abs((heading - vp + 180) % 360 - 180) < 0.01  # the URDF stores angles to 6 digits
+        # The camera sits in the observer's frame where the head camera sits in the world.
+        assert np.allclose(geometry.world_to_observer(pose.position[None], vp)[0], geometry.head_camera.position)
+
+
+def test_sim_source_is_af_frame_observer_transform(scene, trials):
+    result = trials["sphere"]
+    views = perceive_trial(scene, result, VIEWPOINTS, source="sim")
+    for vp, view in views.items():
+        assert np.allclose(view.hand, to_observer_frame(result.hand, vp, fixed_pivot()))
+        assert view.hand_visible.all() and (view.hand_pixels == 0).all()
+
+
+@pytest.mark.parametrize("obj", ["sphere", "vertical_cylinder", "horizontal_cylinder"])
+def test_depth_object_within_1_cm_from_several_viewpoints(scene, trials, obj):
+    result = trials[obj]
+    views = perceive_trial(scene, _Slice(result, 0), VIEWPOINTS, source="depth")
+    for vp, view in views.items():
+        assert view.object_visible[0], (obj, vp)
+        assert view.errors("object")[0] < 0.01, (obj, vp, view.errors("object")[0])
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the gripper centre lies between the fingers, 4-8 cm from the visible green surface; "
+    "the colour detector has no gripper model yet (docs/perception.md, limitations)",
+)
+def test_depth_gripper_within_1_cm_near_the_object(scene, trials):
+    result = trials["sphere"]
+    views = perceive_trial(scene, _Slice(result, 8), VIEWPOINTS, source="depth")
+    for view in views.values():
+        assert view.hand_visible[0] and view.errors("hand")[0] < 0.01
