@@ -108,7 +108,7 @@ class PredictorNode(Node):
         self.model = load_model(path)  # ModelFileError is a ValueError: exit code 2 with the file and the defect
         self.counts: Counter = Counter()
         self._logged_counts: Counter = Counter()
-        self._publishers = {
+        self._prediction_publishers = {
             k: self.create_publisher(Prediction, topics.observer_topic(k, "prediction"), _reliable(depth))
             for k in viewpoints
         }
@@ -151,7 +151,7 @@ class PredictorNode(Node):
                 throttle_duration_sec=THROTTLE_S,
             )
             return
-        self._publishers[viewpoint].publish(prediction_message(msg, self.model.layout.actions, prediction))
+        self._prediction_publishers[viewpoint].publish(prediction_message(msg, self.model.layout.actions, prediction))
         self.counts["predictions_published"] += 1
         if prediction.out_of_range:
             self.counts["out_of_range"] += 1

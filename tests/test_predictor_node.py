@@ -1,0 +1,146 @@
+"""The predictor node as a separate process: predictions for good windows only, counted drops, alive after bad
+input, and a clear exit code 2 for a model file that does not load."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+from test_predictor_core import toy_model
+
+from af_core import topics
+from af_core.processes import wait_until
+from af_predictor.modelfile import save_model
+from conftest import PYTHON
+
+
+@pytest.fixture(scope="module")
+def model_and_data():
+    return toy_model(epochs=200, seeds=(7, 13))
+
+
+def node_argv(model_path, *params: str) -> list[str]:
+    args = [PYTHON, "-m", "af_predictor.node", "--ros-args", "-p", f"model_path:={model_path}"]
+    for param in params:
+        args += ["-p", param]
+    return args
+
+
+def window_message(trial_id: int, viewpoint: int, hand: np.ndarray, kind="ef", object_type="vertical_cylinder"):
+    from geometry_msgs.msg import Point
+
+    from af_msgs.msg import FrameWindow
+
+    msg = FrameWindow(
+        trial_id=trial_id,
+        viewpoint_deg=viewpoint,
+        frame_kind=kind,
+        source="sim",
+        object_type=object_type,
+        hand=[Point(x=float(x), y=float(y), z=float(z)) for x, y, z in hand],
+        sample_period=1 / 16,
+    )
+    msg.header.frame_id = topics.observer_name(viewpoint)
+    msg.header.stamp.sec = trial_id
+    msg.x_axis.x = msg.y_axis.y = msg.z_axis.z = 1.0
+    return msg
+
+
+def test_node_predicts_good_windows_and_counts_bad_ones(processes, rclpy_context, model_and_data, tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from af_msgs.msg import FrameWindow, Prediction
+
+    model, data = model_and_data
+    path = save_model(model, tmp_path / "toy.afmodel")
+    node_process = processes.start("predictor", node_argv(path, "viewpoints:=[0, 90]", "summary_period_s:=0.3"))
+
+    import rclpy
+
+    node = rclpy.create_node("predictor_test", context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+    received: list[Prediction] = []
+    counts: dict[str, int] = {}
+    diagnostics_seen = []
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.startswith("af_predictor"):
+                diagnostics_seen.append(status.level)
+                counts.update({kv.key: int(kv.value) for kv in status.values})
+
+    publishers = {k: node.create_publisher(FrameWindow, topics.observer_topic(k, "window"), qos) for k in (0, 90)}
+    for k in (0, 90):
+        node.create_subscription(Prediction, topics.observer_topic(k, "prediction"), received.append, qos)
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, qos)
+
+    def spin_until(predicate, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        return predicate()
+
+    matched = lambda: all(p.get_subscription_count() > 0 for p in publishers.values()) and diagnostics_seen  # noqa: E731
+    assert spin_until(matched, 60), node_process.log_tail()
+
+    train = data.training()
+    push = train.X[train.action == "push"][0, :15].reshape(5, 3)
+    poke = train.X[train.action == "poke"][0, :15].reshape(5, 3)
+    nan = push.copy()
+    nan[2, 1] = math.nan
+    sent = [
+        (0, window_message(1, 0, push)),
+        (0, window_message(2, 0, nan)),
+        (0, window_message(3, 0, push, kind="af")),
+        (90, window_message(4, 90, push, object_type="cube")),
+        (90, window_message(5, 90, push[:4])),
+        (90, window_message(6, 90, poke)),
+    ]
+    for k, msg in sent:
+        publishers[k].publish(msg)
+    expected = {"predictions_published": 2, "non_finite": 1, "other_frame_kind": 1, "unknown_object": 1}
+    expected["wrong_length"] = 1
+    assert spin_until(lambda: len(received) >= 2 and counts == expected, 30), (counts, node_process.log_tail())
+    assert node_process.running(), node_process.log_tail()
+
+    by_trial = {p.trial_id: p for p in received}
+    assert sorted(by_trial) == [1, 6]
+    first, second = by_trial[1], by_trial[6]
+    assert (first.action, second.action) == ("push", "poke")
+    assert second.viewpoint_deg == 90 and second.header.frame_id == "observer_90" and second.header.stamp.sec == 6
+    assert list(first.action_names) == list(model.layout.actions) and len(first.action_scores) == 4
+    assert first.frame_kind == "ef" and first.object_type == "vertical_cylinder"
+    assert 0.5 <= first.confidence <= 1.0 and first.angle_std_deg >= 0.0 and not first.out_of_range
+    assert abs(first.object_position.z - 1.08) < 0.05
+
+    # Still serving after the bad input; an input far outside the training range is flagged, not refused.
+    publishers[0].publish(window_message(7, 0, push + [0.0, 0.0, 2.0]))
+    assert spin_until(lambda: any(p.trial_id == 7 for p in received), 30), node_process.log_tail()
+    assert next(p for p in received if p.trial_id == 7).out_of_range
+    assert "no prediction for trial 2" in node_process.log_tail(50)
+    executor.shutdown()
+    node.destroy_node()
+
+
+@pytest.mark.parametrize(
+    ("content", "params", "message"),
+    [
+        (b"\x80\x04 not a model", (), "not an af_predictor model file"),
+        (None, (), "cannot read model file"),
+        (b"", ("viewpoints:=[0, 45]",), "bad parameter 'viewpoints'"),
+    ],
+)
+def test_node_exits_with_code_2_naming_a_bad_model_or_parameter(processes, tmp_path, content, params, message):
+    path = tmp_path / "model.afmodel"
+    if content is not None:
+        path.write_bytes(content)
+    process = processes.start("predictor", node_argv(path, *params))
+    assert wait_until(lambda: not process.running(), timeout=60)
+    assert process.popen.returncode == 2, process.log_tail()
+    assert message in process.log_tail()
