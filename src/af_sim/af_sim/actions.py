@@ -19,10 +19,11 @@ between robot and object and a push at -90 moves the object straight away from t
 ``u = -(sin a, cos a, 0)``.
 
 Via-points (the gripper centre point, :func:`af_sim.robot.gripper_link`): P0 the start configuration's
-gripper position, P1 on the 6 cm circle (raised 5 cm for top-down grasps, see :data:`TOP_DOWN_P1_LIFT`), P2 the object centre, P3 the point opposite P1 (push, poke) or the
-action's goal (grasp actions). Push and poke contact at fixed heights above the table (push: the object's
-centre height, 6.5 cm for the 13 cm cylinder; poke: 11.5 cm) with the closed gripper pointing down and a
-finger's outer face leading. Grasp actions approach with the gripper pitched 90 degrees (horizontal, the
+gripper position, P1 on the 6 cm circle (raised 5 cm for top-down grasps, see :data:`TOP_DOWN_P1_LIFT`),
+P2 the object centre, P3 the point opposite P1 (push, poke) or the action's goal (grasp actions). Push and
+poke contact at fixed heights above the table (push: the object's centre height, 6.5 cm for the 13 cm
+cylinder; poke: 11.5 cm) with the closed gripper pointing down, leaning 30 degrees forward, the side of the
+closed fingers leading. Grasp actions approach with the gripper pitched 90 degrees (horizontal, the
 vertical cylinder) or 160 degrees (70 degrees below the horizontal: sphere and horizontal cylinder), with the
 fingers closing across the approach direction.
 
@@ -86,17 +87,20 @@ class ActionSpec:
         return 1.0 / self.command_rate
 
 
+_PUSH_RANGE = (-105.0, -75.0)
+_GRASP_RANGE = (-110.0, -35.0)
+_CARRY_Z = TABLE_TOP_Z + CARRY_HEIGHT
 ACTIONS: dict[str, ActionSpec] = {
     spec.name: spec
     for spec in (
-        ActionSpec("push", (-105.0, -75.0), 16.0, False, (0, 8, 13, 20), 1),
-        ActionSpec("poke", (-105.0, -75.0), 16.0, False, (0, 8, 13, 20), 1),
-        ActionSpec("move_away", (-110.0, -35.0), 10.0, True, (0, 7, 10, 20), 2, (0.64, 0.0, TABLE_TOP_Z + CARRY_HEIGHT)),
-        ActionSpec("bring_to_mouth", (-110.0, -35.0), 10.0, True, (0, 7, 10, 20), 2, (0.24, 0.03, 1.40)),
-        ActionSpec("bring_left", (-110.0, -35.0), 10.0, True, (0, 7, 10, 20), 2, (0.40, 0.28, TABLE_TOP_Z + CARRY_HEIGHT)),
-        ActionSpec("bring_right", (-110.0, -35.0), 10.0, True, (0, 7, 10, 20), 2, (0.40, -0.22, TABLE_TOP_Z + CARRY_HEIGHT)),
+        ActionSpec("push", _PUSH_RANGE, 16.0, False, (0, 8, 13, 20), 1),
+        ActionSpec("poke", _PUSH_RANGE, 16.0, False, (0, 8, 13, 20), 1),
+        ActionSpec("move_away", _GRASP_RANGE, 10.0, True, (0, 7, 10, 20), 2, (0.64, 0.0, _CARRY_Z)),
+        ActionSpec("bring_to_mouth", _GRASP_RANGE, 10.0, True, (0, 7, 10, 20), 2, (0.24, 0.03, 1.40)),
+        ActionSpec("bring_left", _GRASP_RANGE, 10.0, True, (0, 7, 10, 20), 2, (0.40, 0.28, _CARRY_Z)),
+        ActionSpec("bring_right", _GRASP_RANGE, 10.0, True, (0, 7, 10, 20), 2, (0.40, -0.22, _CARRY_Z)),
     )
-}  # fmt: skip
+}
 
 PUSH_TILT_DEG = 30.0
 """Push and poke: forward lean of the downward-pointing closed gripper, degrees (the palm stays behind the
