@@ -17,8 +17,8 @@ KINECT_WIDTH = 640
 KINECT_HEIGHT = 480
 KINECT_HFOV_DEG = 57.0
 KINECT_VFOV_DEG = 43.0
-DEFAULT_DOWNSAMPLE = 2
-"""Default down-sampling factor (320 x 240); docs/perception.md has the error-versus-cost measurements."""
+DEFAULT_DOWNSAMPLE = 4
+"""Default down-sampling factor (160 x 120); docs/perception.md has the error-versus-cost measurements."""
 
 
 @dataclass(frozen=True)
