@@ -109,7 +109,7 @@ def test_recorded_graph_run_reads_back_with_rosbags_mcap_and_af_bag(processes, t
     # The talker waits for acknowledgements before it exits, so everything is in the recorder's queue now.
     recorder.popen.send_signal(signal.SIGINT)
     assert recorder.popen.wait(timeout=30) == 0, recorder.log_tail()
-    assert "dropped (writer queue full): 0; lost in transport (middleware report): 0" in recorder.log_tail()
+    assert "dropped (writer queue full): 0; lost before the recorder (sequence gaps): 0" in recorder.log_tail()
 
     # metadata.yaml as rosbag2 writes it
     info = reader.open_bag(bag)

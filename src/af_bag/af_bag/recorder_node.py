@@ -10,7 +10,6 @@ Run: ``af record`` or ``ros2 run af_bag recorder_node --ros-args -p output:=bags
 
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
 from datetime import datetime
 from typing import Any
@@ -82,6 +81,7 @@ class RecorderNode(Node):
         self._wanted = topic_matcher(self.include)
         self._unwanted = topic_matcher(self.exclude) if self.exclude.strip() else lambda name: False
         self._recorded: dict[str, Any] = {}
+        self._publisher_counts: dict[str, int] = {}
         self._skipped: set[str] = set()
         self._reported_drops = 0
         self.summary: RecordingSummary | None = None
@@ -114,6 +114,8 @@ class RecorderNode(Node):
 
     def discover(self) -> None:
         """Subscribe to every new matching topic that has a publisher (its QoS decides ours)."""
+        for name in self._recorded:
+            self._publisher_counts[name] = self.count_publishers(name)
         for name, types in self.get_topic_names_and_types():
             if name in self._recorded or name in self._skipped or not self.wanted(name, types[0]):
                 continue
@@ -124,6 +126,7 @@ class RecorderNode(Node):
             if not publishers:
                 continue
             offered = [p.qos_profile for p in publishers]
+            self._publisher_counts[name] = len(publishers)
             try:
                 msg_type = message_class(types[0])
                 self.recording.add_topic(name, types[0], qos.profiles_to_yaml(offered))
@@ -142,10 +145,18 @@ class RecorderNode(Node):
         self._report_drops()
 
     def _callback_for(self, topic: str):
-        submit = self.recording.submit
+        submit, report_lost = self.recording.submit, self.recording.report_lost
+        last_sequence = [0]
 
         def callback(data: bytes, info: dict) -> None:
-            submit(topic, data, time.time_ns(), info["source_timestamp"], info["publication_sequence_number"])
+            sequence = info["publication_sequence_number"]
+            # A reliable reader whose history overflows loses samples without any middleware event; with one
+            # publisher, the gap in its sequence numbers is the count (several publishers interleave theirs).
+            if last_sequence[0] and sequence > last_sequence[0] + 1 and self._publisher_counts[topic] == 1:
+                report_lost(topic, sequence - last_sequence[0] - 1)
+            last_sequence[0] = sequence
+            # Log time is when DDS received it (rosbag2 logs receive time), publish time when it was sent.
+            submit(topic, data, info["received_timestamp"], info["source_timestamp"], sequence)
 
         return callback
 
@@ -163,7 +174,7 @@ class RecorderNode(Node):
     def _report_drops(self) -> None:
         dropped = sum(self.recording.buffer.dropped.values()) + sum(self.recording.lost_in_transport.values())
         if dropped > self._reported_drops:
-            self.get_logger().warn(f"{dropped} messages dropped so far (writer queue full or lost in transport)")
+            self.get_logger().warn(f"{dropped} messages dropped so far (writer queue full or lost before the recorder)")
             self._reported_drops = dropped
         if self.recording.error:
             self.get_logger().error(self.recording.error)
@@ -186,7 +197,7 @@ def format_summary(bag_dir: str, summary: RecordingSummary) -> str:
         lost = f", {losses} dropped" if losses else ""
         lines.append(f"  {topic.name} [{topic.type}]: {topic.message_count}{lost}")
     dropped, lost = sum(summary.dropped.values()), sum(summary.lost_in_transport.values())
-    lines.append(f"dropped (writer queue full): {dropped}; lost in transport (middleware report): {lost}")
+    lines.append(f"dropped (writer queue full): {dropped}; lost before the recorder (sequence gaps): {lost}")
     if summary.error:
         lines.append(f"error: {summary.error}")
     return "\n".join(lines)

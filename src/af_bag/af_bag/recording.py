@@ -63,7 +63,7 @@ class Recording:
         return self.buffer.put(topic, len(data), (data, log_time_ns, publish_time_ns, sequence))
 
     def report_lost(self, topic: str, count: int) -> None:
-        """Count messages the middleware reports lost before they reached the recorder."""
+        """Count messages lost before they reached the recorder (middleware event or sequence gap)."""
         self.lost_in_transport[topic] += count
 
     def stop(self) -> RecordingSummary:
