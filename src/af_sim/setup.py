@@ -17,6 +17,7 @@ setup(
     description="pybullet world, TOROBO-like humanoid, parameterised action library, trial runner and sim node.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": ["sim_node = af_sim.sim_node:main"],
+        "af.commands": ["trial = af_sim.commands.trial"],
     },
 )

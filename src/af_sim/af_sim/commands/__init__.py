@@ -1,0 +1,1 @@
+"""``af`` subcommands provided by af_sim."""
