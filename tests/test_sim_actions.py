@@ -1,0 +1,131 @@
+"""The simulated robot, its actions and the trial runner: physics outcomes, IK accuracy, determinism."""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from af_sim import actions, robot, trial, world
+
+
+@pytest.fixture(scope="module")
+def runner():
+    with trial.TrialRunner() as shared:
+        yield shared
+
+
+def run(runner, action, object_type, angle, study="single", **kwargs) -> trial.TrialResult:
+    return runner.run(trial.make_trial_spec(action, object_type, study=study, angle_deg=angle, **kwargs))
+
+
+def test_urdf_is_primitives_with_green_gripper_only():
+    root = ET.fromstring(robot.urdf())
+    shapes = {child.tag for geometry in root.iter("geometry") for child in geometry}
+    assert shapes <= {"box", "cylinder", "sphere"}
+    for link in root.iter("link"):
+        for color in link.iter("color"):
+            r, g, b, _ = (float(v) for v in color.get("rgba").split())
+            greenish = g > 0.5 and r < 0.2 and b < 0.2
+            assert greenish == (link.get("name").startswith(("left_palm", "left_finger", "right_palm", "right_finger")))
+            assert not (r > 0.5 and g < 0.2 and b < 0.2), f"{link.get('name')} is red: only objects may be red"
+    names = {link.get("name") for link in root.iter("link")}
+    assert {robot.HEAD_CAMERA_LINK, robot.HEAD_CAMERA_OPTICAL_LINK, actions.TOOL_LINK} <= names
+
+
+def test_head_camera_looks_at_the_table(runner):
+    runner.world.reset("vertical_cylinder", "single", (0.47, 0.0, 1.08))
+    position, orientation = runner.world.link_pose(robot.HEAD_CAMERA_LINK)
+    forward = Rotation.from_quat(orientation).apply([1.0, 0.0, 0.0])
+    to_object = np.array([0.47, 0.0, world.TABLE_TOP_Z]) - position
+    angle = math.degrees(math.acos(forward @ to_object / np.linalg.norm(to_object)))
+    assert angle < 10.0
+
+
+def test_push_at_minus_90_moves_the_cylinder_away_upright(runner):
+    result = run(runner, "push", "vertical_cylinder", -90.0)
+    assert result.effect[0] > 0.03
+    assert abs(result.effect[1]) < 0.01
+    assert result.object_tilt_deg < 10.0
+    assert not result.grasped
+
+
+def test_off_axis_push_turns_the_horizontal_cylinder_about_its_axis(runner):
+    # The round end faces the robot, so a push at -90 mostly slides it along its axis; 15 degrees off axis the
+    # finger catches the rim and the cylinder turns about its own axis while it moves (it slips as it turns).
+    result = run(runner, "push", "horizontal_cylinder", -105.0, study="multi")
+    assert np.linalg.norm(result.effect[:2]) > 0.03
+    turn = Rotation.from_quat(result.object_final_orientation) * Rotation.from_quat(result.object_orientations[0]).inv()
+    axis = Rotation.from_quat(result.object_orientations[0]).apply([1.0, 0.0, 0.0])
+    assert abs(math.degrees(turn.as_rotvec() @ axis)) > 45.0
+    assert abs(result.effect[2]) < 0.005  # still lying on the table
+
+
+def test_push_direction_follows_the_angle(runner):
+    directions = []
+    for angle in (-105.0, -97.5, -90.0, -82.5, -75.0):
+        effect = run(runner, "push", "vertical_cylinder", angle).effect
+        assert np.linalg.norm(effect[:2]) > 0.03
+        directions.append(math.degrees(math.atan2(effect[1], effect[0])))
+        # The push goes from P1 through the object: azimuth -(angle + 90) degrees.
+        assert abs(directions[-1] + (angle + 90.0)) < 8.0, (angle, directions[-1])
+    assert directions == sorted(directions, reverse=True)
+
+
+@pytest.mark.parametrize(
+    "action, object_type, study",
+    [
+        ("push", "vertical_cylinder", "single"),
+        ("poke", "vertical_cylinder", "single"),
+        ("move_away", "vertical_cylinder", "single"),
+        ("bring_to_mouth", "sphere", "multi"),
+        ("bring_left", "horizontal_cylinder", "multi"),
+        ("bring_right", "vertical_cylinder", "multi"),
+    ],
+)
+def test_via_point_ik_error_under_1cm(runner, action, object_type, study):
+    for seed in range(3):
+        spec = trial.make_trial_spec(action, object_type, study=study, setting="variable" if study == "multi" else None,
+                                     seed=seed)  # fmt: skip
+        plan = actions.plan_action(runner.world, action, object_type, spec.angle_deg, spec.object_position)
+        errors = [solution.position_error for solution in plan.ik]
+        assert max(errors) < 0.01, (spec, errors)
+        assert np.allclose(plan.via_points[2, :2], spec.object_position[:2])
+
+
+def test_same_seed_gives_identical_numbers(runner):
+    spec = trial.make_trial_spec("bring_left", "sphere", study="multi", setting="variable", seed=11)
+    first = runner.run(spec).to_json()
+    runner.run(trial.make_trial_spec("push", "horizontal_cylinder", study="multi", seed=3))
+    again = runner.run(trial.make_trial_spec("bring_left", "sphere", study="multi", setting="variable", seed=11))
+    assert again.to_json() == first
+
+
+def test_stepping_yields_the_recorded_samples(runner):
+    spec = trial.make_trial_spec("poke", "vertical_cylinder", angle_deg=-90.0)
+    execution = runner.start(spec)
+    samples = list(execution)
+    result = execution.finish()
+    assert len(samples) == actions.SAMPLE_INTERVALS + 1
+    assert np.allclose(result.stamps, np.arange(21) / 16.0)
+    assert np.array_equal(result.hand, np.stack([s.hand_position for s in samples]))
+    assert result.joints.shape == (21, len(result.joint_names))
+    assert execution.step() is None
+
+
+def test_spec_draws_follow_the_studies():
+    for seed in range(40):
+        single = trial.make_trial_spec("move_away", "vertical_cylinder", seed=seed)
+        low, high = actions.ACTIONS["move_away"].angle_range_deg
+        assert low <= single.angle_deg <= high and single.setting == "variable"
+        offset = np.hypot(single.object_position[0] - 0.47, single.object_position[1])
+        assert offset <= trial.DISC_RADIUS
+        push = trial.make_trial_spec("push", "vertical_cylinder", seed=seed)
+        assert push.object_position[:2] == (0.47, 0.0) and -105 <= push.angle_deg <= -75
+    fixed = trial.make_trial_spec("bring_right", "sphere", study="multi", setting="fixed", seed=1)
+    assert fixed.object_position == (0.516, 0.0, pytest.approx(world.TABLE_TOP_Z + 0.0289))
+    # The thesis's height for the 13 cm cylinder.
+    assert trial.make_trial_spec("push", "vertical_cylinder").object_position[2] == pytest.approx(1.08)
