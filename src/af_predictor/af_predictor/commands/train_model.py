@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("the input has no training samples from the actor's viewpoint (0 degrees)")
     try:
         config = TrainConfig(
-            epochs=args.epochs or EPOCHS[data.layout.study],
+            epochs=EPOCHS[data.layout.study] if args.epochs is None else args.epochs,
             batch_size=args.batch_size,
             lr=args.lr,
             seeds=args.seeds,
@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     def on_epoch(epoch: int, loss) -> None:
         bar.update()
         if epoch % 20 == 0 or epoch == config.epochs - 1:
-            bar.set_postfix(loss=f"{loss.mean():.2e}")
+            bar.set_postfix(loss=f"{loss.mean():.2e}", refresh=False)
 
     started = time.perf_counter()
     trained = train_ensemble(train.X, train.Y, config, on_epoch=on_epoch)
