@@ -129,7 +129,8 @@ def _salvage(path: Path, out: Path) -> tuple[_Scan, str]:
         except BagError:
             raise
         except (McapError, EOFError, struct.error, ValueError, KeyError, AssertionError) as error:
-            problem = f"{type(error).__name__}: {error}" if str(error) else type(error).__name__
+            kind = "truncated" if isinstance(error, EOFError) or type(error).__name__ == "EndOfFile" else "corrupt"
+            problem = f"{kind} ({type(error).__name__}{': ' + str(error) if str(error) else ''})"
         if not started:
             raise BagError(f"{path}: not an mcap file (no valid header; {problem})")
         writer.finish()
