@@ -27,7 +27,6 @@ from af_core import topics as af_topics
 from af_core.node import declare, run
 
 IMAGE_TYPES = frozenset({"sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"})
-TRIAL_EVENT_TYPE = "af_msgs/msg/TrialEvent"
 
 
 def default_output() -> str:
