@@ -1,0 +1,316 @@
+"""The simulation node: runs a schedule of trials and publishes every recorded sample and trial event.
+
+Publishes (all stamped with simulation time, frame ``world``):
+
+- ``/clock`` (rosgraph_msgs/Clock) at every tick and at each trial's end;
+- ``/af/world_state`` (af_msgs/WorldState), ``/af/joint_states`` (sensor_msgs/JointState),
+  ``/af/gripper_pose`` and ``/af/object_pose`` (geometry_msgs/PoseStamped) at every tick (one recorded
+  sample: 16 Hz for push and poke, 10 Hz otherwise);
+- ``/af/trial_events`` (af_msgs/TrialEvent, reliable, transient local, keep last 100): START before a
+  trial's first tick, END with the ground truth (final pose, effect, grasped) after the object settled.
+
+Simulation time runs on across trials: each trial starts where the previous one ended (settling included).
+
+Lockstep contract (parameter ``lockstep_cameras``: ``0``, ``[0, 30]`` or ``"0,30"``; empty = free run): after
+publishing a tick whose WorldState has ``header.stamp`` S, the node waits until every listed camera has published a
+``sensor_msgs/CameraInfo`` on ``/af/observer_<k>/camera_info`` with ``header.stamp`` exactly S (a camera
+node acknowledges a tick by publishing the CameraInfo of the frame it rendered for it, after its images).
+If a camera has not answered within ``camera_timeout`` seconds (wall time), its frame counts as missing
+(logged, counted in ``missing_frames``) and the node goes on. In free run the node publishes in real time
+scaled by ``realtime_factor`` (0: as fast as possible).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import rclpy
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Pose, PoseStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, JointState
+
+from af_core import node as af_node
+from af_core import topics
+from af_msgs.msg import TrialEvent, WorldState
+from af_sim import trial as trials
+
+GRIPPER_POSE = f"{topics.NAMESPACE}/gripper_pose"
+OBJECT_POSE = f"{topics.NAMESPACE}/object_pose"
+EVENT_QOS = QoSProfile(
+    depth=100,
+    history=HistoryPolicy.KEEP_LAST,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+STATE_QOS = QoSProfile(depth=50, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+POLL_PERIOD = 0.002
+"""Seconds between checks whether the next tick is due (real time reached or all cameras answered)."""
+
+
+def stamp(seconds: float) -> Time:
+    whole = int(seconds)
+    return Time(sec=whole, nanosec=int(round((seconds - whole) * 1e9)))
+
+
+def stamp_ns(value: Time) -> int:
+    return value.sec * 1_000_000_000 + value.nanosec
+
+
+def pose(position, orientation) -> Pose:
+    """A Pose from a position (3,) and an x, y, z, w quaternion (4,)."""
+    msg = Pose()
+    msg.position.x, msg.position.y, msg.position.z = (float(v) for v in position)
+    q = msg.orientation
+    q.x, q.y, q.z, q.w = (float(v) for v in orientation)
+    return msg
+
+
+def viewpoint_list(value) -> list[int]:
+    """Viewpoints from an int, a list of ints or a comma-separated string; empty string: none."""
+    if isinstance(value, int):
+        value = str(value)
+    elif not isinstance(value, str):
+        value = ",".join(str(v) for v in value)
+    return topics.parse_viewpoints(value) if value.strip() else []
+
+
+def parse_list(text: str, accepted: tuple[str, ...], what: str) -> list[str]:
+    """Comma-separated names, empty meaning all of ``accepted``; raises ``ValueError`` naming the bad ones."""
+    names = [part.strip() for part in text.split(",") if part.strip()] or list(accepted)
+    bad = [name for name in names if name not in accepted]
+    if bad:
+        raise ValueError(f"bad {what} {', '.join(bad)}: expected a comma-separated subset of {', '.join(accepted)}")
+    return names
+
+
+def schedule(
+    study: str, setting: str, action_names: list[str], object_names: list[str], per_combination: int, seed: int
+) -> list[trials.TrialSpec]:
+    """Every (action, object) combination ``per_combination`` times; trial ``k`` draws from seed ``seed + k``."""
+    specs = []
+    for action in action_names:
+        for object_type in object_names:
+            for _ in range(per_combination):
+                specs.append(
+                    trials.make_trial_spec(
+                        action, object_type, study=study, setting=setting or None, seed=seed + len(specs)
+                    )
+                )
+    return specs
+
+
+@dataclass
+class _Tick:
+    """The tick awaiting camera acknowledgements."""
+
+    stamp_ns: int
+    waiting_since: float
+
+
+class SimNode(Node):
+    def __init__(self):
+        super().__init__("sim_node")
+        declare = af_node.declare
+        study = declare(self, "study", "single", "single or multi (object study)")
+        setting = declare(self, "setting", "", "fixed or variable; empty: the study's default for each action")
+        action_text = declare(self, "actions", "", "comma-separated actions; empty: all of the study's")
+        object_text = declare(self, "objects", "", "comma-separated objects; empty: all of the study's")
+        per_combination = declare(self, "trials_per_combination", 1, "trials of every (action, object) pair")
+        seed = declare(self, "seed", 0, "trial k draws its angle and position from seed + k")
+        self.on_done = declare(self, "on_done", "idle", "after the schedule: idle (keep serving) or exit")
+        # Dynamically typed so that 0, [0, 30] and "0,30" all work from the command line.
+        cameras = self.declare_parameter(
+            "lockstep_cameras",
+            "",
+            ParameterDescriptor(
+                description="viewpoints (degrees) whose camera_info to wait for: 0, [0, 30] or '0,30'; empty: free run",
+                dynamic_typing=True,
+            ),
+        ).value
+        self.camera_timeout = declare(
+            self, "camera_timeout", 2.0, "seconds to wait for a camera before a missing frame"
+        )
+        self.realtime_factor = declare(self, "realtime_factor", 1.0, "free run: sim seconds per wall second (0: max)")
+        start_delay = declare(self, "start_delay", 1.0, "wall seconds before the first trial (lets subscribers match)")
+        if study not in trials.STUDY_ACTIONS:
+            raise ValueError(f"bad study {study!r}: expected one of {', '.join(trials.STUDY_ACTIONS)}")
+        if self.on_done not in ("idle", "exit"):
+            raise ValueError(f"bad on_done {self.on_done!r}: expected idle or exit")
+        if per_combination < 1 or self.camera_timeout <= 0 or self.realtime_factor < 0 or start_delay < 0:
+            raise ValueError(
+                "trials_per_combination must be >= 1, camera_timeout > 0, realtime_factor >= 0 and start_delay >= 0"
+            )
+        if seed < 0:
+            raise ValueError(f"bad seed {seed}: expected a non-negative integer")
+        self.cameras = viewpoint_list(cameras)
+        try:
+            self.schedule = schedule(
+                study,
+                setting,
+                parse_list(action_text, trials.STUDY_ACTIONS[study], "actions"),
+                parse_list(object_text, trials.STUDY_OBJECTS[study], "objects"),
+                per_combination,
+                seed,
+            )
+        except trials.TrialInputError as error:
+            raise ValueError(str(error)) from None
+
+        self.clock_pub = self.create_publisher(Clock, topics.CLOCK, STATE_QOS)
+        self.state_pub = self.create_publisher(WorldState, topics.WORLD_STATE, STATE_QOS)
+        self.joint_pub = self.create_publisher(JointState, topics.JOINT_STATES, STATE_QOS)
+        self.gripper_pub = self.create_publisher(PoseStamped, GRIPPER_POSE, STATE_QOS)
+        self.object_pub = self.create_publisher(PoseStamped, OBJECT_POSE, STATE_QOS)
+        self.event_pub = self.create_publisher(TrialEvent, topics.TRIAL_EVENTS, EVENT_QOS)
+        self.acknowledged: dict[int, set[int]] = {k: set() for k in self.cameras}
+        for viewpoint in self.cameras:
+            self.create_subscription(
+                CameraInfo,
+                topics.observer_topic(viewpoint, "camera_info"),
+                lambda msg, k=viewpoint: self.acknowledged[k].add(stamp_ns(msg.header.stamp)),
+                # Best effort matches the cameras' sensor-data QoS as well as reliable publishers.
+                qos_profile_sensor_data,
+            )
+
+        self.runner = trials.TrialRunner()
+        self.trial_index = 0
+        self.execution: trials.TrialExecution | None = None
+        self.trial_start = 0.0  # sim time of the current trial's first tick, s
+        self.tick = 0
+        self.missing_frames = 0
+        self.pending: _Tick | None = None
+        self.wall_start = time.monotonic() + start_delay
+        self.sim_time = 0.0
+        self.finished = False
+        mode = f"lockstep with cameras {self.cameras}" if self.cameras else "free run"
+        self.get_logger().info(f"{len(self.schedule)} trials, {mode}")
+        self.timer = self.create_timer(POLL_PERIOD, self.on_timer)
+
+    def destroy_node(self):
+        self.runner.close()
+        return super().destroy_node()
+
+    def on_timer(self) -> None:
+        if self.finished or time.monotonic() < self.wall_start or not self._tick_due():
+            return
+        self._advance()
+
+    def _tick_due(self) -> bool:
+        if self.pending is not None:
+            if all(self.pending.stamp_ns in acks for acks in self.acknowledged.values()):
+                for acks in self.acknowledged.values():
+                    acks.clear()
+                self.pending = None
+                return True
+            if time.monotonic() - self.pending.waiting_since < self.camera_timeout:
+                return False
+            missing = [k for k, acks in self.acknowledged.items() if self.pending.stamp_ns not in acks]
+            self.missing_frames += len(missing)
+            self.get_logger().warning(
+                f"tick {self.tick}: no camera_info from viewpoints {missing} within {self.camera_timeout} s "
+                f"({self.missing_frames} missing frames so far)"
+            )
+            for acks in self.acknowledged.values():
+                acks.clear()
+            self.pending = None
+            return True
+        if self.cameras or self.realtime_factor == 0:
+            return True
+        return time.monotonic() - self.wall_start >= self.sim_time / self.realtime_factor
+
+    def _advance(self) -> None:
+        if self.execution is None:
+            if self.trial_index >= len(self.schedule):
+                self._done()
+                return
+            spec = self.schedule[self.trial_index]
+            self.execution = self.runner.start(spec)
+            self.trial_start = self.sim_time
+            self.event_pub.publish(self._event(TrialEvent.START, spec))
+        sample = self.execution.step()
+        if sample is None:
+            result = self.execution.finish()
+            self.sim_time = self.trial_start + result.duration
+            self.clock_pub.publish(Clock(clock=stamp(self.sim_time)))
+            self.event_pub.publish(self._event(TrialEvent.END, result.spec, result))
+            self.execution = None
+            self.trial_index += 1
+            return
+        self.sim_time = self.trial_start + sample.time
+        self.tick += 1
+        self._publish_sample(sample)
+        if self.cameras:
+            self.pending = _Tick(stamp_ns(stamp(self.sim_time)), time.monotonic())
+
+    def _publish_sample(self, sample: trials.Sample) -> None:
+        now = stamp(self.sim_time)
+        spec = self.execution.spec
+        names = list(self.runner.world.joint_names)
+        self.clock_pub.publish(Clock(clock=now))
+        state = WorldState(
+            tick=self.tick,
+            trial_id=self.trial_index + 1,
+            object_type=spec.object_type,
+            joint_names=names,
+            joint_positions=[float(v) for v in sample.joint_positions],
+            object_pose=pose(sample.object_position, sample.object_orientation),
+            gripper_pose=pose(sample.hand_position, sample.hand_orientation),
+        )
+        state.header.stamp, state.header.frame_id = now, "world"
+        self.state_pub.publish(state)
+        joints = JointState(name=names, position=state.joint_positions)
+        joints.header = state.header
+        self.joint_pub.publish(joints)
+        for publisher, value in ((self.gripper_pub, state.gripper_pose), (self.object_pub, state.object_pose)):
+            msg = PoseStamped(pose=value)
+            msg.header = state.header
+            publisher.publish(msg)
+
+    def _event(self, kind: int, spec: trials.TrialSpec, result: trials.TrialResult | None = None) -> TrialEvent:
+        initial = pose(spec.object_position, (0.0, 0.0, 0.0, 1.0))
+        if result is not None:
+            initial = pose(result.object_initial, result.object_orientations[0])
+        event = TrialEvent(
+            event=kind,
+            trial_id=self.trial_index + 1,
+            study=spec.study,
+            setting=spec.setting,
+            action=spec.action,
+            object_type=spec.object_type,
+            action_angle_deg=spec.angle_deg,
+            seed=spec.seed,
+            sample_period=spec.sample_period,
+            start_stamp=stamp(self.trial_start),
+            object_initial_pose=initial,
+            object_final_pose=initial,
+        )
+        event.header.stamp, event.header.frame_id = stamp(self.sim_time), "world"
+        if result is not None:
+            event.end_stamp = stamp(self.sim_time)
+            event.object_final_pose = pose(result.object_final, result.object_final_orientation)
+            event.effect.x, event.effect.y, event.effect.z = (float(v) for v in result.effect)
+            event.grasped = bool(result.grasped)
+        return event
+
+    def _done(self) -> None:
+        self.finished = True
+        self.get_logger().info(
+            f"schedule done: {len(self.schedule)} trials, {self.tick} ticks, {self.missing_frames} missing frames"
+        )
+        if self.on_done == "exit":
+            self.timer.cancel()
+            # Give reliable subscribers a moment to take the last END before the process ends.
+            time.sleep(1.0)
+            rclpy.try_shutdown(context=self.context)
+
+
+def main() -> int:
+    return af_node.run(SimNode)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,107 @@
+"""The sim node as a process: clock, world states and trial events with ground truth; lockstep with cameras."""
+
+from __future__ import annotations
+
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo
+
+from af_core import topics
+from af_msgs.msg import TrialEvent, WorldState
+from af_sim.sim_node import EVENT_QOS, STATE_QOS
+from conftest import PYTHON
+
+
+def start_sim(processes, **params):
+    args = []
+    for name, value in {
+        "study": "single",
+        "actions": "push",
+        "objects": "vertical_cylinder",
+        "start_delay": 3.0,
+        **params,
+    }.items():
+        args += ["-p", f"{name}:={value}"]
+    return processes.start("sim_node", [PYTHON, "-m", "af_sim.sim_node", "--ros-args", *args])
+
+
+class Probe:
+    """Subscribes to the sim node's outputs in the test process."""
+
+    def __init__(self, context, echo_viewpoint: int | None = None):
+        self.node = rclpy.create_node("sim_probe", context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.clocks, self.states, self.events = [], [], []
+        self.node.create_subscription(Clock, topics.CLOCK, self.clocks.append, STATE_QOS)
+        self.node.create_subscription(TrialEvent, topics.TRIAL_EVENTS, self.events.append, EVENT_QOS)
+        self.node.create_subscription(WorldState, topics.WORLD_STATE, self.on_state, STATE_QOS)
+        self.echo = None
+        if echo_viewpoint is not None:
+            self.echo = self.node.create_publisher(
+                CameraInfo, topics.observer_topic(echo_viewpoint, "camera_info"), qos_profile_sensor_data
+            )
+
+    def on_state(self, msg: WorldState) -> None:
+        self.states.append(msg)
+        if self.echo is not None:
+            info = CameraInfo()
+            info.header = msg.header
+            self.echo.publish(info)
+
+    def spin_until(self, predicate, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
+        return predicate()
+
+    def ended(self) -> bool:
+        return any(e.event == TrialEvent.END for e in self.events)
+
+
+def test_one_trial_schedule_publishes_clock_states_and_events(processes, rclpy_context):
+    sim = start_sim(processes, seed=5)
+    probe = Probe(rclpy_context)
+    assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
+    start = next(e for e in probe.events if e.event == TrialEvent.START)
+    end = next(e for e in probe.events if e.event == TrialEvent.END)
+    assert start.action == end.action == "push" and start.object_type == "vertical_cylinder"
+    assert start.trial_id == end.trial_id == 1 and start.seed == end.seed == 5
+    assert -105 <= end.action_angle_deg <= -75 and end.sample_period == 1 / 16
+    assert abs(end.object_initial_pose.position.x - 0.47) < 1e-9
+    assert end.effect.x > 0.03  # a push moves the cylinder away from the robot
+    assert abs(end.object_final_pose.position.x - end.object_initial_pose.position.x - end.effect.x) < 1e-9
+    assert end.end_stamp.sec + end.end_stamp.nanosec * 1e-9 > 1.25
+    assert probe.clocks and probe.states
+    ticks = [s.tick for s in probe.states]
+    assert ticks == sorted(ticks) and probe.states[-1].trial_id == 1
+    assert len(probe.states[-1].joint_names) == len(probe.states[-1].joint_positions) > 9
+    assert probe.states[-1].header.frame_id == "world"
+    assert sim.running(), "on_done defaults to idle"
+
+
+def test_lockstep_advances_with_a_camera_that_echoes_camera_info(processes, rclpy_context):
+    sim = start_sim(processes, lockstep_cameras="0", camera_timeout=5.0)
+    probe = Probe(rclpy_context, echo_viewpoint=0)
+    assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
+    # In lockstep no tick is lost: every world state of the trial arrived, in order.
+    assert [s.tick for s in probe.states] == list(range(1, 22))
+    assert probe.spin_until(lambda: "0 missing frames" in sim.log_tail(), timeout=10), sim.log_tail()
+
+
+def test_lockstep_without_cameras_times_out_instead_of_hanging(processes, rclpy_context):
+    sim = start_sim(processes, lockstep_cameras="30", camera_timeout=0.1, on_done="exit")
+    probe = Probe(rclpy_context)
+    assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
+    assert sim.popen.wait(timeout=30) == 0
+    assert "21 missing frames" in sim.log_tail(), sim.log_tail()
+
+
+def test_bad_parameter_exits_2_with_a_message(processes):
+    sim = start_sim(processes, actions="poke,wave")
+    assert sim.popen.wait(timeout=60) == 2
+    assert "wave" in sim.log_tail() and "push, poke, move_away, bring_to_mouth" in sim.log_tail()
