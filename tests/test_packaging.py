@@ -123,3 +123,16 @@ def test_setup_is_idempotent():
     subprocess.run(setup, capture_output=True, text=True, check=True)  # brings a stale environment up to date
     second = subprocess.run(setup, capture_output=True, text=True, check=True)
     assert "environment up to date" in second.stdout, second.stdout
+
+
+def test_wrong_parameter_type_is_a_start_up_error(processes):
+    """A node given a parameter override of the wrong type exits 2 with one line, no traceback."""
+    from af_core.processes import wait_until
+
+    proc = processes.start(
+        "transformer",
+        [str(Path(sys.prefix) / "lib" / "af_frame" / "transformer_node"), "--ros-args", "-p", "vicinity:=1"],
+    )
+    assert wait_until(lambda: not proc.running(), timeout=60)
+    assert proc.popen.returncode == 2, proc.log_tail()
+    assert "Traceback" not in proc.log_tail() and "vicinity" in proc.log_tail()

@@ -24,11 +24,13 @@ def declare(node: Any, name: str, default: Any, description: str, *, read_only: 
 def run(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:
     """Configure the environment, init rclpy, spin the node made by ``node_factory`` until shut down.
 
-    Ctrl-C and ``SIGTERM``-style external shut-down end the spin quietly; a ``ValueError`` raised while the
-    node is built (bad parameters) is printed as one line and gives exit code 2.
+    Ctrl-C and ``SIGTERM``-style external shut-down end the spin quietly; a ``ValueError`` or an rclpy
+    ``ParameterException`` (bad parameters, including an override of the wrong type) is printed as one line
+    and gives exit code 2.
     """
     ros_env.configure()
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
     rclpy.init(args=list(sys.argv if args is None else args))
@@ -36,7 +38,8 @@ def run(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> i
     try:
         node = node_factory()
         rclpy.spin(node)
-    except ValueError as error:
+    except (ValueError, ParameterException) as error:
+        # Bad parameters (a wrong value, or an override of the wrong type) end start-up with one line.
         print(f"error: {error}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
