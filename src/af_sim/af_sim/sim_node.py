@@ -37,6 +37,7 @@ from sensor_msgs.msg import CameraInfo, JointState
 from af_core import node as af_node
 from af_core import topics
 from af_msgs.msg import TrialEvent, WorldState
+from af_sim import actions
 from af_sim import trial as trials
 
 GRIPPER_POSE = f"{topics.NAMESPACE}/gripper_pose"
@@ -220,7 +221,16 @@ class SimNode(Node):
             return True
         if self.cameras or self.realtime_factor == 0:
             return True
-        return time.monotonic() - self.wall_start >= self.sim_time / self.realtime_factor
+        return time.monotonic() - self.wall_start >= self._next_time() / self.realtime_factor
+
+    def _next_time(self) -> float:
+        """Simulation time of the next thing to publish: a tick, a trial's END (after settling) or a START."""
+        if self.execution is None:
+            return self.sim_time
+        period = self.execution.spec.sample_period
+        if not self.execution.done:
+            return self.trial_start + len(self.execution.samples) * period
+        return self.trial_start + actions.SAMPLE_INTERVALS * period + trials.SETTLE_TIME
 
     def _advance(self) -> None:
         if self.execution is None:
