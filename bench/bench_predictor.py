@@ -20,10 +20,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from af_core import ros_env
 from af_predictor.layout import study_layout
+from af_predictor.model import configure_torch
 from af_predictor.modelfile import PredictorModel, save_model
 from af_predictor.train import TrainConfig, train_ensemble, train_reference
 
@@ -128,7 +128,7 @@ def main() -> int:
     parser.add_argument("--rate", type=float, default=50.0, help="windows per second")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (1: fair on a shared machine)")
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
+    configure_torch(args.threads)
     ros_env.configure()
     bench_training(args.epochs)
     bench_latency(args.windows, args.rate)

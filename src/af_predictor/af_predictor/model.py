@@ -19,6 +19,16 @@ THESIS_SEEDS: tuple[int, ...] = (7, 13, 26, 32, 48, 56, 5, 357, 9, 845)
 THESIS_HIDDEN: tuple[int, ...] = (16, 16, 16)
 
 
+def configure_torch(threads: int = 1) -> None:
+    """Process-wide torch settings for these small networks: ``threads`` intra-op threads (16-wide layers gain
+    nothing from more, and on a busy machine two threads spinning on two cores made an epoch 100x slower), and
+    flushing denormal floats to zero (late in training, tiny Adam states otherwise slow every step)."""
+    if threads < 1:
+        raise ValueError(f"threads must be at least 1, got {threads}")
+    torch.set_num_threads(threads)
+    torch.set_flush_denormal(True)
+
+
 @dataclass(frozen=True)
 class MinMaxScaler:
     """Per-column min-max scaling to [0, 1]; ``lo``, ``hi`` (D,) float64 fitted on the training set.

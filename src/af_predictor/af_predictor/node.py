@@ -31,6 +31,7 @@ from af_core import node as af_node
 from af_core import topics
 from af_msgs.msg import FrameWindow, Prediction
 from af_predictor.dataset import WindowError
+from af_predictor.model import configure_torch
 from af_predictor.modelfile import load_model
 from af_predictor.predict import RANGE_MARGIN, EnsemblePrediction, predict_window
 
@@ -105,6 +106,7 @@ class PredictorNode(Node):
             raise ValueError(f"bad parameter 'queue_depth': must be >= 1, got {depth}")
         if not (math.isfinite(summary_period) and summary_period > 0):
             raise ValueError(f"bad parameter 'summary_period_s': must be a finite number > 0 s, got {summary_period!r}")
+        configure_torch()  # one window at a time: threads only add hand-over latency
         self.model = load_model(path)  # ModelFileError is a ValueError: exit code 2 with the file and the defect
         self.counts: Counter = Counter()
         self._logged_counts: Counter = Counter()

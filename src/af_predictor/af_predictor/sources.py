@@ -86,7 +86,8 @@ def records_from_trial(
 ) -> tuple[list[Record], Counter]:
     """Every observer's record of one simulated trial in frame kind ``frame``, and the drops by reason.
 
-    The pivot of the observers is the trial's initial object position (exact in the fixed setting). A trial
+    The observers turn about the vertical through the initial object position; any other vertical line gives
+    the same records, since both frames put their origin at the object and the targets are rotations. A trial
     whose AF cannot be built is dropped in both frames, so that AF and EF are compared on the same samples.
     """
     hand = np.asarray(trial["hand"], dtype=float)

@@ -14,6 +14,7 @@ from af_core.cli import UsageError
 from af_core.topics import REPORT_AXIS_DEG
 from af_predictor.commands.data import add_input_arguments, load_dataset
 from af_predictor.evaluate import evaluate, write_csv
+from af_predictor.model import configure_torch
 from af_predictor.modelfile import ModelFileError, load_model
 from af_predictor.plots import plot_results
 
@@ -39,6 +40,7 @@ def _summary(results: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    configure_torch()
     try:
         model = load_model(args.model)
     except ModelFileError as error:

@@ -14,7 +14,7 @@ from tqdm import tqdm
 from af_core.cli import UsageError
 from af_predictor.commands.data import add_input_arguments, load_dataset
 from af_predictor.layout import STUDIES
-from af_predictor.model import THESIS_HIDDEN, THESIS_SEEDS
+from af_predictor.model import THESIS_HIDDEN, THESIS_SEEDS, configure_torch
 from af_predictor.modelfile import PredictorModel, save_model
 from af_predictor.train import EPOCHS, TrainConfig, train_ensemble
 
@@ -43,9 +43,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hidden", type=int_list, default=THESIS_HIDDEN, help="hidden layer sizes (default 16,16,16)")
     parser.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
     parser.add_argument("--split-seed", type=int, default=0, help="seed of the single-object random split")
+    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1: fastest here)")
 
 
 def run(args: argparse.Namespace) -> int:
+    try:
+        configure_torch(args.threads)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
     data, setting = load_dataset(args, args.frame, args.source, args.study, args.split_seed)
     train = data.training()
     if len(train) == 0:
