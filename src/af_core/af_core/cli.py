@@ -28,7 +28,9 @@ def load_commands() -> dict[str, ModuleType]:
     return {ep.name: ep.load() for ep in sorted(entry_points(group=GROUP), key=lambda ep: ep.name)}
 
 
-def build_parser(commands: dict[str, ModuleType]) -> argparse.ArgumentParser:
+def build_parser(commands: dict[str, ModuleType], selected: str | None = None) -> argparse.ArgumentParser:
+    """The ``af`` parser. Only the ``selected`` command's arguments are added (all when ``None``): a
+    command's ``add_arguments`` may import heavy modules (pybullet, torch) that other commands never need."""
     parser = argparse.ArgumentParser(
         prog="af",
         description="Action-Frame mirror system: simulate, perceive, record, train, evaluate and run the graph.",
@@ -41,13 +43,17 @@ def build_parser(commands: dict[str, ModuleType]) -> argparse.ArgumentParser:
             description=module.__doc__ or module.HELP,
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
-        module.add_arguments(sub)
+        if selected in (None, name):
+            module.add_arguments(sub)
         sub.set_defaults(_run=module.run)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser(load_commands()).parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    commands = load_commands()
+    selected = next((arg for arg in argv if not arg.startswith("-")), None)
+    args = build_parser(commands, selected if selected in commands else "").parse_args(argv)
     try:
         return int(args._run(args) or 0)
     except UsageError as error:
