@@ -8,11 +8,13 @@
   <license>Apache-2.0</license>
 
   <exec_depend>af_core</exec_depend>
+  <exec_depend>af_bag</exec_depend>
   <exec_depend>af_frame</exec_depend>
   <exec_depend>af_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-torch</exec_depend>
 
