@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import xml.etree.ElementTree as ET
 
@@ -9,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from af_frame.frames import vicinity_entry
 from af_sim import actions, robot, trial, world
 
 
@@ -94,6 +96,36 @@ def test_via_point_ik_error_under_1cm(runner, action, object_type, study):
         errors = [solution.position_error for solution in plan.ik]
         assert max(errors) < 0.01, (spec, errors)
         assert np.allclose(plan.via_points[2, :2], spec.object_position[:2])
+
+
+GRASP_ACTIONS = [a for a in trial.STUDY_ACTIONS["multi"] if actions.ACTIONS[a].grasp]
+
+
+@pytest.mark.parametrize("object_type, angle", [("vertical_cylinder", -90.0), ("sphere", -60.0)])
+def test_grasp_approach_depends_on_the_goal(runner, object_type, angle):
+    # One spline through P0..P3 (thesis 4.2): the five hand samples after the 20 cm vicinity entry already bend
+    # towards P3, so grasp actions with the same angle and position are told apart by the approach alone.
+    windows = {}
+    for action in GRASP_ACTIONS:
+        result = run(runner, action, object_type, angle, study="multi", setting="fixed")
+        entry = vicinity_entry(result.hand, result.object_initial, 0.20)
+        assert entry + 5 <= len(result.hand)
+        windows[action] = result.hand[entry : entry + 5]
+        assert np.linalg.norm(result.object_final - result.goal) < 0.05, action
+    for first, second in itertools.combinations(GRASP_ACTIONS, 2):
+        difference = np.abs(windows[first] - windows[second]).max()
+        assert difference > 0.005, (first, second, difference)
+
+
+def test_grasp_spline_is_continuous_through_p2(runner):
+    plan = actions.plan_action(runner.world, "bring_to_mouth", "sphere", -60.0, (0.516, 0.0, 1.0439))
+    knots = actions.ACTIONS["bring_to_mouth"].knots
+    # The commanded samples pass through the via-point joint angles and do not stop at P2.
+    for k, solution in zip(knots, plan.ik, strict=True):
+        assert np.allclose(plan.joint_samples[k], solution.joints, atol=1e-9)
+    p2 = knots[2]
+    assert np.abs(plan.joint_samples[p2 + 1] - plan.joint_samples[p2 - 1]).max() > 0.05
+    assert plan.close_index == p2 - actions.GRASP_CLOSE_LEAD
 
 
 def test_same_seed_gives_identical_numbers(runner):

@@ -30,9 +30,11 @@ fingers closing across the approach direction.
 Inverse kinematics: damped least squares over the torso (2 joints, down-weighted) and the left arm (7 joints)
 at every via-point, position and orientation, each started from the previous via-point's solution. The
 via-point joint angles are joined by cubic splines with zero velocity at their ends (``scipy CubicSpline``,
-clamped), sampled at 20 equal intervals. The spline is split where the hand must be still: push and poke
-stop at P1 (pieces P0-P1 and P1-P2-P3, so the push starts along P1-P3 and not sideways), grasp actions at P2
-(pieces P0-P1-P2 and P2-P3, so the gripper closes on a still hand).
+clamped), sampled at 20 equal intervals. Grasp actions use one spline through all four via-points (knots at
+samples 0, 9, 13, 20), as in the thesis, so the approach to the object already depends on the goal P3; the
+fingers are commanded closed on the interval that ends at P2 (:data:`GRASP_CLOSE_LEAD`) and the hand moves on
+towards P3 without stopping. Push and poke split the spline at P1, where the hand stops (pieces P0-P1 and
+P1-P2-P3, so the push starts along P1-P3 and not sideways).
 """
 
 from __future__ import annotations
@@ -72,14 +74,15 @@ TORSO_IK_WEIGHT = 0.3
 class ActionSpec:
     """One action: angle range (degrees), command rate (Hz), whether it grasps, knot sample indices of the
     via-points P0..P3 on the 0..20 sample grid, the via-point ``stop`` where the hand halts (the spline is
-    split there), and the goal of a grasp action (world, m) or ``None``."""
+    split there; ``None``: one spline through all four via-points), and the goal of a grasp action (world, m)
+    or ``None``."""
 
     name: str
     angle_range_deg: tuple[float, float]
     command_rate: float
     grasp: bool
     knots: tuple[int, int, int, int]
-    stop: int
+    stop: int | None
     goal: tuple[float, float, float] | None = None
 
     @property
@@ -90,15 +93,19 @@ class ActionSpec:
 _PUSH_RANGE = (-105.0, -75.0)
 _GRASP_RANGE = (-110.0, -35.0)
 _CARRY_Z = TABLE_TOP_Z + CARRY_HEIGHT
+_GRASP_KNOTS = (0, 9, 13, 20)
+# Grasps: one spline through P0..P3, so the approach already bends towards the goal. P1-P2 gets 4 samples (a
+# slow final approach) and the carry 7; a later P2 knot leaves more of the 5-sample window after the 20 cm
+# vicinity entry for the goal to shape (the window is samples 5-11 with these knots).
 ACTIONS: dict[str, ActionSpec] = {
     spec.name: spec
     for spec in (
         ActionSpec("push", _PUSH_RANGE, 16.0, False, (0, 8, 13, 20), 1),
         ActionSpec("poke", _PUSH_RANGE, 16.0, False, (0, 8, 13, 20), 1),
-        ActionSpec("move_away", _GRASP_RANGE, 10.0, True, (0, 7, 10, 20), 2, (0.64, 0.0, _CARRY_Z)),
-        ActionSpec("bring_to_mouth", _GRASP_RANGE, 10.0, True, (0, 7, 10, 20), 2, (0.24, 0.03, 1.40)),
-        ActionSpec("bring_left", _GRASP_RANGE, 10.0, True, (0, 7, 10, 20), 2, (0.40, 0.28, _CARRY_Z)),
-        ActionSpec("bring_right", _GRASP_RANGE, 10.0, True, (0, 7, 10, 20), 2, (0.40, -0.22, _CARRY_Z)),
+        ActionSpec("move_away", _GRASP_RANGE, 10.0, True, _GRASP_KNOTS, None, (0.64, 0.0, _CARRY_Z)),
+        ActionSpec("bring_to_mouth", _GRASP_RANGE, 10.0, True, _GRASP_KNOTS, None, (0.24, 0.03, 1.40)),
+        ActionSpec("bring_left", _GRASP_RANGE, 10.0, True, _GRASP_KNOTS, None, (0.40, 0.28, _CARRY_Z)),
+        ActionSpec("bring_right", _GRASP_RANGE, 10.0, True, _GRASP_KNOTS, None, (0.40, -0.22, _CARRY_Z)),
     )
 }
 
@@ -108,6 +115,10 @@ fingers, clear of the object's top)."""
 TOP_DOWN_P1_LIFT = 0.05
 """Top-down grasps: P1 lies on the 6 cm circle raised by this, m, so the open fingers pass over the object's
 top (the horizontal cylinder, 6.5 cm long along the approach, reaches past P1) before closing round it."""
+GRASP_CLOSE_LEAD = 1
+"""Grasps: the fingers are commanded closed this many samples before the P2 knot, so that they close as the hand
+reaches P2; the hand does not stop there (it passes P2 on its way to P3), and fingers commanded only at P2
+would still be open when it has moved on."""
 GRIPPER_ANGLE_DEG = {"vertical_cylinder": 90.0, "sphere": 160.0, "horizontal_cylinder": 160.0}
 """Gripper angle of grasp actions per object, degrees: 90 approaches horizontally, 180 would point down."""
 
@@ -240,7 +251,7 @@ def solve_ik(
 class Plan:
     """An action's joint trajectory: via-points (4, 3), their IK solutions, and the commanded samples
     ``joint_samples`` (21, N) of :data:`IK_JOINTS`; ``close_index`` is the sample from which the fingers are
-    commanded closed (0 for push and poke: closed throughout)."""
+    commanded closed (they close on the way to the next sample; 0 for push and poke: closed throughout)."""
 
     via_points: np.ndarray
     ik: tuple[IkSolution, ...]
@@ -268,10 +279,13 @@ def plan_action(world: World, action: str, object_type: str, angle_deg: float, o
     knots = np.array(spec.knots, dtype=float)
     q = np.stack([s.joints for s in solutions])
     grid = np.arange(SAMPLE_INTERVALS + 1, dtype=float)
-    first = CubicSpline(knots[: spec.stop + 1], q[: spec.stop + 1], bc_type="clamped")
-    second = CubicSpline(knots[spec.stop :], q[spec.stop :], bc_type="clamped")
-    samples = np.where((grid <= knots[spec.stop])[:, None], first(grid), second(grid))
-    close_index = spec.knots[2] if spec.grasp else 0
+    if spec.stop is None:
+        samples = CubicSpline(knots, q, bc_type="clamped")(grid)
+    else:
+        first = CubicSpline(knots[: spec.stop + 1], q[: spec.stop + 1], bc_type="clamped")
+        second = CubicSpline(knots[spec.stop :], q[spec.stop :], bc_type="clamped")
+        samples = np.where((grid <= knots[spec.stop])[:, None], first(grid), second(grid))
+    close_index = spec.knots[2] - GRASP_CLOSE_LEAD if spec.grasp else 0
     lower = np.array([world.joint_limits[n][0] for n in IK_JOINTS])
     upper = np.array([world.joint_limits[n][1] for n in IK_JOINTS])
     return Plan(points, tuple(solutions), np.clip(samples, lower, upper), close_index)

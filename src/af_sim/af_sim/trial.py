@@ -13,7 +13,8 @@ trajectory controller) while physics steps at 240 Hz. A sample is recorded at ev
 at the start configuration. After the last one the robot holds its pose for :data:`SETTLE_TIME` and the final
 object pose is read.
 
-Grasp assistance: from the tick at P2 on, the fingers are commanded closed. Once both fingers touch the
+Grasp assistance: from the tick before P2 on (:data:`af_sim.actions.GRASP_CLOSE_LEAD`), the fingers are
+commanded closed, so that they close as the hand reaches P2. Once both fingers touch the
 object, a fixed constraint holds it relative to the gripper, limited to :data:`GRASP_FORCE` (the friction two
 fingers squeezing with their 20 N motors and friction 1.0 could supply). Without contact on both fingers there
 is no constraint, so a missed grasp stays a miss. It is never released during an action.
@@ -257,7 +258,8 @@ class TrialExecution:
         return len(self.samples) > actions.SAMPLE_INTERVALS
 
     def _fingers_closed(self, tick: int) -> bool:
-        """Whether the command issued at ``tick`` closes the fingers (from P2 on; always for push and poke)."""
+        """Whether the command issued at ``tick`` closes the fingers (from the plan's ``close_index`` on, the
+        tick before P2; always for push and poke)."""
         return not self.action.grasp or tick >= self.plan.close_index
 
     def _physics_step(self, positions: dict[str, float], velocities: dict[str, float]) -> None:
