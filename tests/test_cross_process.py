@@ -50,3 +50,26 @@ def test_smoke_processes_stay_on_loopback(processes, tmp_path):
     for proc in (listener, talker):
         assert proc.running(), proc.log_tail()
         assert non_loopback_sockets(proc.pid) == []
+
+
+IDLE_NODE = (
+    "from af_core import ros_env; ros_env.configure(); import rclpy; rclpy.init(); "
+    "node = rclpy.create_node('idle'); print('up', flush=True); rclpy.spin(node)"
+)
+
+
+def test_late_participants_discover_each_other(processes, tmp_path):
+    """Unicast discovery only announces to a range of participant ids: with six nodes already up, two more
+    must still find each other (Fast DDS's default range of 4 fails this)."""
+    from af_core.processes import wait_until
+
+    idle = [processes.start(f"idle_{i}", [PYTHON, "-c", IDLE_NODE]) for i in range(6)]
+    assert wait_until(lambda: all("up" in p.log_tail() for p in idle), timeout=60)
+    out = tmp_path / "received.json"
+    listener = processes.start(
+        "listener", [PYTHON, "-m", "af_core.smoke", "listener", "--count", "3", "--timeout", "30", "--out", str(out)]
+    )
+    talker = processes.start("talker", [PYTHON, "-m", "af_core.smoke", "talker", "--count", "3", "--timeout", "30"])
+    assert talker.popen.wait(timeout=60) == 0, talker.log_tail()
+    assert listener.popen.wait(timeout=60) == 0, listener.log_tail()
+    assert all(stats["intact"] == 3 for stats in json.loads(out.read_text()).values())
