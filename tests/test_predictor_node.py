@@ -123,7 +123,7 @@ def test_node_predicts_good_windows_and_counts_bad_ones(processes, rclpy_context
     publishers[0].publish(window_message(7, 0, push + [0.0, 0.0, 2.0]))
     assert spin_until(lambda: any(p.trial_id == 7 for p in received), 30), node_process.log_tail()
     assert next(p for p in received if p.trial_id == 7).out_of_range
-    assert "no prediction for trial 2" in node_process.log_tail(50)
+    assert "no prediction for trial 2" in node_process.log_path.read_text()  # the whole log: counts follow
     executor.shutdown()
     node.destroy_node()
 
