@@ -16,8 +16,8 @@ from af_core.topics import REPORT_AXIS_DEG
 torch.set_num_threads(1)
 TRIALS_PER_ACTION = 20
 SEPARABLE = ("push", "poke")
-"""Actions whose windows differ. af_sim's grasp actions (move_away, bring_to_mouth) stop the approach spline
-at P2, so their five-sample windows are identical and no network can tell them apart (reported to af_sim)."""
+"""The simple actions, checked on their own as well: their windows differ by contact height, while the grasp
+actions differ only by how their single spline bends towards the goal after P2."""
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +74,6 @@ def test_ef_accuracy_falls_away_from_the_actors_viewpoint(results):
     assert mean_at(180) < mean_at(0) - 0.3, [mean_at(d) for d in REPORT_AXIS_DEG]
 
 
-@pytest.mark.xfail(strict=True, reason="af_sim grasp actions give identical windows (approach stops at P2)")
 def test_af_recognises_every_action_from_every_viewpoint(results):
     for action in results["af"]["actions"]:
         assert min(accuracy(results["af"], action)) >= 0.98, (action, accuracy(results["af"], action))
