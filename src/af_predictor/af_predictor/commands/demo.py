@@ -207,21 +207,8 @@ def run_pipeline(args: argparse.Namespace, out: Path, viewpoints: list[int]) -> 
     per_frame = {}
     for frame in ("af", "ef"):
         model = out / f"model_{frame}.afm"
-        _af(
-            "train",
-            "--bags",
-            str(bag),
-            "--frame",
-            frame,
-            "--source",
-            "sim",
-            "--out",
-            str(model),
-            "--epochs",
-            str(args.epochs),
-            "--seeds",
-            args.seeds,
-        )
+        train = ["--bags", str(bag), "--frame", frame, "--source", "sim", "--out", str(model)]
+        _af("train", *train, "--epochs", str(args.epochs), "--seeds", args.seeds)
         _af("eval", "--model", str(model), "--bags", str(bag), "--out", str(out / f"eval_{frame}"))
         per_frame[frame] = headline(json.loads((out / f"eval_{frame}" / "results.json").read_text()))
     return per_frame
@@ -244,30 +231,11 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"{out / 'bag'} exists: choose another --out or remove it")
     out.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
-    with ros_env.reserve_domain() as domain:
-        env = ros_env.configure(dict(os.environ, ROS_DOMAIN_ID=str(domain)))
-        bag = run_graph(out, viewpoints, args.trials_per_combination, args.seed, env)
-    _af("bag", "info", str(bag))
-    per_frame = {}
-    for frame in ("af", "ef"):
-        model = out / f"model_{frame}.afm"
-        _af(
-            "train",
-            "--bags",
-            str(bag),
-            "--frame",
-            frame,
-            "--source",
-            "sim",
-            "--out",
-            str(model),
-            "--epochs",
-            str(args.epochs),
-            "--seeds",
-            args.seeds,
-        )
-        _af("eval", "--model", str(model), "--bags", str(bag), "--out", str(out / f"eval_{frame}"))
-        per_frame[frame] = headline(json.loads((out / f"eval_{frame}" / "results.json").read_text()))
+    try:
+        per_frame = run_pipeline(args, out, viewpoints)
+    except RuntimeError as error:
+        print(f"af demo: {error}", file=sys.stderr)
+        return 1
     minutes = (time.monotonic() - started) / 60
     seen = [
         topics.REPORT_AXIS_DEG.index(v) for v in topics.REPORT_AXIS_DEG if topics.canonical_viewpoint(v) in viewpoints
