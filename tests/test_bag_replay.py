@@ -7,9 +7,9 @@ import json
 import subprocess
 from pathlib import Path
 
-from af_bag.writer import BagWriter
 from rclpy.serialization import serialize_message
 
+from af_bag.writer import BagWriter
 from af_core.messages import type_name
 from af_core.smoke import SMOKE_TOPIC_PREFIX, sample_messages
 from conftest import PYTHON

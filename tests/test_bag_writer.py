@@ -6,15 +6,15 @@ import os
 import shutil
 
 import pytest
-from af_bag.buffer import WriteBuffer
-from af_bag.errors import BagError
-from af_bag.recording import Recording
-from af_bag.writer import BagWriter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 
 from af_bag import qos, reader, repair, schema
+from af_bag.buffer import WriteBuffer
+from af_bag.errors import BagError
+from af_bag.recording import Recording
+from af_bag.writer import BagWriter
 from af_core.messages import type_name
 from af_core.smoke import sample_messages
 

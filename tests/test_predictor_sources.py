@@ -31,10 +31,10 @@ def trial_dicts() -> list[dict]:
 
 
 def write_bag(path, trials: list[dict]) -> None:
-    from af_bag.writer import BagWriter
     from geometry_msgs.msg import Point, Vector3
     from rclpy.serialization import serialize_message
 
+    from af_bag.writer import BagWriter
     from af_core import topics
     from af_msgs.msg import FrameWindow, TrialEvent
 
