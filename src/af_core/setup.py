@@ -6,7 +6,7 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    package_data={"af_core": ["data/*.xml"]},
+    package_data={"af_core": ["data/*.xml", "data/*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -21,7 +21,9 @@ setup(
         "console_scripts": ["af = af_core.cli:main"],
         "af.commands": [
             "env = af_core.commands.env",
+            "graph = af_core.commands.graph",
             "smoke = af_core.commands.smoke",
+            "up = af_core.commands.up",
         ],
     },
 )

@@ -9,8 +9,9 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,6 +24,9 @@ class ManagedProcess:
     argv: list[str]
     log_path: Path
     popen: subprocess.Popen = field(repr=False)
+    reader: threading.Thread | None = field(default=None, repr=False)
+    env: dict[str, str] | None = field(default=None, repr=False)
+    echo: Callable[[str, str], None] | None = field(default=None, repr=False)
 
     @property
     def pid(self) -> int:
@@ -53,29 +57,61 @@ class ProcessGroup:
         self.grace = grace
         self.processes: list[ManagedProcess] = []
 
-    def start(self, name: str, argv: Sequence[str], env: Mapping[str, str] | None = None) -> ManagedProcess:
-        log_path = self.log_dir / f"{name}.log"
-        handle = open(log_path, "wb")
-        try:
-            popen = subprocess.Popen(
-                list(argv),
-                stdout=handle,
-                stderr=subprocess.STDOUT,
-                stdin=subprocess.DEVNULL,
-                env={**self.env, **(env or {})},
-                start_new_session=True,
-            )
-        finally:
-            handle.close()
-        process = ManagedProcess(name, list(argv), log_path, popen)
+    def start(
+        self,
+        name: str,
+        argv: Sequence[str],
+        env: Mapping[str, str] | None = None,
+        echo: Callable[[str, str], None] | None = None,
+    ) -> ManagedProcess:
+        """Start ``argv`` as ``name``, its output in ``log_dir/<name>.log``.
+
+        With ``echo``, a reader thread tees every output line to the log file and to ``echo(name, line)``
+        (the launcher prints it with a ``[name]`` prefix); without it the process writes straight to the file.
+        """
+        process = self._spawn(name, list(argv), dict(env or {}), echo, "wb")
         self.processes.append(process)
         return process
+
+    def restart(self, process: ManagedProcess) -> ManagedProcess:
+        """Start ``process`` again (after it ended) in its place of the start order; its log is appended to."""
+        stop_process(process.popen, self.grace)
+        if process.reader is not None:
+            process.reader.join(timeout=self.grace)
+        fresh = self._spawn(process.name, process.argv, process.env or {}, process.echo, "ab")
+        self.processes[self.processes.index(process)] = fresh
+        return fresh
+
+    def _spawn(self, name, argv, env, echo, mode) -> ManagedProcess:
+        log_path = self.log_dir / f"{name}.log"
+        handle = open(log_path, mode)
+        try:
+            popen = subprocess.Popen(
+                argv,
+                stdout=subprocess.PIPE if echo else handle,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                env={**self.env, **env},
+                start_new_session=True,
+            )
+        except BaseException:
+            handle.close()
+            raise
+        reader = None
+        if echo:
+            reader = threading.Thread(target=_tee, args=(popen.stdout, handle, name, echo), daemon=True)
+            reader.start()
+        else:
+            handle.close()
+        return ManagedProcess(name, argv, log_path, popen, reader, env, echo)
 
     def stop(self) -> dict[str, int]:
         """Stop every process, newest first; returns the exit code of each by name."""
         codes = {}
         for process in reversed(self.processes):
             codes[process.name] = stop_process(process.popen, self.grace)
+            if process.reader is not None:
+                process.reader.join(timeout=self.grace)
         return codes
 
     def __enter__(self) -> ProcessGroup:
@@ -83,6 +119,18 @@ class ProcessGroup:
 
     def __exit__(self, *exc_info) -> None:
         self.stop()
+
+
+def _tee(stream, handle, name: str, echo: Callable[[str, str], None]) -> None:
+    """Copy ``stream`` line by line to ``handle`` (flushed at once) and to ``echo``, until the process ends."""
+    with stream, handle:
+        for raw in iter(stream.readline, b""):
+            handle.write(raw)
+            handle.flush()
+            try:
+                echo(name, raw.decode(errors="replace").rstrip("\n"))
+            except Exception:  # a broken console must not stop the log
+                pass
 
 
 def stop_process(popen: subprocess.Popen, grace: float) -> int:

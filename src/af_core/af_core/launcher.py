@@ -1,0 +1,737 @@
+"""The launcher: one YAML parameter file, one command, the whole graph (``af up``, ``af graph``).
+
+The configuration is a standard ROS 2 parameter file (``<node_name>: {ros__parameters: {...}}``, the node
+name optionally with a leading ``/``, or the wildcards ``/**`` and ``/*``). Every node gets the same file with
+``--ros-args --params-file FILE``, followed by a generated file of its own that holds what the command line
+decides (the viewpoint of a detector, the model of the predictor, ...): ROS applies the later file last, so
+the same configuration works with ``ros2 run`` in a standard ROS 2 installation. The key ``launcher`` holds
+the launcher's own settings (no node has that name, so ROS ignores it).
+
+Nothing here imports rclpy at module level: ``af graph`` and the validation run without ROS.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import os
+import random
+import re
+import signal
+import sys
+import threading
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from af_core import topics
+
+LAUNCHER_KEY = "launcher"
+COMMON_PARAMETERS = frozenset({"use_sim_time"})
+"""Declared by every rclpy node."""
+
+
+@dataclass(frozen=True)
+class NodeKind:
+    """One kind of node: where its executable lives, its ROS node name and the parameters it declares."""
+
+    kind: str
+    package: str
+    executable: str
+    parameters: frozenset[str]
+    source: str
+    """The module (relative to ``src/``) whose ``declare(`` calls the parameter table mirrors (tested)."""
+
+    def path(self) -> Path:
+        return Path(sys.prefix) / "lib" / self.package / self.executable
+
+
+NODE_KINDS: dict[str, NodeKind] = {
+    k.kind: k
+    for k in (
+        NodeKind(
+            "sim",
+            "af_sim",
+            "sim_node",
+            frozenset(
+                "study setting actions objects trials_per_combination seed on_done lockstep_cameras camera_timeout "
+                "realtime_factor start_delay".split()
+            ),
+            "af_sim/af_sim/sim_node.py",
+        ),
+        NodeKind(
+            "camera",
+            "af_perception",
+            "camera_node",
+            frozenset("viewpoint_deg downsample study world_state_topic".split()),
+            "af_perception/af_perception/camera_node.py",
+        ),
+        NodeKind(
+            "detector",
+            "af_perception",
+            "detector_node",
+            frozenset(
+                "viewpoint_deg source color_topic depth_topic camera_info_topic detections_topic world_state_topic "
+                "frame_id camera_pose red_hsv green_hsv object_shape object_radius object_length hand_offset "
+                "depth_scale sync_tolerance study min_blob_pixels".split()
+            ),
+            "af_perception/af_perception/detector_node.py",
+        ),
+        NodeKind(
+            "transformer",
+            "af_frame",
+            "transformer_node",
+            frozenset(
+                "viewpoints window_length vicinity max_gap max_filled min_speed object_samples end_grace_s "
+                "unknown_trial_timeout_s max_open_trials queue_depth marker_length summary_period_s".split()
+            ),
+            "af_frame/af_frame/transformer_node.py",
+        ),
+        NodeKind(
+            "predictor",
+            "af_predictor",
+            "predictor_node",
+            frozenset("model_path viewpoints strict_frame_kind range_margin queue_depth summary_period_s".split()),
+            "af_predictor/af_predictor/node.py",
+        ),
+        NodeKind(
+            "recorder",
+            "af_bag",
+            "recorder_node",
+            frozenset(
+                "output topics exclude images discovery_period depth max_bag_size_mb split_on_trial max_queue_mb "
+                "flush_period chunk_size_kb duration".split()
+            ),
+            "af_bag/af_bag/recorder_node.py",
+        ),
+    )
+}
+
+FIXED_NAMES = {
+    "sim": "sim_node",
+    "transformer": "af_transformer",
+    "predictor": "af_predictor",
+    "recorder": "af_recorder",
+}
+"""ROS node names of the single nodes (the names the nodes give themselves); per-observer nodes are
+``camera_<k>`` and ``detector_<k>`` with ``k`` as in the topic names (``detector_m90``)."""
+
+LAUNCHER_DEFAULTS: dict[str, Any] = {
+    "observers": "all",
+    "source": "sim",
+    "model": "",
+    "record": "",
+    "lockstep": False,
+    "trials": 0,
+    "on_node_exit": "restart",
+    "max_restarts": 3,
+    "grace_s": 5.0,
+    "ready_timeout_s": 120.0,
+    "random_seed": True,
+    "log_dir": "out/up",
+    "view_period_s": 1.0,
+}
+"""The launcher's settings (``launcher: {ros__parameters: ...}``); the ``af up`` options override them."""
+
+IMAGE = "sensor_msgs/msg/Image"
+
+
+class ConfigError(ValueError):
+    """A configuration the launcher refuses; the message names the bad key."""
+
+
+def topic_table(kind: str, viewpoint: int | None, params: dict, viewpoints: list[int]) -> tuple[list, list]:
+    """(publications, subscriptions) of one node as ``(topic, type)`` pairs, from its kind and parameters."""
+    ot = topics.observer_topic
+    if kind == "sim":
+        pubs = [
+            (topics.CLOCK, "rosgraph_msgs/msg/Clock"),
+            (topics.WORLD_STATE, "af_msgs/msg/WorldState"),
+            (topics.JOINT_STATES, "sensor_msgs/msg/JointState"),
+            (f"{topics.NAMESPACE}/gripper_pose", "geometry_msgs/msg/PoseStamped"),
+            (f"{topics.NAMESPACE}/object_pose", "geometry_msgs/msg/PoseStamped"),
+            (topics.TRIAL_EVENTS, "af_msgs/msg/TrialEvent"),
+        ]
+        cameras = params.get("lockstep_cameras", "")
+        cameras = topics.parse_viewpoints(cameras) if isinstance(cameras, str) and cameras.strip() else cameras
+        cameras = [cameras] if isinstance(cameras, int) else list(cameras or [])
+        return pubs, [(ot(k, "camera_info"), "sensor_msgs/msg/CameraInfo") for k in cameras]
+    if kind == "camera":
+        pubs = [(ot(viewpoint, "color/image_raw"), IMAGE), (ot(viewpoint, "depth/image_raw"), IMAGE)]
+        pubs.append((ot(viewpoint, "camera_info"), "sensor_msgs/msg/CameraInfo"))
+        return pubs, [(params.get("world_state_topic", topics.WORLD_STATE), "af_msgs/msg/WorldState")]
+    if kind == "detector":
+        source = params.get("source", "depth")
+        subs = []
+        if source == "sim" or params.get("object_shape", "auto") == "auto":
+            subs.append((params.get("world_state_topic", topics.WORLD_STATE), "af_msgs/msg/WorldState"))
+        if source == "depth":
+            subs += [
+                (params.get("color_topic", ot(viewpoint, "color/image_raw")), IMAGE),
+                (params.get("depth_topic", ot(viewpoint, "depth/image_raw")), IMAGE),
+                (params.get("camera_info_topic", ot(viewpoint, "camera_info")), "sensor_msgs/msg/CameraInfo"),
+            ]
+        return [(params.get("detections_topic", ot(viewpoint, "detections")), "af_msgs/msg/Detection")], subs
+    if kind == "transformer":
+        views = params.get("viewpoints", viewpoints)
+        pubs = [(ot(k, "window"), "af_msgs/msg/FrameWindow") for k in views]
+        pubs += [(ot(k, "action_frame_markers"), "visualization_msgs/msg/MarkerArray") for k in views]
+        pubs.append(("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"))
+        subs = [(ot(k, "detections"), "af_msgs/msg/Detection") for k in views]
+        return pubs, [*subs, (topics.TRIAL_EVENTS, "af_msgs/msg/TrialEvent")]
+    if kind == "predictor":
+        views = params.get("viewpoints", viewpoints)
+        pubs = [(ot(k, "prediction"), "af_msgs/msg/Prediction") for k in views]
+        pubs.append(("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"))
+        return pubs, [(ot(k, "window"), "af_msgs/msg/FrameWindow") for k in views]
+    if kind == "recorder":
+        patterns = params.get("topics", f"{topics.NAMESPACE}/*")
+        images = " (images too)" if params.get("images") else " (no images)"
+        return [], [(patterns, "every type, as topics appear" + images)]
+    raise KeyError(kind)
+
+
+@dataclass
+class NodeSpec:
+    """One node of the graph as it will be started."""
+
+    name: str
+    kind: str
+    viewpoint: int | None
+    overrides: dict[str, Any]
+    parameters: dict[str, Any] = field(default_factory=dict)
+    """Everything the node gets: the configuration's matching sections, then the overrides."""
+
+    @property
+    def executable(self) -> Path:
+        return NODE_KINDS[self.kind].path()
+
+    def argv(self, config_path: Path, override_path: Path) -> list[str]:
+        argv = [str(self.executable), "--ros-args", "-r", f"__node:={self.name}"]
+        return [*argv, "--params-file", str(config_path), "--params-file", str(override_path)]
+
+    def topics(self, viewpoints: list[int]) -> tuple[list, list]:
+        return topic_table(self.kind, self.viewpoint, self.parameters, viewpoints)
+
+
+@dataclass
+class Graph:
+    """A validated configuration: the launcher's settings and the nodes in start order (the sim last)."""
+
+    config_path: Path
+    settings: dict[str, Any]
+    viewpoints: list[int]
+    nodes: list[NodeSpec]
+
+
+def default_config_path() -> Path:
+    return Path(str(resources.files("af_core") / "data" / "graph.yaml"))
+
+
+def observer_suffix(viewpoint: int) -> str:
+    return topics.observer_name(viewpoint).removeprefix("observer_")
+
+
+def classify(name: str) -> tuple[str, int | None]:
+    """The kind (and viewpoint) of a node name; raises ConfigError naming the unknown node or observer."""
+    for kind, fixed in FIXED_NAMES.items():
+        if name == fixed:
+            return kind, None
+    match = re.fullmatch(r"(camera|detector)_(m?\d+)", name)
+    if match:
+        try:
+            viewpoint = topics.parse_observer_name(f"observer_{match.group(2)}")
+        except ValueError:
+            viewpoint = None
+        if viewpoint is None or observer_suffix(viewpoint) != match.group(2) or viewpoint not in topics.VIEWPOINTS_DEG:
+            suffixes = ", ".join(map(observer_suffix, topics.VIEWPOINTS_DEG))
+            raise ConfigError(f"unknown observer in node {name!r}: observers are {suffixes}")
+        return match.group(1), viewpoint
+    known = [*FIXED_NAMES.values(), "camera_<k>", "detector_<k>", LAUNCHER_KEY, "/**", "/*"]
+    raise ConfigError(f"unknown node {name!r}: expected one of {', '.join(known)}")
+
+
+def _key_matches(key: str, name: str) -> bool:
+    """Whether a parameter-file node key applies to the node ``/name`` (root namespace)."""
+    pattern = "/" + key.strip("/")
+    if pattern in ("/**", "/*"):
+        return True
+    return fnmatch.fnmatchcase("/" + name, pattern.replace("/**/", "/*").replace("/**", "/*"))
+
+
+def load_config(path: Path) -> dict[str, dict[str, Any]]:
+    """The parameter file as ``{node key: parameters}``; raises ConfigError naming a malformed key."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config {path} does not exist") from None
+    except yaml.YAMLError as error:
+        raise ConfigError(f"config {path} is not YAML: {error}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"config {path}: expected a mapping of node names to {{ros__parameters: ...}}")
+    sections = {}
+    for key, body in data.items():
+        key = str(key)
+        if (
+            not isinstance(body, dict)
+            or set(body) != {"ros__parameters"}
+            or not isinstance(body["ros__parameters"], dict)
+        ):
+            raise ConfigError(f"config key {key!r}: expected exactly 'ros__parameters:' with a mapping under it")
+        tokens = key.strip("/").split("/")
+        if not all(t in ("*", "**") or re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", t) for t in tokens):
+            raise ConfigError(f"config key {key!r}: node names are letters, digits and '_' (wildcards: /**, /*)")
+        sections[key] = dict(body["ros__parameters"])
+    return sections
+
+
+def _candidate_names() -> dict[str, tuple[str, int | None]]:
+    names = {fixed: (kind, None) for kind, fixed in FIXED_NAMES.items()}
+    for viewpoint in topics.VIEWPOINTS_DEG:
+        for kind in ("camera", "detector"):
+            names[f"{kind}_{observer_suffix(viewpoint)}"] = (kind, viewpoint)
+    return names
+
+
+def validate_sections(sections: dict[str, dict[str, Any]]) -> None:
+    """Refuse unknown nodes, unknown observers and parameters no matching node declares."""
+    candidates = _candidate_names()
+    for key, params in sections.items():
+        bare = key.strip("/")
+        if bare == LAUNCHER_KEY:
+            bad = sorted(set(params) - set(LAUNCHER_DEFAULTS))
+            if bad:
+                raise ConfigError(
+                    f"unknown parameter {bad[0]!r} of {LAUNCHER_KEY!r}: expected some of {', '.join(LAUNCHER_DEFAULTS)}"
+                )
+            continue
+        if "*" in bare:
+            kinds = {kind for name, (kind, _) in candidates.items() if _key_matches(key, name)}
+        else:
+            kinds = {classify(bare.split("/")[-1] if bare.startswith("**/") else bare)[0]}
+            if "/" in bare and not bare.startswith("**/"):
+                raise ConfigError(f"unknown node {key!r}: the graph's nodes live in the root namespace")
+        declared = set(COMMON_PARAMETERS).union(*(NODE_KINDS[k].parameters for k in kinds))
+        for name in params:
+            if name not in declared:
+                raise ConfigError(
+                    f"unknown parameter {name!r} of node {key!r}: {'/'.join(sorted(kinds))} nodes declare "
+                    f"{', '.join(sorted(declared))}"
+                )
+
+
+def _settings(sections: dict[str, dict[str, Any]], cli: dict[str, Any]) -> dict[str, Any]:
+    settings = dict(LAUNCHER_DEFAULTS)
+    for key, params in sections.items():
+        if key.strip("/") == LAUNCHER_KEY:
+            settings.update(params)
+    settings.update({k: v for k, v in cli.items() if v is not None})
+    if settings["on_node_exit"] not in ("restart", "stop"):
+        raise ConfigError(
+            f"launcher parameter 'on_node_exit' must be restart or stop, got {settings['on_node_exit']!r}"
+        )
+    if settings["source"] not in ("sim", "depth"):
+        raise ConfigError(f"launcher parameter 'source' must be sim or depth, got {settings['source']!r}")
+    for name in ("trials", "max_restarts"):
+        if not isinstance(settings[name], int) or settings[name] < 0:
+            raise ConfigError(f"launcher parameter {name!r} must be an integer >= 0, got {settings[name]!r}")
+    for name in ("grace_s", "ready_timeout_s", "view_period_s"):
+        if not isinstance(settings[name], (int, float)) or settings[name] <= 0:
+            raise ConfigError(f"launcher parameter {name!r} must be a number > 0, got {settings[name]!r}")
+    return settings
+
+
+def _viewpoints(value: Any) -> list[int]:
+    text = ",".join(str(v) for v in value) if isinstance(value, (list, tuple)) else str(value)
+    try:
+        return topics.parse_viewpoints(text)
+    except ValueError as error:
+        raise ConfigError(f"unknown observer in 'observers': {error}") from None
+
+
+def build_graph(config_path: Path | None, cli: dict[str, Any]) -> Graph:
+    """Read and validate the configuration, apply the command-line options; nothing starts."""
+    config_path = Path(config_path) if config_path else default_config_path()
+    sections = load_config(config_path)
+    validate_sections(sections)
+    settings = _settings(sections, cli)
+    viewpoints = _viewpoints(settings["observers"])
+    depth = settings["source"] == "depth"
+    nodes: list[NodeSpec] = []
+    if depth:
+        for k in viewpoints:
+            nodes.append(NodeSpec(f"camera_{observer_suffix(k)}", "camera", k, {"viewpoint_deg": k}))
+    for k in viewpoints:
+        nodes.append(
+            NodeSpec(
+                f"detector_{observer_suffix(k)}", "detector", k, {"viewpoint_deg": k, "source": settings["source"]}
+            )
+        )
+    nodes.append(NodeSpec(FIXED_NAMES["transformer"], "transformer", None, {"viewpoints": viewpoints}))
+    if settings["model"]:
+        model = Path(settings["model"])
+        if not model.is_file():
+            raise ConfigError(f"model {model} does not exist (write one with 'af train')")
+        overrides = {"model_path": str(model.resolve()), "viewpoints": viewpoints}
+        nodes.append(NodeSpec(FIXED_NAMES["predictor"], "predictor", None, overrides))
+    if settings["record"]:
+        record = Path(settings["record"])
+        if record.exists():
+            raise ConfigError(f"record directory {record} exists: choose another or remove it")
+        nodes.append(NodeSpec(FIXED_NAMES["recorder"], "recorder", None, {"output": str(record.resolve())}))
+    sim: dict[str, Any] = {}
+    if settings["lockstep"]:
+        if not depth:
+            raise ConfigError("launcher parameter 'lockstep' needs source depth (the cameras acknowledge each tick)")
+        sim["lockstep_cameras"] = ",".join(str(k) for k in viewpoints)
+    if settings["trials"]:
+        sim.update(trials_per_combination=settings["trials"], on_done="exit")
+    nodes.append(NodeSpec(FIXED_NAMES["sim"], "sim", None, sim))
+    for node in nodes:
+        merged: dict[str, Any] = {}
+        for key, params in sections.items():  # wildcards first, then the node's own section (as ROS does)
+            if "*" in key and _key_matches(key, node.name):
+                merged.update(params)
+        for key, params in sections.items():
+            if "*" not in key and key.strip("/") == node.name:
+                merged.update(params)
+        declared = NODE_KINDS[node.kind].parameters | COMMON_PARAMETERS
+        node.parameters = {k: v for k, v in {**merged, **node.overrides}.items() if k in declared}
+    sim_node = nodes[-1]
+    if settings["random_seed"] and "seed" not in sim_node.overrides:
+        sim_node.overrides["seed"] = sim_node.parameters["seed"] = random.SystemRandom().randrange(1, 2**31 - 1)
+    return Graph(config_path.resolve(), settings, viewpoints, nodes)
+
+
+def describe(graph: Graph) -> str:
+    """``af graph``: every node with its executable, parameters and topics."""
+    lines = [f"config: {graph.config_path}", f"observers: {graph.viewpoints}; source: {graph.settings['source']}"]
+    lines.append(f"launcher: on_node_exit={graph.settings['on_node_exit']}, grace_s={graph.settings['grace_s']}")
+    for node in graph.nodes:
+        lines.append("")
+        lines.append(f"{node.name}  ({node.kind}: {node.executable})")
+        for key in sorted(node.parameters):
+            lines.append(f"  param {key} = {node.parameters[key]!r}")
+        pubs, subs = node.topics(graph.viewpoints)
+        lines += [f"  pub   {topic}  [{kind}]" for topic, kind in pubs]
+        lines += [f"  sub   {topic}  [{kind}]" for topic, kind in subs]
+    return "\n".join(lines)
+
+
+def write_overrides(node: NodeSpec, directory: Path) -> Path:
+    import yaml
+
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / f"{node.name}.yaml"
+    path.write_text(yaml.safe_dump({f"/{node.name}": {"ros__parameters": node.overrides}}, sort_keys=True))
+    return path
+
+
+# --- running -----------------------------------------------------------------------------------------------
+
+
+class Console:
+    """Prefixed node lines and the live table; on a TTY the table stays at the bottom, redrawn in place."""
+
+    def __init__(self, stream=None):
+        self.stream = stream or sys.stdout
+        self.tty = self.stream.isatty()
+        self.lock = threading.Lock()
+        self.table: list[str] = []
+        self.drawn = 0
+
+    def _erase(self) -> None:
+        if self.drawn:
+            self.stream.write(f"\x1b[{self.drawn}F\x1b[J")
+            self.drawn = 0
+
+    def _draw(self) -> None:
+        if self.table:
+            self.stream.write("\n".join(self.table) + "\n")
+            self.drawn = len(self.table)
+
+    def node_line(self, name: str, line: str) -> None:
+        self.say(f"[{name}] {line}")
+
+    def say(self, text: str) -> None:
+        with self.lock:
+            if self.tty:
+                self._erase()
+            self.stream.write(text + "\n")
+            if self.tty:
+                self._draw()
+            self.stream.flush()
+
+    def show(self, table: list[str], plain: list[str]) -> None:
+        """``table`` (header and a row per observer) on a TTY; otherwise ``plain``'s lines that changed."""
+        with self.lock:
+            if self.tty:
+                self._erase()
+                self.table = table
+                self._draw()
+            else:
+                for row in plain:
+                    if row not in self.table:
+                        self.stream.write(f"[live] {row}\n")
+                self.table = plain
+            self.stream.flush()
+
+
+class LiveWatch:
+    """An rclpy node in the launcher: readiness (subscriber counts) and the live table per observer."""
+
+    def __init__(self, viewpoints: list[int], predictions: bool):
+        import rclpy
+        import rclpy.executors
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from rclpy.signals import SignalHandlerOptions
+
+        from af_msgs.msg import FrameWindow, Prediction, TrialEvent
+
+        self.context = rclpy.Context()
+        rclpy.init(args=[], context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("af_launcher_watch", context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.viewpoints = viewpoints
+        self.predictions = predictions
+        self.truth: dict[int, str] = {}
+        self.trials_ended = 0
+        self.windows: dict[int, int] = defaultdict(int)
+        self.last: dict[int, Any] = {}
+        self.correct: dict[int, int] = defaultdict(int)
+        self.total: dict[int, int] = defaultdict(int)
+        self.first_prediction: float | None = None
+        self.first_window: float | None = None
+        latched = QoSProfile(
+            depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
+        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.node.create_subscription(TrialEvent, topics.TRIAL_EVENTS, self._on_event, latched)
+        for k in viewpoints:
+            self.node.create_subscription(
+                FrameWindow, topics.observer_topic(k, "window"), lambda m, k=k: self._on_window(k, m), reliable
+            )
+            if predictions:
+                self.node.create_subscription(
+                    Prediction,
+                    topics.observer_topic(k, "prediction"),
+                    lambda m, k=k: self._on_prediction(k, m),
+                    reliable,
+                )
+
+    def _on_event(self, msg) -> None:
+        if msg.event == msg.START:
+            self.truth[msg.trial_id] = msg.action
+        else:
+            self.trials_ended += 1
+
+    def _on_window(self, viewpoint: int, msg) -> None:
+        self.windows[viewpoint] += 1
+        self.first_window = self.first_window or time.monotonic()
+
+    def _on_prediction(self, viewpoint: int, msg) -> None:
+        self.first_prediction = self.first_prediction or time.monotonic()
+        true = self.truth.get(msg.trial_id, "?")
+        self.last[viewpoint] = (msg.trial_id, msg.action, msg.confidence, true)
+        if true != "?":
+            self.total[viewpoint] += 1
+            self.correct[viewpoint] += int(true == msg.action)
+
+    def subscribers(self, topic: str) -> int:
+        return self.node.count_subscribers(topic)
+
+    def spin(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
+
+    def table(self) -> list[str]:
+        if not self.predictions:
+            head = f"{'observer':<14}{'windows':>8}   trials ended: {self.trials_ended}"
+            return [head, *(f"{topics.observer_name(k):<14}{self.windows[k]:>8}" for k in self.viewpoints)]
+        rows = [f"{'observer':<14}{'trial':>6}  {'recognised':<16}{'conf':>5}  {'true':<16}{'accuracy':>12}"]
+        for k in self.viewpoints:
+            trial, action, confidence, true = self.last.get(k, ("-", "-", float("nan"), "-"))
+            accuracy = f"{self.correct[k]}/{self.total[k]}" if self.total[k] else "-"
+            if self.total[k]:
+                accuracy = f"{self.correct[k] / self.total[k]:.2f} ({accuracy})"
+            rows.append(
+                f"{topics.observer_name(k):<14}{trial!s:>6}  {action:<16}{confidence:5.2f}  {true:<16}{accuracy:>12}"
+            )
+        return rows
+
+    def plain(self) -> list[str]:
+        """One self-describing line per observer (what a log or a pipe gets instead of the table)."""
+        if not self.predictions:
+            return [f"{topics.observer_name(k)}: {self.windows[k]} windows" for k in self.viewpoints]
+        lines = []
+        for k in self.viewpoints:
+            if k in self.last:
+                trial, action, confidence, true = self.last[k]
+                accuracy = f"{self.correct[k] / self.total[k]:.2f}" if self.total[k] else "-"
+                accuracy += f" ({self.correct[k]}/{self.total[k]})"
+                lines.append(
+                    f"{topics.observer_name(k)}: trial {trial} recognised {action} (confidence {confidence:.2f}), "
+                    f"true {true}, accuracy {accuracy}"
+                )
+        return lines
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+def readiness(graph: Graph, started: list[NodeSpec], own: dict[str, int]) -> dict[str, int]:
+    """Subscribers each topic needs before the sim starts: every started node's subscriptions, the recorder's
+    subscriptions to what the started nodes publish, and the launcher's own (``own``)."""
+    need: dict[str, int] = defaultdict(int, own)
+    recorder = next((n for n in started if n.kind == "recorder"), None)
+    published: dict[str, str] = {}
+    for node in started:
+        pubs, subs = node.topics(graph.viewpoints)
+        if node.kind != "recorder":
+            for topic, _ in subs:
+                need[topic] += 1
+        published.update(pubs)
+    if recorder is not None:
+        patterns = [p.strip() for p in str(recorder.parameters.get("topics", "/af/*")).split(",") if p.strip()]
+        for topic, kind in published.items():
+            if kind == IMAGE and not recorder.parameters.get("images"):
+                continue
+            if any(fnmatch.fnmatchcase(topic, p) for p in patterns):
+                need[topic] += 1
+    return dict(need)
+
+
+def _exit_reason(code: int) -> str:
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
+
+
+def run_graph(graph: Graph, console: Console) -> int:
+    """Start the graph, show it live, stop it on SIGINT/SIGTERM (or when the sim's schedule is done)."""
+    from af_core import ros_env
+    from af_core.processes import ProcessGroup
+
+    settings = graph.settings
+    out = Path(settings["log_dir"])
+    env = ros_env.configure(dict(os.environ))
+    os.environ.update(env)
+    stop_requested: list[str] = []
+
+    def on_signal(signum, _frame):
+        stop_requested.append(signal.Signals(signum).name)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    began = time.monotonic()
+    unclean: list[str] = []
+    restarts: dict[str, int] = defaultdict(int)
+    group = ProcessGroup(out / "logs", env=env, grace=float(settings["grace_s"]))
+    watch = LiveWatch(graph.viewpoints, predictions=bool(settings["model"]))
+    by_name = {}
+    try:
+        console.say(f"[launcher] domain {env.get('ROS_DOMAIN_ID', '0')}, logs in {out / 'logs'}, pid {os.getpid()}")
+        own = {topics.observer_topic(k, "window"): 1 for k in graph.viewpoints}
+        if settings["model"]:
+            own.update({topics.observer_topic(k, "prediction"): 1 for k in graph.viewpoints})
+        own[topics.TRIAL_EVENTS] = 1
+        for node in graph.nodes:
+            if stop_requested:
+                break
+            if node.kind == "sim":
+                need = readiness(graph, graph.nodes[:-1], own)
+                ok = False
+                while not stop_requested and time.monotonic() - began < settings["ready_timeout_s"]:
+                    watch.spin(0.1)
+                    if all(watch.subscribers(t) >= n for t, n in need.items()):
+                        ok = True
+                        break
+                    dead = [p for p in group.processes if not p.running()]
+                    if dead:
+                        break
+                if stop_requested:
+                    break
+                if not ok:
+                    missing = [t for t, n in need.items() if watch.subscribers(t) < n]
+                    dead = [
+                        f"{p.name} ({_exit_reason(p.popen.returncode)})" for p in group.processes if not p.running()
+                    ]
+                    console.say(
+                        f"[launcher] the graph did not come up: missing subscribers on {missing[:4]}; dead {dead}"
+                    )
+                    unclean.append("startup")
+                    break
+                console.say(f"[launcher] graph ready in {time.monotonic() - began:.1f} s; starting the sim")
+            argv = node.argv(graph.config_path, write_overrides(node, out / "params"))
+            process = group.start(node.name, argv, echo=console.node_line)
+            by_name[node.name] = process
+            console.say(f"[launcher] started {node.name} (pid {process.pid})")
+        sim_name = FIXED_NAMES["sim"]
+        last_view = 0.0
+        while not stop_requested and not unclean[-1:] == ["startup"]:
+            watch.spin(0.1)
+            if time.monotonic() - last_view >= settings["view_period_s"]:
+                console.show(watch.table(), watch.plain())
+                last_view = time.monotonic()
+            finished = False
+            for process in list(group.processes):
+                if process.running():
+                    continue
+                code = process.popen.returncode
+                if process.name == sim_name and code == 0 and settings["trials"]:
+                    console.say("[launcher] the sim's schedule is done: stopping the graph")
+                    finished = True
+                    break
+                unclean.append(process.name)
+                if process.reader is not None:
+                    process.reader.join(timeout=2.0)
+                tail = "\n".join(f"    {line}" for line in process.log_tail(8).splitlines())
+                console.say(
+                    f"[launcher] {process.name} (pid {process.pid}) died: {_exit_reason(code)}; last lines:\n{tail}"
+                )
+                if settings["on_node_exit"] == "restart" and restarts[process.name] < settings["max_restarts"]:
+                    restarts[process.name] += 1
+                    fresh = group.restart(process)
+                    by_name[process.name] = fresh
+                    console.say(
+                        f"[launcher] restarted {process.name} (pid {fresh.pid}, restart {restarts[process.name]} "
+                        f"of {settings['max_restarts']})"
+                    )
+                else:
+                    console.say(f"[launcher] on_node_exit={settings['on_node_exit']}: stopping the graph")
+                    finished = True
+                    break
+            if finished:
+                break
+        if stop_requested:
+            console.say(f"[launcher] {stop_requested[0]}: stopping the graph")
+        console.show(watch.table(), watch.plain())
+        if watch.first_prediction is not None:
+            console.say(f"[launcher] first prediction {watch.first_prediction - began:.1f} s after start")
+    finally:
+        stopped_at = time.monotonic()
+        codes = {}
+        for process in reversed(group.processes):
+            if process.running():
+                console.say(f"[launcher] stopping {process.name} (pid {process.pid})")
+        codes = group.stop()
+        watch.close()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    bad = {name: code for name, code in codes.items() if code != 0 and name not in unclean}
+    for name, code in bad.items():
+        console.say(f"[launcher] {name} did not end cleanly: {_exit_reason(code)}")
+    console.say(f"[launcher] stopped {len(codes)} nodes in {time.monotonic() - stopped_at:.1f} s")
+    return 1 if bad or unclean else 0
