@@ -1,0 +1,86 @@
+"""The launcher's configuration: validation before anything starts, 'af graph', and the parameter tables."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from af_core import launcher
+
+AF = str(Path(sys.prefix) / "bin" / "af")
+SRC = Path(__file__).resolve().parents[1] / "src"
+
+
+def _af(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([AF, *args], capture_output=True, text=True, timeout=60)
+
+
+@pytest.mark.parametrize(
+    ("yaml_text", "message"),
+    [
+        ("detectr_0:\n  ros__parameters:\n    source: sim\n", "unknown node 'detectr_0'"),
+        ("detector_0:\n  ros__parameters:\n    viewpoint: 30\n", "unknown parameter 'viewpoint'"),
+        ("detector_45:\n  ros__parameters:\n    source: sim\n", "unknown observer in node 'detector_45'"),
+        ("launcher:\n  ros__parameters:\n    observers: [0, 45]\n", "unknown observer in 'observers'"),
+        ("launcher:\n  ros__parameters:\n    on_exit: stop\n", "unknown parameter 'on_exit'"),
+        ("/**:\n  ros__parameters:\n    no_such_parameter: 1\n", "unknown parameter 'no_such_parameter'"),
+        ("sim_node:\n  study: multi\n", "'sim_node': expected exactly 'ros__parameters:'"),
+    ],
+)
+def test_bad_config_is_refused_before_anything_starts(tmp_path, yaml_text, message):
+    config = tmp_path / "graph.yaml"
+    config.write_text(yaml_text)
+    result = _af("up", str(config), "--log-dir", str(tmp_path / "run"))
+    assert result.returncode == 2, (result.stdout, result.stderr)
+    assert message in result.stderr and "Traceback" not in result.stderr, result.stderr
+    assert not (tmp_path / "run").exists(), "nothing may start (no logs, no parameter files)"
+
+
+def test_bad_observer_option_is_refused_by_up_and_graph(tmp_path):
+    for command in ("up", "graph"):
+        result = _af(command, "--observers", "0,45", "--log-dir", str(tmp_path / "run"))
+        assert result.returncode == 2 and "unknown observer in 'observers'" in result.stderr, result.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_af_graph_prints_nodes_parameters_topics_and_types():
+    result = _af("graph", "--observers", "0,-90", "--source", "depth", "--lockstep")
+    assert result.returncode == 0, result.stderr
+    out = result.stdout
+    for node in ("camera_0", "camera_m90", "detector_0", "detector_m90", "af_transformer", "sim_node"):
+        assert re.search(rf"^{node}  \(", out, re.M), node
+    assert "af_predictor" not in out and "af_recorder" not in out
+    assert "pub   /af/observer_m90/detections  [af_msgs/msg/Detection]" in out
+    assert "sub   /af/observer_m90/color/image_raw  [sensor_msgs/msg/Image]" in out
+    assert "pub   /af/trial_events  [af_msgs/msg/TrialEvent]" in out
+    assert "param viewpoint_deg = -90" in out and "param lockstep_cameras = '0,-90'" in out
+    assert "/lib/af_perception/detector_node" in out
+
+
+def test_the_default_config_is_valid_and_the_sim_node_starts_last(tmp_path):
+    graph = launcher.build_graph(None, {"model": None})
+    names = [n.name for n in graph.nodes]
+    assert names[-1] == "sim_node" and len([n for n in names if n.startswith("detector_")]) == 12
+    sim = graph.nodes[-1].parameters
+    assert sim["study"] == "multi" and sim["realtime_factor"] == 1.0 and sim["seed"] > 0
+    model = tmp_path / "m.afm"
+    model.write_bytes(b"x")
+    graph = launcher.build_graph(None, {"model": str(model), "record": str(tmp_path / "bag"), "observers": "0"})
+    assert [n.name for n in graph.nodes] == ["detector_0", "af_transformer", "af_predictor", "af_recorder", "sim_node"]
+
+
+def _declared(source: Path) -> set[str]:
+    text = source.read_text()
+    names = set(re.findall(r"declare\(\s*self,\s*\"(\w+)\"", text))
+    return names | set(re.findall(r"declare_parameter\(\s*\"(\w+)\"", text))
+
+
+@pytest.mark.parametrize("kind", sorted(launcher.NODE_KINDS))
+def test_parameter_table_matches_what_the_node_declares(kind):
+    node_kind = launcher.NODE_KINDS[kind]
+    assert _declared(SRC / node_kind.source) == set(node_kind.parameters)
+    assert node_kind.path().exists(), node_kind.path()
