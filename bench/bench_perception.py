@@ -17,6 +17,7 @@ import numpy as np
 from af_core.topics import VIEWPOINTS_DEG
 from af_perception import camera as camera_model
 from af_perception.detector import GREEN_BANDS, RED_BANDS, Target, detect
+from af_perception.gripper import GripperModel
 from af_perception.render import Renderer
 from af_perception.scene import SimScene, object_prior
 from af_sim.trial import TrialRunner, make_trial_spec
@@ -36,7 +37,10 @@ def main() -> None:
         poses = [scene.geometry.camera_pose(vp) for vp in VIEWPOINTS_DEG]
         in_observer = scene.geometry.optical_in_observer()
         truth = [scene.geometry.world_to_observer(result.object_positions[tick][None], vp)[0] for vp in VIEWPOINTS_DEG]
-        targets = (Target("hand", GREEN_BANDS), Target("object", RED_BANDS, object_prior("sphere")))
+        targets = (
+            Target("hand", GREEN_BANDS, gripper=GripperModel()),
+            Target("object", RED_BANDS, object_prior("sphere")),
+        )
         print(f"12 views of one tick, {args.repeats} repeats; ms per view (median over repeats)")
         print("| downsample | image | bare render ms | render+detect ms | ratio | object error cm (mean, max) |")
         print("|---:|---:|---:|---:|---:|---:|")

@@ -69,11 +69,20 @@ def test_depth_object_within_1_cm_from_several_viewpoints(scene, trials, obj):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="the gripper centre lies between the fingers, 4-8 cm from the visible green surface; "
-    "the colour detector has no gripper model yet (docs/perception.md, limitations)",
+    reason="the gripper model fit (af_perception.gripper) puts the centre point within 0.3-0.4 cm from the side "
+    "views of this sample but not from viewpoint 0, the actor's own head camera (8.4 cm: its forearm hides most "
+    "of the gripper and the fit takes the wrong approach direction); docs/perception.md, limitations",
 )
 def test_depth_gripper_within_1_cm_near_the_object(scene, trials):
     result = trials["sphere"]
     views = perceive_trial(scene, _Slice(result, 8), VIEWPOINTS, source="depth")
     for view in views.values():
         assert view.hand_visible[0] and view.errors("hand")[0] < 0.01
+
+
+def test_depth_gripper_model_within_1_cm_near_the_object_from_side_views(scene, trials):
+    result = trials["sphere"]
+    views = perceive_trial(scene, _Slice(result, 8), (90, 180, -120), source="depth")
+    for vp, view in views.items():
+        assert view.hand_visible[0], vp
+        assert view.errors("hand")[0] < 0.01, (vp, view.errors("hand")[0])

@@ -17,6 +17,7 @@ import numpy as np
 
 from af_perception.camera import CameraModel
 from af_perception.geometry import Pose
+from af_perception.gripper import FreeSpace, GripperModel, fit_gripper
 from af_perception.shapes import ShapePrior, centre_estimate
 
 HsvBand = tuple[tuple[int, int, int], tuple[int, int, int]]
@@ -36,6 +37,8 @@ class Target:
     name: str
     bands: tuple[HsvBand, ...]
     prior: ShapePrior = field(default_factory=ShapePrior)
+    gripper: GripperModel | None = None
+    """Set: the target is the gripper, its position the model fit's centre point (:mod:`af_perception.gripper`)."""
 
 
 @dataclass(frozen=True)
@@ -56,10 +59,15 @@ class Detection:
     pixels: int
     points: int
     centroid: tuple[float, float]
+    status: str = "ok"
+    """Why not visible ("no_blob", "no_depth", and for the gripper model "too_few_points", "poor_fit"), or how
+    the position was found ("ok"; "model" for a gripper model fit)."""
 
     @classmethod
-    def unseen(cls, pixels: int = 0, centroid: tuple[float, float] = (math.nan, math.nan)) -> Detection:
-        return cls(False, np.full(3, np.nan), pixels, 0, centroid)
+    def unseen(
+        cls, pixels: int = 0, centroid: tuple[float, float] = (math.nan, math.nan), status: str = "no_blob"
+    ) -> Detection:
+        return cls(False, np.full(3, np.nan), pixels, 0, centroid, status)
 
 
 def hsv_mask(hsv: np.ndarray, bands: tuple[HsvBand, ...]) -> np.ndarray:
@@ -90,11 +98,13 @@ def detect_target(
     camera_pose: Pose,
     target: Target,
     settings: DetectorSettings,
+    hint: np.ndarray | None = None,
 ) -> Detection:
     """Find ``target`` in ``hsv`` (H, W, 3) uint8 with ``depth`` (H, W) m.
 
     ``camera_pose`` is the optical frame's pose in the output frame, which must have z up (a levelled frame such
-    as the observer frame): the shape fits assume a vertical z.
+    as the observer frame): the shape fits assume a vertical z. ``hint``: the object's position in that frame, if
+    known; of several green grippers the one nearest it is fitted.
     """
     mask = blob_mask(hsv_mask(hsv, target.bands), settings.min_blob_pixels)
     moments = cv2.moments(mask, binaryImage=True)
@@ -102,13 +112,15 @@ def detect_target(
     if pixels == 0:
         return Detection.unseen()
     centroid = (moments["m10"] / moments["m00"], moments["m01"] / moments["m00"])
+    if target.gripper is not None:
+        return _detect_gripper(mask, depth, camera, camera_pose, target.gripper, settings, pixels, centroid, hint)
     inner = cv2.erode(mask, _ERODE_KERNEL)
     # Small or thin blobs (far, or mostly hidden) would vanish under erosion: use them whole.
     rows, cols = np.nonzero(inner if cv2.countNonZero(inner) >= settings.min_points else mask)
     z = depth[rows, cols]
     valid = np.isfinite(z) & (z >= camera.near) & (z <= camera.far)
     if np.count_nonzero(valid) < settings.min_points:
-        return Detection.unseen(pixels, centroid)
+        return Detection.unseen(pixels, centroid, "no_depth")
     rows, cols, z = rows[valid], cols[valid], z[valid]
     near = np.abs(z - np.median(z)) <= DEPTH_GATE
     rows, cols, z = rows[near], cols[near], z[near]
@@ -116,6 +128,49 @@ def detect_target(
     points = camera.back_project(cols, rows, z) @ np.asarray(camera_pose.rotation).T
     position = centre_estimate(points, target.prior) + np.asarray(camera_pose.position)
     return Detection(True, position, pixels, len(points), centroid)
+
+
+def _detect_gripper(mask, depth, camera, camera_pose, model, settings, pixels, centroid, hint) -> Detection:
+    """The gripper: every green pixel with depth (the fingers are one or two pixels wide: no erosion; the
+    renderer's pixels are not mixed), grouped into 3D clusters (both arms have green grippers); the cluster
+    nearest ``hint`` (else the largest) is fitted with the box model, checked against the image's free space."""
+    count, labels = cv2.connectedComponents(mask, connectivity=8)
+    rows, cols = np.nonzero(mask)
+    z = depth[rows, cols]
+    valid = np.isfinite(z) & (z >= camera.near) & (z <= camera.far)
+    if np.count_nonzero(valid) < settings.min_points:
+        return Detection.unseen(pixels, centroid, "no_depth")
+    rows, cols, z = rows[valid], cols[valid], z[valid]
+    rotation = np.asarray(camera_pose.rotation)
+    points = camera.back_project(cols, rows, z) @ rotation.T
+    label = labels[rows, cols]
+    # Components whose medians lie within the depth gate of each other are one gripper (fingers split apart).
+    medians = {k: np.median(points[label == k], axis=0) for k in np.unique(label)}
+    groups: list[list[int]] = []
+    for k in sorted(medians, key=lambda k: -np.count_nonzero(label == k)):
+        for group in groups:
+            if np.linalg.norm(medians[k] - medians[group[0]]) <= DEPTH_GATE:
+                group.append(k)
+                break
+        else:
+            groups.append([k])
+    if len(groups) > 1:
+        if hint is not None and np.isfinite(hint).all():
+            local = np.asarray(hint) - np.asarray(camera_pose.position)
+            chosen = min(groups, key=lambda g: min(np.linalg.norm(medians[k] - local) for k in g))
+        else:
+            chosen = groups[0]
+        keep = np.isin(label, chosen)
+        points = points[keep]
+        green = np.isin(labels, chosen)
+    else:
+        green = mask > 0
+    near = np.abs(points @ rotation[:, 2] - np.median(points @ rotation[:, 2])) <= DEPTH_GATE
+    points = points[near]
+    fit = fit_gripper(points, model, FreeSpace(camera, rotation, depth, green))
+    if fit.status != "model":
+        return Detection(False, np.full(3, np.nan), pixels, len(points), centroid, fit.status)
+    return Detection(True, fit.position + np.asarray(camera_pose.position), pixels, len(points), centroid, "model")
 
 
 def detect(
@@ -139,4 +194,11 @@ def detect(
     if depth.shape != (camera.height, camera.width):
         raise ValueError(f"images are {depth.shape[::-1]} (W, H) but the camera is {camera.width} x {camera.height}")
     hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
-    return {t.name: detect_target(hsv, depth, camera, camera_pose, t, settings) for t in targets}
+    found = {t.name: detect_target(hsv, depth, camera, camera_pose, t, settings) for t in targets if t.gripper is None}
+    # The gripper last: the object found first tells which of several green grippers is the acting one.
+    objects = [d.position for d in found.values() if d.visible]
+    hint = objects[0] if objects else None
+    for t in targets:
+        if t.gripper is not None:
+            found[t.name] = detect_target(hsv, depth, camera, camera_pose, t, settings, hint)
+    return {t.name: found[t.name] for t in targets}

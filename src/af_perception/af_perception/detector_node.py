@@ -23,6 +23,7 @@ from af_core import topics
 from af_msgs.msg import Detection, WorldState
 from af_perception.detector import GREEN_BANDS, RED_BANDS, DetectorSettings, Target, detect
 from af_perception.geometry import Pose
+from af_perception.gripper import GripperModel
 from af_perception.ground_truth import ground_truth
 from af_perception.messages import camera_from_info, detection_message, image_to_numpy, pose_tuple
 from af_perception.scene import SimScene, object_prior
@@ -81,6 +82,7 @@ class DetectorNode(Node):
         radius = declare(self, "object_radius", 0.0289, "Object radius, m (shapes other than auto).")
         length = declare(self, "object_length", 0.13, "Cylinder length, m (shapes other than auto).")
         hand_offset = declare(self, "hand_offset", 0.0, "Push the hand estimate back along the ray by this, m.")
+        hand_model = declare(self, "hand_model", True, "Fit af_sim's palm-and-fingers model to the green points.")
         self.depth_scale = declare(self, "depth_scale", 0.001, "Metres per unit of 16UC1/mono16 depth.")
         self.tolerance_ns = int(declare(self, "sync_tolerance", 0.0, "Max colour/depth stamp difference, s.") * 1e9)
         self.study = declare(self, "study", "multi", "Simulated object set (auto shape): multi or single.")
@@ -89,7 +91,8 @@ class DetectorNode(Node):
             raise ValueError(f"object_shape must be auto or one of {', '.join(KINDS)}, got {self.shape!r}")
         fixed_prior = ShapePrior(self.shape, radius, length) if self.shape not in ("auto", "none") else ShapePrior()
         self.settings = DetectorSettings(min_blob_pixels=settings_min)
-        self.hand_target = Target("hand", green, ShapePrior(offset=hand_offset))
+        model = GripperModel() if hand_model else None
+        self.hand_target = Target("hand", green, ShapePrior(offset=hand_offset), gripper=model)
         self.object_target = Target("object", red, fixed_prior)
         self.geometry = None
         if self.source == "sim" or not pose_text.strip():

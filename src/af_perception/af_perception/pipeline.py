@@ -13,6 +13,7 @@ import numpy as np
 
 from af_perception import camera as camera_model
 from af_perception.detector import GREEN_BANDS, RED_BANDS, Target, detect
+from af_perception.gripper import GripperModel
 from af_perception.render import Renderer
 from af_perception.scene import SimScene, object_prior
 
@@ -91,8 +92,8 @@ def perceive_trial(
     else:
         camera = camera_model.kinect(downsample)
         renderer = Renderer(scene.client, camera)
-        targets = (Target("hand", GREEN_BANDS), Target("object", RED_BANDS, object_prior(result.spec.object_type,
-                                                                                        scene.study)))  # fmt: skip
+        hand = Target("hand", GREEN_BANDS, gripper=GripperModel())
+        targets = (hand, Target("object", RED_BANDS, object_prior(result.spec.object_type, scene.study)))
         poses = [scene.geometry.camera_pose(vp) for vp in viewpoints]
         in_observer = scene.geometry.optical_in_observer()
         for t in range(steps):
