@@ -136,6 +136,8 @@ LAUNCHER_DEFAULTS: dict[str, Any] = {
 """The launcher's settings (``launcher: {ros__parameters: ...}``); the ``af up`` options override them."""
 
 IMAGE = "sensor_msgs/msg/Image"
+DRAIN_S = 2.5
+"""Seconds the launcher keeps listening after the sim's schedule is done, before it stops the graph."""
 
 
 class ConfigError(ValueError):
@@ -692,6 +694,8 @@ def run_graph(graph: Graph, console: Console) -> int:
                 code = process.popen.returncode
                 if process.name == sim_name and code == 0 and settings["trials"]:
                     console.say("[launcher] the sim's schedule is done: stopping the graph")
+                    # The last windows and predictions follow the last END by the transformer's grace period.
+                    watch.spin(DRAIN_S)
                     finished = True
                     break
                 unclean.append(process.name)

@@ -1,0 +1,220 @@
+"""'af up' starts the real graph: a trial flows end to end, a killed node is named and restarted (or the
+graph stopped), SIGINT stops everything, and nothing the launcher started is left afterwards.
+
+The launcher runs as its own process (``.venv/bin/af up``) so that its signals are real; it is started through
+the ``processes`` fixture, which stops it at teardown whatever happens. Tests kill only PIDs their launcher
+started (children of its PID).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+from af_core import topics
+from af_core.processes import wait_until
+
+AF = str(Path(sys.prefix) / "bin" / "af")
+VIEWS = (0, 180)
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory) -> Path:
+    """A small AF model trained on a few simulated push and poke trials (it only has to predict something)."""
+    from af_sim.trial import TrialRunner, make_trial_spec
+
+    out = tmp_path_factory.mktemp("model")
+    trials = out / "trials.jsonl"
+    with TrialRunner() as runner, trials.open("w") as handle:
+        for a, action in enumerate(("push", "poke")):
+            for i in range(4):
+                spec = make_trial_spec(action, "vertical_cylinder", study="single", seed=100 * a + i)
+                handle.write(json.dumps(runner.run(spec).to_json()) + "\n")
+    path = out / "model.afm"
+    train = [
+        AF,
+        "train",
+        "--trials",
+        str(trials),
+        "--frame",
+        "af",
+        "--epochs",
+        "30",
+        "--seeds",
+        "7",
+        "--out",
+        str(path),
+    ]
+    subprocess.run(train, check=True, capture_output=True, timeout=300)
+    return path
+
+
+def write_config(path: Path, observers, on_node_exit: str, realtime: float = 1.0) -> Path:
+    path.write_text(
+        f"""launcher:
+  ros__parameters:
+    observers: {list(observers)}
+    on_node_exit: {on_node_exit}
+    grace_s: 3.0
+sim_node:
+  ros__parameters:
+    study: single
+    actions: push,poke
+    objects: vertical_cylinder
+    trials_per_combination: 50
+    realtime_factor: {realtime}
+    start_delay: 1.0
+/**:
+  ros__parameters:
+    study: single
+"""
+    )
+    return path
+
+
+def children(pid: int) -> dict[str, psutil.Process]:
+    """The launcher's node processes by ROS node name (from their ``-r __node:=NAME`` argument)."""
+    found = {}
+    for child in psutil.Process(pid).children():
+        try:
+            match = re.search(r"__node:=(\w+)", " ".join(child.cmdline()))
+        except psutil.NoSuchProcess:
+            continue
+        if match:
+            found[match.group(1)] = child
+    return found
+
+
+def output(launcher) -> str:
+    return launcher.log_path.read_text(errors="replace")
+
+
+def assert_all_gone(seen: dict[int, psutil.Process]) -> None:
+    alive = []
+    for process in seen.values():
+        try:
+            if process.is_running() and process.status() != psutil.STATUS_ZOMBIE:
+                alive.append(process)
+        except psutil.NoSuchProcess:
+            pass
+    assert not alive, f"left running: {alive}"
+
+
+class Counter:
+    """Counts messages on the graph's topics from this test process."""
+
+    def __init__(self, context):
+        import rclpy
+        import rclpy.executors
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        from af_msgs.msg import Detection, FrameWindow, Prediction, WorldState
+
+        self.node = rclpy.create_node("launch_test_counter", context=context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.counts: dict[str, int] = {}
+        self.first: dict[str, float] = {}
+        qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        subscribed = [(WorldState, topics.WORLD_STATE)]
+        for k in VIEWS:
+            subscribed += [
+                (Detection, topics.observer_topic(k, "detections")),
+                (FrameWindow, topics.observer_topic(k, "window")),
+                (Prediction, topics.observer_topic(k, "prediction")),
+            ]
+        for kind, topic in subscribed:
+            self.counts[topic] = 0
+            self.node.create_subscription(kind, topic, lambda msg, t=topic: self._count(t), qos)
+
+    def _count(self, topic: str) -> None:
+        self.counts[topic] += 1
+        self.first.setdefault(topic, time.monotonic())
+
+    def spin_until(self, predicate, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.05)
+        return True
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def test_full_graph_restarts_a_killed_detector_and_stops_cleanly_on_sigint(tmp_path, processes, rclpy_context, model):
+    config = write_config(tmp_path / "graph.yaml", VIEWS, "restart")
+    counter = Counter(rclpy_context)
+    started = time.monotonic()
+    launcher = processes.start("launcher", [AF, "up", str(config), "--model", str(model), "--log-dir", str(tmp_path)])
+    seen: dict[int, psutil.Process] = {}
+    try:
+        # A trial flows end to end: world state, detections, windows and a prediction on every observer.
+        assert counter.spin_until(lambda: all(counter.counts.values()), timeout=150), (counter.counts, output(launcher))
+        first_prediction = min(v for t, v in counter.first.items() if t.endswith("/prediction")) - started
+        ready = re.search(r"graph ready in ([\d.]+) s", output(launcher))
+        print(f"graph ready {ready.group(1)} s; first prediction {first_prediction:.1f} s after 'af up'")
+        nodes = children(launcher.pid)
+        assert set(nodes) == {"detector_0", "detector_180", "af_transformer", "af_predictor", "sim_node"}, nodes
+        seen.update({p.pid: p for p in nodes.values()})
+        assert wait_until(lambda: "[live] observer_180: trial" in output(launcher), timeout=30), output(launcher)
+        assert "[detector_180] " in output(launcher) and (tmp_path / "logs" / "detector_180.log").stat().st_size > 0
+
+        victim = nodes["detector_180"]
+        victim.send_signal(signal.SIGKILL)
+        restarted = "restarted detector_180 (pid "
+        assert wait_until(lambda: restarted in output(launcher), timeout=30), output(launcher)[-3000:]
+        text = output(launcher)
+        assert f"detector_180 (pid {victim.pid}) died: killed by SIGKILL; last lines:" in text
+        fresh = children(launcher.pid)["detector_180"]
+        assert fresh.pid != victim.pid
+        seen[fresh.pid] = fresh
+        detections = topics.observer_topic(180, "detections")
+        before = counter.counts[detections]
+        assert counter.spin_until(lambda: counter.counts[detections] > before + 5, timeout=60), "no detections again"
+        seen.update({p.pid: p for p in children(launcher.pid).values()})
+    finally:
+        counter.close()
+    launcher.popen.send_signal(signal.SIGINT)
+    code = launcher.popen.wait(timeout=60)
+    text = output(launcher)
+    assert "SIGINT: stopping the graph" in text, text[-3000:]
+    order = [m.group(1) for m in re.finditer(r"stopping (\w+) \(pid", text)]
+    assert order == ["sim_node", "af_predictor", "af_transformer", "detector_180", "detector_0"], order
+    assert code == 1, "a node died during the run: the exit code says so"
+    assert_all_gone(seen)
+
+
+def test_stop_on_node_exit_stops_the_graph_and_names_the_node(tmp_path, processes):
+    config = write_config(tmp_path / "graph.yaml", (0,), "stop")
+    launcher = processes.start("launcher", [AF, "up", str(config), "--log-dir", str(tmp_path)])
+    assert wait_until(lambda: "[live] observer_0: " in output(launcher), timeout=150), output(launcher)
+    nodes = children(launcher.pid)
+    assert set(nodes) == {"detector_0", "af_transformer", "sim_node"}, nodes
+    nodes["af_transformer"].send_signal(signal.SIGKILL)
+    code = launcher.popen.wait(timeout=60)
+    text = output(launcher)
+    assert f"af_transformer (pid {nodes['af_transformer'].pid}) died: killed by SIGKILL" in text, text[-3000:]
+    assert "on_node_exit=stop: stopping the graph" in text
+    assert code == 1
+    assert_all_gone({p.pid: p for p in nodes.values()})
+
+
+def test_a_finished_schedule_stops_the_graph_with_exit_code_zero(tmp_path, processes):
+    config = write_config(tmp_path / "graph.yaml", (0,), "stop", realtime=0.0)
+    launcher = processes.start("launcher", [AF, "up", str(config), "--trials", "1", "--log-dir", str(tmp_path)])
+    code = launcher.popen.wait(timeout=150)
+    text = output(launcher)
+    assert code == 0, text[-3000:]
+    assert "the sim's schedule is done: stopping the graph" in text and "[live] observer_0: 4 windows" in text, text
+    assert "stopped 3 nodes" in text
