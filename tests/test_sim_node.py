@@ -105,3 +105,14 @@ def test_bad_parameter_exits_2_with_a_message(processes):
     sim = start_sim(processes, actions="poke,wave")
     assert sim.popen.wait(timeout=60) == 2
     assert "wave" in sim.log_tail() and "push, poke, move_away, bring_to_mouth" in sim.log_tail()
+
+
+def test_shuffled_schedule_holds_the_same_trials_in_a_seeded_order():
+    from af_sim.sim_node import schedule
+
+    combos = (["push", "move_away"], ["sphere", "vertical_cylinder"])
+    plain = schedule("multi", "fixed", *combos, 3, seed=5)
+    shuffled = schedule("multi", "fixed", *combos, 3, seed=5, shuffle=True)
+    assert shuffled == schedule("multi", "fixed", *combos, 3, seed=5, shuffle=True)
+    assert shuffled != plain and sorted(shuffled, key=lambda spec: spec.seed) == plain
+    assert [spec.action for spec in shuffled[:6]] != ["push"] * 6

@@ -25,6 +25,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose, PoseStamped
@@ -90,9 +91,19 @@ def parse_list(text: str, accepted: tuple[str, ...], what: str) -> list[str]:
 
 
 def schedule(
-    study: str, setting: str, action_names: list[str], object_names: list[str], per_combination: int, seed: int
+    study: str,
+    setting: str,
+    action_names: list[str],
+    object_names: list[str],
+    per_combination: int,
+    seed: int,
+    shuffle: bool = False,
 ) -> list[trials.TrialSpec]:
-    """Every (action, object) combination ``per_combination`` times; trial ``k`` draws from seed ``seed + k``."""
+    """Every (action, object) combination ``per_combination`` times; trial ``k`` draws from seed ``seed + k``.
+
+    ``shuffle`` runs the same trials in an order drawn from ``seed`` (a random sequence of actions for a live
+    audience); each trial keeps its own draws, so a shuffled schedule holds exactly the unshuffled trials.
+    """
     specs = []
     for action in action_names:
         for object_type in object_names:
@@ -102,6 +113,8 @@ def schedule(
                         action, object_type, study=study, setting=setting or None, seed=seed + len(specs)
                     )
                 )
+    if shuffle:
+        specs = [specs[i] for i in np.random.default_rng(seed).permutation(len(specs))]
     return specs
 
 
@@ -123,6 +136,7 @@ class SimNode(Node):
         object_text = declare(self, "objects", "", "comma-separated objects; empty: all of the study's")
         per_combination = declare(self, "trials_per_combination", 1, "trials of every (action, object) pair")
         seed = declare(self, "seed", 0, "trial k draws its angle and position from seed + k")
+        shuffle = declare(self, "shuffle", False, "run the schedule in a random order drawn from the seed")
         self.on_done = declare(self, "on_done", "idle", "after the schedule: idle (keep serving) or exit")
         # Dynamically typed so that 0, [0, 30] and "0,30" all work from the command line.
         cameras = self.declare_parameter(
@@ -157,6 +171,7 @@ class SimNode(Node):
                 parse_list(object_text, trials.STUDY_OBJECTS[study], "objects"),
                 per_combination,
                 seed,
+                shuffle,
             )
         except trials.TrialInputError as error:
             raise ValueError(str(error)) from None

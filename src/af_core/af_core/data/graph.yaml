@@ -22,6 +22,7 @@ sim_node:
     actions: ""             # empty: all of the study's
     objects: ""
     trials_per_combination: 1000
+    shuffle: true           # a random sequence of actions and objects, not 1000 pushes first
     realtime_factor: 1.0    # free run at real time
     start_delay: 2.0
     on_done: idle
