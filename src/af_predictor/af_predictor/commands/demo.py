@@ -1,9 +1,9 @@
 """Run the node graph end to end on a small profile and report AF against EF from every viewpoint.
 
-Starts, each as its own process in a ROS domain of its own: one detector per observer (simulator source:
-ground truth through each observer's frame), the transformer, the recorder and the sim node, which runs the
+Starts the graph with `af up` in a ROS domain of its own: one detector per observer (simulator source: ground
+truth through each observer's frame), the transformer, the recorder and the sim node, which runs the
 multi-object study in the fixed setting (--trials-per-combination trials of each action and object). When the
-schedule is done the graph is stopped and the recorded bag is the data set: the actor's view (0 degrees) of
+schedule is done the graph stops and the recorded bag is the data set: the actor's view (0 degrees) of
 the training split trains an AF and an EF ensemble (`af train`), and both are evaluated from every viewpoint
 (`af eval`). Prints the headline table and writes DIR/report.md with the per-viewpoint accuracy.
 
@@ -22,7 +22,6 @@ from pathlib import Path
 
 from af_core import ros_env, topics
 from af_core.cli import UsageError
-from af_core.processes import ProcessGroup
 
 HELP = "run the graph end to end on a small profile, train on the actor's view, evaluate AF and EF everywhere"
 
@@ -40,144 +39,39 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=1, help="seed of the trial schedule (1)")
 
 
-def _executable(package: str, name: str) -> str:
-    path = Path(sys.prefix) / "lib" / package / name
-    if not path.exists():
-        raise UsageError(f"node executable {path} is missing: run ./dev setup")
-    return str(path)
+def graph_config(viewpoints: list[int], per_combination: int, seed: int, log_dir: Path) -> str:
+    """The ROS 2 parameter file of the demo's graph (see docs/launch.md): reproducible, as fast as it runs."""
+    observers = ", ".join(str(v) for v in viewpoints)
+    return f"""# af demo: the multi-object study, fixed setting, simulator-provided positions, as fast as possible
+launcher:
+  ros__parameters:
+    observers: [{observers}]
+    source: sim
+    on_node_exit: stop
+    random_seed: false
+    trials: {per_combination}
+    log_dir: {log_dir}
+sim_node:
+  ros__parameters:
+    study: multi
+    setting: fixed
+    seed: {seed}
+    realtime_factor: 0.0
+    start_delay: 5.0  # the world state is volatile: let every detector match it first
+/**:
+  ros__parameters:
+    study: multi
+"""
 
 
-class GraphWatch:
-    """An rclpy node in this process that counts what the graph publishes (readiness and progress)."""
-
-    def __init__(self, viewpoints: list[int]):
-        import rclpy
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-
-        from af_msgs.msg import FrameWindow, TrialEvent
-
-        rclpy.init(args=[])
-        self.node = rclpy.create_node("af_demo_watch")
-        self.ended_trials: set[int] = set()
-        self.windows = 0
-        latched = QoSProfile(
-            depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-        )
-        self.node.create_subscription(TrialEvent, topics.TRIAL_EVENTS, self._on_event, latched)
-        for viewpoint in viewpoints:
-            self.node.create_subscription(FrameWindow, topics.observer_topic(viewpoint, "window"), self._on_window, 100)
-
-    def _on_event(self, msg) -> None:
-        if msg.event == msg.END:
-            self.ended_trials.add(msg.trial_id)
-
-    def _on_window(self, msg) -> None:
-        self.windows += 1
-
-    def subscribers(self, topic: str) -> int:
-        return self.node.count_subscribers(topic)
-
-    def spin_until(self, predicate, timeout: float) -> bool:
-        import rclpy
-
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            if time.monotonic() > deadline:
-                return False
-            rclpy.spin_once(self.node, timeout_sec=0.05)
-        return True
-
-    def close(self) -> None:
-        import rclpy
-
-        self.node.destroy_node()
-        rclpy.try_shutdown()
-
-
-def run_graph(out: Path, viewpoints: list[int], per_combination: int, seed: int, env: dict) -> Path:
-    """Run the graph until the sim node's schedule is done; returns the recorded bag directory."""
-    from tqdm import tqdm
-
+def run_graph(out: Path, viewpoints: list[int], per_combination: int, seed: int) -> Path:
+    """Run the graph with ``af up`` until its schedule is done; returns the recorded bag directory."""
     bag = out / "bag"
+    config = out / "graph.yaml"
+    config.write_text(graph_config(viewpoints, per_combination, seed, out))
     n_trials = STUDY_ACTIONS * STUDY_OBJECTS * per_combination
-    expected_windows = 2 * len(viewpoints) * n_trials  # an AF and an EF window per observer and trial
-    os.environ.update(env)
-    watch = GraphWatch(viewpoints)
-    try:
-        with ProcessGroup(out / "logs", env=env) as group:
-            for viewpoint in viewpoints:
-                name = f"detector_{topics.observer_name(viewpoint).removeprefix('observer_')}"
-                group.start(
-                    name,
-                    [
-                        _executable("af_perception", "detector_node"),
-                        "--ros-args",
-                        "-r",
-                        f"__node:={name}",
-                        "-p",
-                        f"viewpoint_deg:={viewpoint}",
-                        "-p",
-                        "source:=sim",
-                        "-p",
-                        "study:=multi",
-                    ],
-                )
-            group.start(
-                "transformer",
-                [_executable("af_frame", "transformer_node"), "--ros-args", "-p", f"viewpoints:={viewpoints}"],
-            )
-            group.start("recorder", [str(Path(sys.prefix) / "bin" / "af"), "record", "-o", str(bag)])
-            # Ready when every detector listens to the world state, and the transformer and the recorder
-            # listen to every observer's detections (the recorder subscribes to topics once they appear).
-            ready = watch.spin_until(
-                lambda: (
-                    watch.subscribers(topics.WORLD_STATE) >= len(viewpoints)
-                    and all(watch.subscribers(topics.observer_topic(v, "detections")) >= 2 for v in viewpoints)
-                    and all(watch.subscribers(topics.observer_topic(v, "window")) >= 2 for v in viewpoints)
-                ),
-                timeout=120,
-            )
-            if not ready:
-                raise RuntimeError(f"the graph did not come up within 120 s; logs in {out / 'logs'}")
-            # The sim node's world state is volatile: its start delay lets every detector match it first.
-            sim = group.start(
-                "sim",
-                [
-                    _executable("af_sim", "sim_node"),
-                    "--ros-args",
-                    "-p",
-                    "study:=multi",
-                    "-p",
-                    "setting:=fixed",
-                    "-p",
-                    f"trials_per_combination:={per_combination}",
-                    "-p",
-                    f"seed:={seed}",
-                    "-p",
-                    "on_done:=exit",
-                    "-p",
-                    "realtime_factor:=0.0",
-                    "-p",
-                    "start_delay:=2.0",
-                ],
-            )
-            with tqdm(total=n_trials, desc="trials", unit="trial") as bar:
-                while sim.running():
-                    watch.spin_until(lambda: not sim.running(), timeout=0.5)
-                    bar.update(len(watch.ended_trials) - bar.n)
-                watch.spin_until(lambda: len(watch.ended_trials) >= n_trials, timeout=5)
-                bar.update(len(watch.ended_trials) - bar.n)
-            if sim.popen.returncode != 0:
-                raise RuntimeError(f"the sim node exited with {sim.popen.returncode}:\n{sim.log_tail()}")
-            # The last windows follow the last END by the transformer's grace period.
-            watch.spin_until(lambda: watch.windows >= expected_windows, timeout=30)
-            watch.spin_until(lambda: False, timeout=1.0)  # let the recorder take the last ones
-        print(
-            f"graph: {len(watch.ended_trials)} of {n_trials} trials, "
-            f"{watch.windows} of {expected_windows} windows; bag {bag}"
-        )
-    finally:
-        watch.close()
+    print(f"graph: {n_trials} trials, observers {viewpoints}; node logs in {out / 'logs'}", flush=True)
+    _af("up", str(config), "--record", str(bag))
     return bag
 
 
@@ -201,8 +95,8 @@ def headline(results: dict) -> list[float]:
 def run_pipeline(args: argparse.Namespace, out: Path, viewpoints: list[int]) -> dict[str, list[float]]:
     """Graph run, then training and evaluation of both frames; the per-viewpoint accuracy of each."""
     with ros_env.reserve_domain() as domain:
-        env = ros_env.configure(dict(os.environ, ROS_DOMAIN_ID=str(domain)))
-        bag = run_graph(out, viewpoints, args.trials_per_combination, args.seed, env)
+        os.environ["ROS_DOMAIN_ID"] = str(domain)  # af up and its nodes run in this domain
+        bag = run_graph(out, viewpoints, args.trials_per_combination, args.seed)
     _af("bag", "info", str(bag))
     per_frame = {}
     for frame in ("af", "ef"):
