@@ -43,3 +43,10 @@ def test_parse_viewpoints():
 def test_parse_observer_name_rejects_garbage():
     with pytest.raises(ValueError, match="observer_<k>"):
         topics.parse_observer_name("camera_3")
+
+
+def test_viewpoint_parameter():
+    assert topics.viewpoint_parameter([0, -180, 30]) == [0, 180, 30]
+    for bad in ([], [45], [0, 360]):
+        with pytest.raises(ValueError, match="bad parameter 'viewpoints'"):
+            topics.viewpoint_parameter(bad)

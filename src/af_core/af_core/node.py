@@ -12,13 +12,29 @@ from af_core import ros_env
 def declare(node: Any, name: str, default: Any, description: str, *, read_only: bool = False) -> Any:
     """Declare a typed parameter with a description and return its value.
 
-    The parameter type is the type of ``default`` (bool, int, float, str or a list of one of them); ROS
-    rejects an override of another type at start-up with a message naming the parameter.
+    The parameter type is the type of ``default`` (bool, int, float, str or a list of one of them); an override
+    of another type raises ``ValueError`` naming the parameter, which :func:`run` turns into exit code 2.
     """
     from rcl_interfaces.msg import ParameterDescriptor
+    from rclpy.exceptions import ParameterException
 
     descriptor = ParameterDescriptor(description=description, read_only=read_only)
-    return node.declare_parameter(name, default, descriptor).value
+    try:
+        return node.declare_parameter(name, default, descriptor).value
+    except ParameterException as error:
+        raise ValueError(f"bad parameter {name!r}: {error}") from None
+
+
+def reliable_qos(depth: int) -> Any:
+    """Reliable, volatile, keep-last ``depth``: matches volatile and transient-local publishers alike."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
 
 
 def run(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:

@@ -18,13 +18,12 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Vector3
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import Marker, MarkerArray
 
 from af_core import node as af_node
 from af_core import topics
+from af_core.node import reliable_qos
 from af_frame.assembly import TrackFailure, TrackKey, TrackWindows, TrialAssembler, TrialInfo
 from af_frame.errors import FrameError
 from af_frame.frames import Frame
@@ -38,35 +37,6 @@ AXIS_COLOURS = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 """Red x, green y, blue z, as in thesis figure 11 and RViz."""
 EXPIRE_PERIOD_S = 0.1
 THROTTLE_S = 5.0
-
-
-def _reliable(depth: int) -> QoSProfile:
-    # Volatile on purpose: a volatile subscription matches volatile and transient-local publishers alike, and a
-    # missed START is recovered from END, which carries the same trial information.
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.VOLATILE,
-    )
-
-
-def _declare(node: Node, name: str, default, description: str):
-    try:
-        return af_node.declare(node, name, default, description)
-    except ParameterException as error:  # a wrong type on the command line: one clear line, no traceback
-        raise ValueError(f"bad parameter {name!r}: {error}") from None
-
-
-def _viewpoints(values: list[int]) -> list[int]:
-    canonical = [topics.canonical_viewpoint(value) for value in values]
-    bad = [value for value, k in zip(values, canonical, strict=True) if k not in topics.VIEWPOINTS_DEG]
-    if not values or bad or len(set(canonical)) != len(canonical):
-        raise ValueError(
-            f"bad parameter 'viewpoints': must list distinct viewpoints from {sorted(topics.VIEWPOINTS_DEG)}, "
-            f"got {list(values)}"
-        )
-    return canonical
 
 
 def _stamp_ns(stamp: Time) -> int:
@@ -130,34 +100,47 @@ class TransformerNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        self.viewpoints = _viewpoints(
-            _declare(self, "viewpoints", list(topics.VIEWPOINTS_DEG), "Observer viewpoints to transform, degrees.")
+        declare = af_node.declare
+        self.viewpoints = topics.viewpoint_parameter(
+            af_node.declare(
+                self, "viewpoints", list(topics.VIEWPOINTS_DEG), "Observer viewpoints to transform, degrees."
+            )
         )
         try:
             settings = WindowSettings(
-                length=_declare(self, "window_length", 5, "Hand samples per window (thesis: 5)."),
-                vicinity=_declare(self, "vicinity", 0.20, "Radius around the object whose entry starts a window, m."),
-                max_gap=_declare(self, "max_gap", 2, "Longest run of missing samples filled by interpolation."),
-                max_filled=_declare(self, "max_filled", 2, "Most interpolated samples one window may hold."),
-                min_speed=_declare(self, "min_speed", 0.01, "Smallest horizontal entry speed for an AF, m/s."),
+                length=declare(self, "window_length", 5, "Hand samples per window (thesis: 5)."),
+                vicinity=af_node.declare(
+                    self, "vicinity", 0.20, "Radius around the object whose entry starts a window, m."
+                ),
+                max_gap=declare(self, "max_gap", 2, "Longest run of missing samples filled by interpolation."),
+                max_filled=declare(self, "max_filled", 2, "Most interpolated samples one window may hold."),
+                min_speed=declare(self, "min_speed", 0.01, "Smallest horizontal entry speed for an AF, m/s."),
             )
             self.assembler = TrialAssembler(
                 settings,
                 Counter(),
-                object_samples=_declare(
+                object_samples=declare(
                     self, "object_samples", 5, "First visible object samples whose median is the frame origin."
                 ),
-                end_grace_s=_declare(self, "end_grace_s", 0.5, "Wait after a trial END for detections in flight, s."),
-                unknown_trial_timeout_s=_declare(
+                end_grace_s=af_node.declare(
+                    self, "end_grace_s", 0.5, "Wait after a trial END for detections in flight, s."
+                ),
+                unknown_trial_timeout_s=declare(
                     self, "unknown_trial_timeout_s", 5.0, "Drop detections of a trial no event announced after, s."
                 ),
-                max_open_trials=_declare(self, "max_open_trials", 4, "Trials buffered at once; the oldest is ended."),
+                max_open_trials=af_node.declare(
+                    self, "max_open_trials", 4, "Trials buffered at once; the oldest is ended."
+                ),
             )
         except FrameError as error:  # the library names the setting: same name as the parameter
             raise ValueError(f"bad parameter: {error}") from None
-        depth = _declare(self, "queue_depth", 100, "Reliable keep-last depth of the subscriptions.")
-        self.marker_length = _declare(self, "marker_length", 0.10, "Length of the action-frame marker arrows, m.")
-        summary_period = _declare(self, "summary_period_s", 10.0, "Period of the count log line and /diagnostics, s.")
+        depth = declare(self, "queue_depth", 100, "Reliable keep-last depth of the subscriptions.")
+        self.marker_length = af_node.declare(
+            self, "marker_length", 0.10, "Length of the action-frame marker arrows, m."
+        )
+        summary_period = af_node.declare(
+            self, "summary_period_s", 10.0, "Period of the count log line and /diagnostics, s."
+        )
         for name, value in (("queue_depth", depth), ("marker_length", self.marker_length)):
             if not value > 0:
                 raise ValueError(f"bad parameter {name!r}: must be > 0, got {value!r}")
@@ -167,25 +150,25 @@ class TransformerNode(Node):
         self._logged_counts: Counter = Counter()
 
         self._window_publishers = {
-            k: self.create_publisher(FrameWindow, topics.observer_topic(k, "window"), _reliable(50))
+            k: self.create_publisher(FrameWindow, topics.observer_topic(k, "window"), reliable_qos(50))
             for k in self.viewpoints
         }
         self._marker_publishers = {
-            k: self.create_publisher(MarkerArray, topics.observer_topic(k, "action_frame_markers"), _reliable(10))
+            k: self.create_publisher(MarkerArray, topics.observer_topic(k, "action_frame_markers"), reliable_qos(10))
             for k in self.viewpoints
         }
-        self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", _reliable(10))
+        self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", reliable_qos(10))
         self._inputs = [
             self.create_subscription(
                 Detection,
                 topics.observer_topic(k, "detections"),
                 lambda msg, k=k: self._on_detection(k, msg),
-                _reliable(depth),
+                reliable_qos(depth),
             )
             for k in self.viewpoints
         ]
         self._inputs.append(
-            self.create_subscription(TrialEvent, topics.TRIAL_EVENTS, self._on_trial_event, _reliable(50))
+            self.create_subscription(TrialEvent, topics.TRIAL_EVENTS, self._on_trial_event, reliable_qos(50))
         )
         self.create_timer(EXPIRE_PERIOD_S, lambda: self._publish(self.assembler.expire(time.monotonic())))
         self.create_timer(summary_period, self._summarise)

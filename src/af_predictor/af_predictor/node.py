@@ -23,12 +23,11 @@ from collections import Counter
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Vector3
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from af_core import node as af_node
 from af_core import topics
+from af_core.node import reliable_qos
 from af_msgs.msg import FrameWindow, Prediction
 from af_predictor.dataset import WindowError
 from af_predictor.model import configure_torch
@@ -39,23 +38,6 @@ NODE_NAME = "af_predictor"
 INFORMATION_COUNTS = frozenset({"predictions_published", "other_frame_kind", "out_of_range"})
 """Counts that describe normal traffic; every other count is a rejected window."""
 THROTTLE_S = 5.0
-
-
-def _reliable(depth: int) -> QoSProfile:
-    # Volatile: matches volatile and transient-local publishers (live transformer and bag replay) alike.
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.VOLATILE,
-    )
-
-
-def _declare(node: Node, name: str, default, description: str):
-    try:
-        return af_node.declare(node, name, default, description)
-    except ParameterException as error:  # a wrong type on the command line: one clear line, no traceback
-        raise ValueError(f"bad parameter {name!r}: {error}") from None
 
 
 def _vector(xyz: np.ndarray, kind=Vector3):
@@ -89,17 +71,22 @@ class PredictorNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        path = _declare(self, "model_path", "", "Model file written by 'af train' (required).")
-        viewpoints = _declare(self, "viewpoints", list(topics.VIEWPOINTS_DEG), "Observer viewpoints, degrees.")
-        self.strict = _declare(self, "strict_frame_kind", False, "Reject (warn on) windows of the other frame kind.")
-        self.margin = _declare(self, "range_margin", RANGE_MARGIN, "Slack beyond the training range, of its span.")
-        depth = _declare(self, "queue_depth", 50, "Reliable keep-last depth of subscriptions and publishers.")
-        summary_period = _declare(self, "summary_period_s", 10.0, "Period of the count log line and /diagnostics, s.")
+        declare = af_node.declare
+        path = declare(self, "model_path", "", "Model file written by 'af train' (required).")
+        viewpoints = declare(self, "viewpoints", list(topics.VIEWPOINTS_DEG), "Observer viewpoints, degrees.")
+        self.strict = af_node.declare(
+            self, "strict_frame_kind", False, "Reject (warn on) windows of the other frame kind."
+        )
+        self.margin = af_node.declare(
+            self, "range_margin", RANGE_MARGIN, "Slack beyond the training range, of its span."
+        )
+        depth = declare(self, "queue_depth", 50, "Reliable keep-last depth of subscriptions and publishers.")
+        summary_period = af_node.declare(
+            self, "summary_period_s", 10.0, "Period of the count log line and /diagnostics, s."
+        )
         if not path:
             raise ValueError("parameter 'model_path' is required: the model file written by 'af train'")
-        bad = [v for v in viewpoints if v not in topics.VIEWPOINTS_DEG]
-        if bad or not viewpoints:
-            raise ValueError(f"bad parameter 'viewpoints': {bad or 'empty'}; expected some of {topics.VIEWPOINTS_DEG}")
+        viewpoints = topics.viewpoint_parameter(viewpoints)
         if not (math.isfinite(self.margin) and self.margin >= 0):
             raise ValueError(f"bad parameter 'range_margin': must be a finite number >= 0, got {self.margin!r}")
         if depth < 1:
@@ -111,7 +98,7 @@ class PredictorNode(Node):
         self.counts: Counter = Counter()
         self._logged_counts: Counter = Counter()
         self._prediction_publishers = {
-            k: self.create_publisher(Prediction, topics.observer_topic(k, "prediction"), _reliable(depth))
+            k: self.create_publisher(Prediction, topics.observer_topic(k, "prediction"), reliable_qos(depth))
             for k in viewpoints
         }
         self._inputs = [
@@ -119,11 +106,11 @@ class PredictorNode(Node):
                 FrameWindow,
                 topics.observer_topic(k, "window"),
                 lambda msg, k=k: self._on_window(k, msg),
-                _reliable(depth),
+                reliable_qos(depth),
             )
             for k in viewpoints
         ]
-        self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", _reliable(10))
+        self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", reliable_qos(10))
         self.create_timer(summary_period, self._summarise)
         layout = self.model.layout
         self.get_logger().info(
