@@ -117,14 +117,17 @@ def test_grasp_approach_depends_on_the_goal(runner, object_type, angle):
         assert difference > 0.005, (first, second, difference)
 
 
-def test_grasp_spline_is_continuous_through_p2(runner):
+def test_grasp_spline_comes_to_rest_at_p2(runner):
     plan = actions.plan_action(runner.world, "bring_to_mouth", "sphere", -60.0, (0.516, 0.0, 1.0439))
     knots = actions.ACTIONS["bring_to_mouth"].knots
-    # The commanded samples pass through the via-point joint angles and do not stop at P2.
+    # The commanded samples pass through the via-point joint angles, the hand moves on through P1 (no stop there)
+    # and slows to rest at P2, where the fingers close, before it carries the object to P3.
     for k, solution in zip(knots, plan.ik, strict=True):
         assert np.allclose(plan.joint_samples[k], solution.joints, atol=1e-9)
-    p2 = knots[2]
-    assert np.abs(plan.joint_samples[p2 + 1] - plan.joint_samples[p2 - 1]).max() > 0.05
+    p1, p2 = knots[1], knots[2]
+    assert np.abs(plan.joint_samples[p1 + 1] - plan.joint_samples[p1 - 1]).max() > 0.05
+    into_p2 = np.abs(plan.joint_samples[p2] - plan.joint_samples[p2 - 1]).max()
+    assert into_p2 < 0.5 * np.abs(plan.joint_samples[p2 - 2] - plan.joint_samples[p2 - 3]).max()
     assert plan.close_index == p2 - actions.GRASP_CLOSE_LEAD
 
 

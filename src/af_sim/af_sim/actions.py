@@ -30,11 +30,13 @@ fingers closing across the approach direction.
 Inverse kinematics: damped least squares over the torso (2 joints, down-weighted) and the left arm (7 joints)
 at every via-point, position and orientation, each started from the previous via-point's solution. The
 via-point joint angles are joined by cubic splines with zero velocity at their ends (``scipy CubicSpline``,
-clamped), sampled at 20 equal intervals. Grasp actions use one spline through all four via-points (knots at
-samples 0, 9, 13, 20), as in the thesis, so the approach to the object already depends on the goal P3; the
-fingers are commanded closed on the interval that ends at P2 (:data:`GRASP_CLOSE_LEAD`) and the hand moves on
-towards P3 without stopping. Push and poke split the spline at P1, where the hand stops (pieces P0-P1 and
-P1-P2-P3, so the push starts along P1-P3 and not sideways).
+clamped), sampled at 20 equal intervals. Grasp actions follow one spline through all four via-points (knots at
+samples 0, 10, 14, 20), as in the thesis, up to P1, so the approach to the object already depends on the goal
+P3; from P1 a cubic that leaves with that spline's joint velocities brings the hand to rest at P2 (caught while
+the hand swept past P2, objects ended up off-centre in the grasp), and a clamped spline carries it on to P3.
+The fingers are commanded closed on the interval that ends at P2 (:data:`GRASP_CLOSE_LEAD`).
+Push and poke split the spline at P1, where the hand stops (pieces P0-P1 and P1-P2-P3, so the push starts
+along P1-P3 and not sideways).
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pybullet
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import CubicHermiteSpline, CubicSpline
 from scipy.spatial.transform import Rotation
 
 from af_sim import robot
@@ -74,8 +76,8 @@ TORSO_IK_WEIGHT = 0.3
 class ActionSpec:
     """One action: angle range (degrees), command rate (Hz), whether it grasps, knot sample indices of the
     via-points P0..P3 on the 0..20 sample grid, the via-point ``stop`` where the hand halts (the spline is
-    split there; ``None``: one spline through all four via-points), and the goal of a grasp action (world, m)
-    or ``None``."""
+    split there; ``None``: the grasp spline, through all four via-points up to P1, coming to rest at P2), and
+    the goal of a grasp action (world, m) or ``None``."""
 
     name: str
     angle_range_deg: tuple[float, float]
@@ -93,10 +95,10 @@ class ActionSpec:
 _PUSH_RANGE = (-105.0, -75.0)
 _GRASP_RANGE = (-110.0, -35.0)
 _CARRY_Z = TABLE_TOP_Z + CARRY_HEIGHT
-_GRASP_KNOTS = (0, 9, 13, 20)
-# Grasps: one spline through P0..P3, so the approach already bends towards the goal. P1-P2 gets 4 samples (a
-# slow final approach) and the carry 7; a later P2 knot leaves more of the 5-sample window after the 20 cm
-# vicinity entry for the goal to shape (the window is samples 5-11 with these knots).
+_GRASP_KNOTS = (0, 10, 14, 20)
+# Grasps: the spline through P0..P3 up to P1, so the approach already bends towards the goal; P1-P2 gets 4 samples
+# (a slow final approach that comes to rest at P2, where the fingers close) and the carry 6. The 5-sample window
+# after the 20 cm vicinity entry (samples 5-11 with these knots) is mostly the goal-shaped part before P1.
 ACTIONS: dict[str, ActionSpec] = {
     spec.name: spec
     for spec in (
@@ -117,8 +119,8 @@ TOP_DOWN_P1_LIFT = 0.05
 top (the horizontal cylinder, 6.5 cm long along the approach, reaches past P1) before closing round it."""
 GRASP_CLOSE_LEAD = 1
 """Grasps: the fingers are commanded closed this many samples before the P2 knot, so that they close as the hand
-reaches P2; the hand does not stop there (it passes P2 on its way to P3), and fingers commanded only at P2
-would still be open when it has moved on."""
+comes to rest at P2 (it leaves again at once, towards P3, and fingers commanded only at P2 would still be
+closing when it moves on)."""
 GRIPPER_ANGLE_DEG = {"vertical_cylinder": 90.0, "sphere": 160.0, "horizontal_cylinder": 160.0}
 """Gripper angle of grasp actions per object, degrees: 90 approaches horizontally, 180 would point down."""
 
@@ -280,7 +282,14 @@ def plan_action(world: World, action: str, object_type: str, angle_deg: float, o
     q = np.stack([s.joints for s in solutions])
     grid = np.arange(SAMPLE_INTERVALS + 1, dtype=float)
     if spec.stop is None:
-        samples = CubicSpline(knots, q, bc_type="clamped")(grid)
+        # Grasp: the spline through all four via-points up to P1 (so the approach depends on P3), then a cubic
+        # leaving P1 with that spline's joint velocities and coming to rest at P2, then P2-P3 from rest to rest.
+        whole = CubicSpline(knots, q, bc_type="clamped")
+        rest = np.zeros_like(q[0])
+        approach = CubicHermiteSpline(knots[1:3], q[1:3], np.stack([whole(knots[1], 1), rest]))
+        carry = CubicSpline(knots[2:], q[2:], bc_type="clamped")
+        segment = np.searchsorted(knots[1:3], grid)  # 0: up to P1, 1: P1-P2, 2: after P2
+        samples = np.choose(segment[:, None], [whole(grid), approach(grid), carry(grid)])
     else:
         first = CubicSpline(knots[: spec.stop + 1], q[: spec.stop + 1], bc_type="clamped")
         second = CubicSpline(knots[spec.stop :], q[spec.stop :], bc_type="clamped")

@@ -14,7 +14,7 @@ at the start configuration. After the last one the robot holds its pose for :dat
 object pose is read.
 
 Grasp assistance: from the tick before P2 on (:data:`af_sim.actions.GRASP_CLOSE_LEAD`), the fingers are
-commanded closed, so that they close as the hand reaches P2. Once both fingers touch the
+commanded closed, so that they close as the hand comes to rest at P2. Once both fingers touch the
 object, a fixed constraint holds it relative to the gripper, limited to :data:`GRASP_FORCE` (the friction two
 fingers squeezing with their 20 N motors and friction 1.0 could supply). Without contact on both fingers there
 is no constraint, so a missed grasp stays a miss. It is never released during an action.
