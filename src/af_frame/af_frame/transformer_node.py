@@ -16,13 +16,13 @@ from collections import Counter
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Vector3
 from rclpy.node import Node
 from visualization_msgs.msg import Marker, MarkerArray
 
 from af_core import node as af_node
 from af_core import topics
+from af_core.diagnostics import CountReport
 from af_core.node import reliable_qos
 from af_frame.assembly import TrackFailure, TrackKey, TrackWindows, TrialAssembler, TrialInfo
 from af_frame.errors import FrameError
@@ -147,7 +147,6 @@ class TransformerNode(Node):
         if not (math.isfinite(summary_period) and summary_period > 0):
             raise ValueError(f"bad parameter 'summary_period_s': must be a finite number > 0 s, got {summary_period!r}")
         self.counts = self.assembler.counts
-        self._logged_counts: Counter = Counter()
 
         self._window_publishers = {
             k: self.create_publisher(FrameWindow, topics.observer_topic(k, "window"), reliable_qos(50))
@@ -157,7 +156,6 @@ class TransformerNode(Node):
             k: self.create_publisher(MarkerArray, topics.observer_topic(k, "action_frame_markers"), reliable_qos(10))
             for k in self.viewpoints
         }
-        self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", reliable_qos(10))
         self._inputs = [
             self.create_subscription(
                 Detection,
@@ -171,7 +169,15 @@ class TransformerNode(Node):
             self.create_subscription(TrialEvent, topics.TRIAL_EVENTS, self._on_trial_event, reliable_qos(50))
         )
         self.create_timer(EXPIRE_PERIOD_S, lambda: self._publish(self.assembler.expire(time.monotonic())))
-        self.create_timer(summary_period, self._summarise)
+        self.report = CountReport(
+            self,
+            self.counts,
+            name=NODE_NAME,
+            what="inputs",
+            information=INFORMATION_COUNTS,
+            period=summary_period,
+            detail=lambda: f"open trials {self.assembler.open_trials}",
+        )
         self.get_logger().info(
             f"transforming viewpoints {self.viewpoints}: {settings.length}-sample windows from the "
             f"{settings.vicinity * 100:.0f} cm vicinity entry"
@@ -239,23 +245,6 @@ class TransformerNode(Node):
             self._marker_publishers[result.key.viewpoint_deg].publish(
                 frame_markers(result.windows.af.frame, name, result.stamp_ns, self.marker_length)
             )
-
-    def _summarise(self) -> None:
-        drops = {key: value for key, value in self.counts.items() if key not in INFORMATION_COUNTS}
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.WARN if drops else DiagnosticStatus.OK,
-            name=f"{NODE_NAME}: inputs",
-            message=f"{sum(drops.values())} inputs dropped or unusable" if drops else "all inputs used",
-            hardware_id=NODE_NAME,
-            values=[KeyValue(key=key, value=str(value)) for key, value in sorted(self.counts.items())],
-        )
-        diagnostics = DiagnosticArray(status=[status])
-        diagnostics.header.stamp = self.get_clock().now().to_msg()
-        self._diagnostics.publish(diagnostics)
-        if self.counts != self._logged_counts:  # one line per change, not one per period
-            self._logged_counts = Counter(self.counts)
-            counts = ", ".join(f"{key}={value}" for key, value in sorted(self.counts.items()))
-            self.get_logger().info(f"counts: {counts}; open trials {self.assembler.open_trials}")
 
 
 def main(args: list[str] | None = None) -> int:

@@ -21,12 +21,12 @@ import math
 from collections import Counter
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Vector3
 from rclpy.node import Node
 
 from af_core import node as af_node
 from af_core import topics
+from af_core.diagnostics import CountReport
 from af_core.node import reliable_qos
 from af_msgs.msg import FrameWindow, Prediction
 from af_predictor.dataset import WindowError
@@ -96,7 +96,6 @@ class PredictorNode(Node):
         configure_torch()  # one window at a time: threads only add hand-over latency
         self.model = load_model(path)  # ModelFileError is a ValueError: exit code 2 with the file and the defect
         self.counts: Counter = Counter()
-        self._logged_counts: Counter = Counter()
         self._prediction_publishers = {
             k: self.create_publisher(Prediction, topics.observer_topic(k, "prediction"), reliable_qos(depth))
             for k in viewpoints
@@ -110,8 +109,9 @@ class PredictorNode(Node):
             )
             for k in viewpoints
         ]
-        self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", reliable_qos(10))
-        self.create_timer(summary_period, self._summarise)
+        self.report = CountReport(
+            self, self.counts, name=NODE_NAME, what="windows", information=INFORMATION_COUNTS, period=summary_period
+        )
         layout = self.model.layout
         self.get_logger().info(
             f"model {path}: {self.model.frame} frame, {self.model.source} data, {layout.study}-object study, "
@@ -144,22 +144,6 @@ class PredictorNode(Node):
         self.counts["predictions_published"] += 1
         if prediction.out_of_range:
             self.counts["out_of_range"] += 1
-
-    def _summarise(self) -> None:
-        rejected = {key: value for key, value in self.counts.items() if key not in INFORMATION_COUNTS}
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.WARN if rejected else DiagnosticStatus.OK,
-            name=f"{NODE_NAME}: windows",
-            message=f"{sum(rejected.values())} windows rejected" if rejected else "all windows used",
-            hardware_id=NODE_NAME,
-            values=[KeyValue(key=key, value=str(value)) for key, value in sorted(self.counts.items())],
-        )
-        diagnostics = DiagnosticArray(status=[status])
-        diagnostics.header.stamp = self.get_clock().now().to_msg()
-        self._diagnostics.publish(diagnostics)
-        if self.counts != self._logged_counts:  # one line per change, not one per period
-            self._logged_counts = Counter(self.counts)
-            self.get_logger().info("counts: " + ", ".join(f"{k}={v}" for k, v in sorted(self.counts.items())))
 
 
 def main(args: list[str] | None = None) -> int:
