@@ -4,6 +4,7 @@ input, and a clear exit code 2 for a model file that does not load."""
 from __future__ import annotations
 
 import math
+import re
 import time
 
 import numpy as np
@@ -123,7 +124,9 @@ def test_node_predicts_good_windows_and_counts_bad_ones(processes, rclpy_context
     publishers[0].publish(window_message(7, 0, push + [0.0, 0.0, 2.0]))
     assert spin_until(lambda: any(p.trial_id == 7 for p in received), 30), node_process.log_tail()
     assert next(p for p in received if p.trial_id == 7).out_of_range
-    assert "no prediction for trial 2" in node_process.log_path.read_text()  # the whole log: counts follow
+    # The rejection is logged, throttled per call site: the first rejected window to arrive (the two observers'
+    # topics may interleave) names its trial. The whole log, since count lines follow.
+    assert re.search(r"no prediction for trial [245] ", node_process.log_path.read_text()), node_process.log_tail()
     executor.shutdown()
     node.destroy_node()
 
