@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import signal
 import subprocess
 import time
@@ -19,7 +18,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from af_bag import reader
-from af_core.messages import to_dict
+from af_core.messages import same_data, to_dict
 from af_core.processes import wait_until
 from af_core.smoke import SMOKE_TOPIC_PREFIX, sample_messages
 from conftest import PYTHON
@@ -49,17 +48,6 @@ def plain(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return [plain(v) for v in value]
     return value
-
-
-def same(a: Any, b: Any) -> bool:
-    """Equality of plain data in which NaN equals NaN."""
-    if isinstance(a, float) and isinstance(b, float):
-        return a == b or (math.isnan(a) and math.isnan(b))
-    if isinstance(a, dict) and isinstance(b, dict):
-        return a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
-    if isinstance(a, list) and isinstance(b, list):
-        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b, strict=True))
-    return a == b
 
 
 def expected(name: str, index: int, stamp: dict) -> dict:
@@ -128,7 +116,7 @@ def test_recorded_graph_run_reads_back_with_rosbags_mcap_and_af_bag(processes, t
     for name, messages in got.items():
         assert len(messages) == count, name
         for index, message in enumerate(messages):
-            assert same(message, expected(name, index, message["header"]["stamp"])), (name, index, message)
+            assert same_data(message, expected(name, index, message["header"]["stamp"])), (name, index, message)
 
     # mcap with the mcap_ros2 decoder: the ros2msg schemas alone decode every type
     decoded: dict[str, list[dict]] = {name: [] for name in NAMES}
@@ -143,7 +131,7 @@ def test_recorded_graph_run_reads_back_with_rosbags_mcap_and_af_bag(processes, t
             decoded[TOPICS[channel.topic]].append(plain(value))
     for name, messages in decoded.items():
         assert len(messages) == count, name
-        assert all(same(m, expected(name, i, m["header"]["stamp"])) for i, m in enumerate(messages)), name
+        assert all(same_data(m, expected(name, i, m["header"]["stamp"])) for i, m in enumerate(messages)), name
 
     # af_bag's own reader gives rclpy messages equal to what was published
     for name in NAMES:
@@ -151,7 +139,7 @@ def test_recorded_graph_run_reads_back_with_rosbags_mcap_and_af_bag(processes, t
         assert len(messages) == count
         for index, msg in enumerate(messages):
             values = to_dict(msg)
-            assert same(plain(values), expected(name, index, plain(values)["header"]["stamp"]))
+            assert same_data(plain(values), expected(name, index, plain(values)["header"]["stamp"]))
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
@@ -207,7 +195,7 @@ def test_sigkill_loses_only_the_last_moments_and_repair_makes_a_valid_bag(proces
             message = bag_reader.deserialize(data, connection.msgtype)
             name = TOPICS[connection.topic]
             values = plain(message)
-            assert same(values, expected(name, message.trial_id, values["header"]["stamp"]))
+            assert same_data(values, expected(name, message.trial_id, values["header"]["stamp"]))
 
     again = subprocess.run([AF, "bag", "repair", str(bag)], capture_output=True, text=True, timeout=60)
     assert again.returncode == 0 and "killed_0.mcap: complete" in again.stdout  # idempotent

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 
@@ -21,3 +22,14 @@ def type_name(msg_or_class: Any) -> str:
     cls = msg_or_class if isinstance(msg_or_class, type) else type(msg_or_class)
     package = cls.__module__.split(".")[0]
     return f"{package}/msg/{cls.__name__}"
+
+
+def same_data(a: Any, b: Any) -> bool:
+    """Equality of plain data (as :func:`to_dict` gives) in which NaN equals NaN."""
+    if isinstance(a, float) and isinstance(b, float):
+        return a == b or (math.isnan(a) and math.isnan(b))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(same_data(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(same_data(x, y) for x, y in zip(a, b, strict=True))
+    return a == b

@@ -16,7 +16,7 @@ from collections import defaultdict
 from typing import Any
 
 from af_core import topics
-from af_core.messages import to_dict, type_name
+from af_core.messages import same_data, to_dict, type_name
 
 SMOKE_TOPIC_PREFIX = f"{topics.NAMESPACE}/smoke"
 
@@ -112,17 +112,6 @@ def sample_messages(index: int, stamp_ns: int) -> dict[str, Any]:
     }
 
 
-def _same(a: Any, b: Any) -> bool:
-    """Equality of plain data in which NaN equals NaN."""
-    if isinstance(a, float) and isinstance(b, float):
-        return a == b or (math.isnan(a) and math.isnan(b))
-    if isinstance(a, dict) and isinstance(b, dict):
-        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, list) and isinstance(b, list):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
-    return a == b
-
-
 def _reliable_qos(depth: int):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -193,7 +182,7 @@ def listen(count: int, timeout: float) -> dict[str, Any]:
             expected = to_dict(sample_messages(index, 0)[name])
             actual = to_dict(got)
             actual["header"]["stamp"] = expected["header"]["stamp"]
-            intact += _same(actual, expected)
+            intact += same_data(actual, expected)
         lat = sorted(latency_ms[name])
         result[name] = {
             "type": type_name(msg),
