@@ -116,3 +116,18 @@ def test_shuffled_schedule_holds_the_same_trials_in_a_seeded_order():
     assert shuffled == schedule("multi", "fixed", *combos, 3, seed=5, shuffle=True)
     assert shuffled != plain and sorted(shuffled, key=lambda spec: spec.seed) == plain
     assert [spec.action for spec in shuffled[:6]] != ["push"] * 6
+
+
+def test_awaited_subscribers_hold_the_first_trial_until_they_match(processes, rclpy_context):
+    sim = start_sim(processes, start_delay=0.0, realtime_factor=0.0, wait_for_subscribers="/af/world_state=1")
+    time.sleep(6.0)  # far past start-up: without a subscriber the sim must still be waiting
+    probe = Probe(rclpy_context)
+    assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
+    # The whole trial arrived, although the sim runs as fast as it can and the probe came late.
+    assert [s.tick for s in probe.states] == list(range(1, 22)), sim.log_tail()
+
+
+def test_awaited_subscribers_on_a_topic_the_sim_does_not_publish_exit_2(processes):
+    sim = start_sim(processes, wait_for_subscribers="/af/detections=1")
+    assert sim.popen.wait(timeout=60) == 2
+    assert "/af/detections=1" in sim.log_tail() and "/af/world_state" in sim.log_tail(), sim.log_tail()

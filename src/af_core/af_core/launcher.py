@@ -57,7 +57,7 @@ NODE_KINDS: dict[str, NodeKind] = {
             "sim_node",
             frozenset(
                 "study setting actions objects trials_per_combination seed shuffle on_done lockstep_cameras "
-                "camera_timeout realtime_factor start_delay".split()
+                "camera_timeout realtime_factor start_delay wait_for_subscribers".split()
             ),
             "af_sim/af_sim/sim_node.py",
         ),
@@ -676,6 +676,11 @@ def run_graph(graph: Graph, console: Console) -> int:
                     unclean.append("startup")
                     break
                 console.say(f"[launcher] graph ready in {time.monotonic() - began:.1f} s; starting the sim")
+                # The launcher's view of the graph is not the sim's: the sim also waits for its own matches.
+                published = {topic for topic, _ in node.topics(graph.viewpoints)[0]}
+                node.overrides["wait_for_subscribers"] = ",".join(
+                    f"{t}={n}" for t, n in sorted(need.items()) if t in published and n > 0
+                )
             argv = node.argv(graph.config_path, write_overrides(node, out / "params"))
             process = group.start(node.name, argv, echo=console.node_line)
             by_name[node.name] = process

@@ -18,6 +18,10 @@ node acknowledges a tick by publishing the CameraInfo of the frame it rendered f
 If a camera has not answered within ``camera_timeout`` seconds (wall time), its frame counts as missing
 (logged, counted in ``missing_frames``) and the node goes on. In free run the node publishes in real time
 scaled by ``realtime_factor`` (0: as fast as possible).
+
+Start: a message published before a subscription has matched is lost to it, so with ``wait_for_subscribers``
+(``"/af/world_state=2,/af/trial_events=3"``) the first trial waits until those publishers have matched that many
+subscriptions, and then ``start_delay`` more seconds. The launcher sets it from the graph it started.
 """
 
 from __future__ import annotations
@@ -51,6 +55,8 @@ EVENT_QOS = QoSProfile(
 )
 STATE_QOS = QoSProfile(depth=50, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 POLL_PERIOD = 0.002
+WAIT_LOG_PERIOD = 10.0
+"""Seconds between the warnings while the node waits for subscribers."""
 """Seconds between checks whether the next tick is due (real time reached or all cameras answered)."""
 
 
@@ -79,6 +85,19 @@ def viewpoint_list(value) -> list[int]:
     elif not isinstance(value, str):
         value = ",".join(str(v) for v in value)
     return topics.parse_viewpoints(value) if value.strip() else []
+
+
+def subscriber_counts(text: str, published: tuple[str, ...]) -> dict[str, int]:
+    """``'topic=count,...'`` as ``{topic: count}``; raises ``ValueError`` naming a bad entry."""
+    counts: dict[str, int] = {}
+    for entry in (part.strip() for part in text.split(",") if part.strip()):
+        topic, _, count = entry.partition("=")
+        if topic.strip() not in published or not count.strip().isdigit():
+            raise ValueError(
+                f"bad wait_for_subscribers entry {entry!r}: expected topic=count, topic one of {', '.join(published)}"
+            )
+        counts[topic.strip()] = int(count)
+    return counts
 
 
 def parse_list(text: str, accepted: tuple[str, ...], what: str) -> list[str]:
@@ -152,6 +171,12 @@ class SimNode(Node):
         )
         self.realtime_factor = declare(self, "realtime_factor", 1.0, "free run: sim seconds per wall second (0: max)")
         start_delay = declare(self, "start_delay", 1.0, "wall seconds before the first trial (lets subscribers match)")
+        awaited = declare(
+            self,
+            "wait_for_subscribers",
+            "",
+            "'topic=count,...': start only once each of these publishers has matched that many subscriptions",
+        )
         if study not in trials.STUDY_ACTIONS:
             raise ValueError(f"bad study {study!r}: expected one of {', '.join(trials.STUDY_ACTIONS)}")
         if self.on_done not in ("idle", "exit"):
@@ -182,6 +207,9 @@ class SimNode(Node):
         self.gripper_pub = self.create_publisher(PoseStamped, GRIPPER_POSE, STATE_QOS)
         self.object_pub = self.create_publisher(PoseStamped, OBJECT_POSE, STATE_QOS)
         self.event_pub = self.create_publisher(TrialEvent, topics.TRIAL_EVENTS, EVENT_QOS)
+        by_topic = {p.topic_name: p for p in (self.clock_pub, self.state_pub, self.joint_pub, self.gripper_pub)}
+        by_topic.update({p.topic_name: p for p in (self.object_pub, self.event_pub)})
+        self.awaited = [(by_topic[t], n) for t, n in subscriber_counts(awaited, tuple(by_topic)).items()]
         self.acknowledged: dict[int, set[int]] = {k: set() for k in self.cameras}
         for viewpoint in self.cameras:
             self.create_subscription(
@@ -199,7 +227,10 @@ class SimNode(Node):
         self.tick = 0
         self.missing_frames = 0
         self.pending: _Tick | None = None
-        self.wall_start = time.monotonic() + start_delay
+        self.start_delay = start_delay
+        self.created = time.monotonic()
+        self.next_wait_log = WAIT_LOG_PERIOD
+        self.wall_start: float | None = None if self.awaited else self.created + start_delay
         self.sim_time = 0.0
         self.finished = False
         mode = f"lockstep with cameras {self.cameras}" if self.cameras else "free run"
@@ -211,9 +242,25 @@ class SimNode(Node):
         return super().destroy_node()
 
     def on_timer(self) -> None:
+        if self.wall_start is None and not self._subscribers_matched():
+            return
         if self.finished or time.monotonic() < self.wall_start or not self._tick_due():
             return
         self._advance()
+
+    def _subscribers_matched(self) -> bool:
+        """Publishing before a subscription has matched loses the message: wait for the awaited ones."""
+        counts = [(p.topic_name, p.get_subscription_count(), n) for p, n in self.awaited]
+        short = [(topic, have, need) for topic, have, need in counts if have < need]
+        if not short:
+            self.wall_start = time.monotonic() + self.start_delay
+            return True
+        waited = time.monotonic() - self.created
+        if waited >= self.next_wait_log:
+            self.next_wait_log += WAIT_LOG_PERIOD
+            missing = ", ".join(f"{topic} {have}/{need}" for topic, have, need in short)
+            self.get_logger().warning(f"waited {waited:.0f} s for subscribers: {missing}")
+        return False
 
     def _tick_due(self) -> bool:
         if self.pending is not None:

@@ -57,7 +57,7 @@ sim_node:
     setting: fixed
     seed: {seed}
     realtime_factor: 0.0
-    start_delay: 5.0  # the world state is volatile: let every detector match it first
+    start_delay: 1.0
 /**:
   ros__parameters:
     study: multi
