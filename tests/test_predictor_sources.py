@@ -70,7 +70,7 @@ def test_bag_and_trial_file_give_the_same_records(tmp_path, frame):
     path = tmp_path / "trials.jsonl"
     path.write_text("".join(json.dumps(t) + "\n" for t in trials))
     write_bag(tmp_path / "bag", trials)
-    from_file, from_bag = records_from_trials(path, frame), records_from_bags([tmp_path / "bag"], frame)
+    from_file, from_bag = records_from_trials(path, frame), records_from_bags([tmp_path / "bag"], frame, "sim")
     assert from_bag.studies == {"single"} and from_bag.settings == {"fixed"} and not from_bag.dropped
     key = lambda r: (r.trial_id, r.viewpoint_deg)  # noqa: E731
     expected, got = sorted(from_file.records, key=key), sorted(from_bag.records, key=key)

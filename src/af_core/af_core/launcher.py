@@ -56,8 +56,8 @@ NODE_KINDS: dict[str, NodeKind] = {
             "af_sim",
             "sim_node",
             frozenset(
-                "study setting actions objects trials_per_combination seed shuffle on_done lockstep_cameras "
-                "camera_timeout realtime_factor start_delay wait_for_subscribers".split()
+                "study setting actions objects trials_per_combination seed first_trial_id shuffle on_done "
+                "lockstep_cameras lockstep_ack camera_timeout realtime_factor start_delay wait_for_subscribers".split()
             ),
             "af_sim/af_sim/sim_node.py",
         ),
@@ -136,6 +136,8 @@ LAUNCHER_DEFAULTS: dict[str, Any] = {
 """The launcher's settings (``launcher: {ros__parameters: ...}``); the ``af up`` options override them."""
 
 IMAGE = "sensor_msgs/msg/Image"
+SOURCES = ("sim", "depth", "both")
+"""Detector sources of a graph: ground truth, depth cameras, or both side by side (one detector of each)."""
 DRAIN_S = 2.5
 """Seconds the launcher keeps listening after the sim's schedule is done, before it stops the graph."""
 
@@ -159,6 +161,8 @@ def topic_table(kind: str, viewpoint: int | None, params: dict, viewpoints: list
         cameras = params.get("lockstep_cameras", "")
         cameras = topics.parse_viewpoints(cameras) if isinstance(cameras, str) and cameras.strip() else cameras
         cameras = [cameras] if isinstance(cameras, int) else list(cameras or [])
+        if params.get("lockstep_ack", "camera_info") == "detections":
+            return pubs, [(ot(k, "detections"), "af_msgs/msg/Detection") for k in cameras]
         return pubs, [(ot(k, "camera_info"), "sensor_msgs/msg/CameraInfo") for k in cameras]
     if kind == "camera":
         pubs = [(ot(viewpoint, "color/image_raw"), IMAGE), (ot(viewpoint, "depth/image_raw"), IMAGE)]
@@ -241,7 +245,7 @@ def classify(name: str) -> tuple[str, int | None]:
     for kind, fixed in FIXED_NAMES.items():
         if name == fixed:
             return kind, None
-    match = re.fullmatch(r"(camera|detector)_(m?\d+)", name)
+    match = re.fullmatch(r"(camera|detector|sim_detector)_(m?\d+)", name)
     if match:
         try:
             viewpoint = topics.parse_observer_name(f"observer_{match.group(2)}")
@@ -250,8 +254,8 @@ def classify(name: str) -> tuple[str, int | None]:
         if viewpoint is None or observer_suffix(viewpoint) != match.group(2) or viewpoint not in topics.VIEWPOINTS_DEG:
             suffixes = ", ".join(map(observer_suffix, topics.VIEWPOINTS_DEG))
             raise ConfigError(f"unknown observer in node {name!r}: observers are {suffixes}")
-        return match.group(1), viewpoint
-    known = [*FIXED_NAMES.values(), "camera_<k>", "detector_<k>", LAUNCHER_KEY, "/**", "/*"]
+        return match.group(1).removeprefix("sim_"), viewpoint
+    known = [*FIXED_NAMES.values(), "camera_<k>", "detector_<k>", "sim_detector_<k>", LAUNCHER_KEY, "/**", "/*"]
     raise ConfigError(f"unknown node {name!r}: expected one of {', '.join(known)}")
 
 
@@ -296,8 +300,8 @@ def load_config(path: Path) -> dict[str, dict[str, Any]]:
 def _candidate_names() -> dict[str, tuple[str, int | None]]:
     names = {fixed: (kind, None) for kind, fixed in FIXED_NAMES.items()}
     for viewpoint in topics.VIEWPOINTS_DEG:
-        for kind in ("camera", "detector"):
-            names[f"{kind}_{observer_suffix(viewpoint)}"] = (kind, viewpoint)
+        for prefix, kind in (("camera", "camera"), ("detector", "detector"), ("sim_detector", "detector")):
+            names[f"{prefix}_{observer_suffix(viewpoint)}"] = (kind, viewpoint)
     return names
 
 
@@ -338,8 +342,10 @@ def _settings(sections: dict[str, dict[str, Any]], cli: dict[str, Any]) -> dict[
         raise ConfigError(
             f"launcher parameter 'on_node_exit' must be restart or stop, got {settings['on_node_exit']!r}"
         )
-    if settings["source"] not in ("sim", "depth"):
-        raise ConfigError(f"launcher parameter 'source' must be sim or depth, got {settings['source']!r}")
+    if settings["source"] not in SOURCES:
+        raise ConfigError(
+            f"launcher parameter 'source' must be one of {', '.join(SOURCES)}, got {settings['source']!r}"
+        )
     for name in ("trials", "max_restarts"):
         if not isinstance(settings[name], int) or settings[name] < 0:
             raise ConfigError(f"launcher parameter {name!r} must be an integer >= 0, got {settings[name]!r}")
@@ -364,17 +370,17 @@ def build_graph(config_path: Path | None, cli: dict[str, Any]) -> Graph:
     validate_sections(sections)
     settings = _settings(sections, cli)
     viewpoints = _viewpoints(settings["observers"])
-    depth = settings["source"] == "depth"
+    depth = settings["source"] in ("depth", "both")
     nodes: list[NodeSpec] = []
     if depth:
         for k in viewpoints:
             nodes.append(NodeSpec(f"camera_{observer_suffix(k)}", "camera", k, {"viewpoint_deg": k}))
     for k in viewpoints:
-        nodes.append(
-            NodeSpec(
-                f"detector_{observer_suffix(k)}", "detector", k, {"viewpoint_deg": k, "source": settings["source"]}
-            )
-        )
+        name = f"detector_{observer_suffix(k)}"
+        if settings["source"] == "both":
+            # Both detectors publish on the observer's detections topic; the messages say their source.
+            nodes.append(NodeSpec(f"sim_{name}", "detector", k, {"viewpoint_deg": k, "source": "sim"}))
+        nodes.append(NodeSpec(name, "detector", k, {"viewpoint_deg": k, "source": "depth" if depth else "sim"}))
     nodes.append(NodeSpec(FIXED_NAMES["transformer"], "transformer", None, {"viewpoints": viewpoints}))
     if settings["model"]:
         model = Path(settings["model"])
@@ -390,8 +396,10 @@ def build_graph(config_path: Path | None, cli: dict[str, Any]) -> Graph:
     sim: dict[str, Any] = {}
     if settings["lockstep"]:
         if not depth:
-            raise ConfigError("launcher parameter 'lockstep' needs source depth (the cameras acknowledge each tick)")
+            raise ConfigError("launcher parameter 'lockstep' needs source depth or both (cameras render each tick)")
+        # The depth detectors, last in the perception pipeline, acknowledge each tick: nothing waits in a queue.
         sim["lockstep_cameras"] = ",".join(str(k) for k in viewpoints)
+        sim["lockstep_ack"] = "detections"
     if settings["trials"]:
         sim.update(trials_per_combination=settings["trials"], on_done="exit")
     nodes.append(NodeSpec(FIXED_NAMES["sim"], "sim", None, sim))

@@ -21,6 +21,9 @@ from af_frame import observers
 from af_predictor.layout import Layout
 
 TRAIN, TEST = "train", "test"
+STUDY_SPLIT = "study"
+SPLITS = (STUDY_SPLIT, TRAIN, TEST)
+"""How a data set's trials are split: as the study prescribes, or every trial in the training or the test split."""
 ACTOR_VIEWPOINT = 0
 FRAME_KINDS = ("af", "ef")
 TEST_FRACTION = 0.2
@@ -156,8 +159,11 @@ def assign_splits(
     return splits
 
 
-def build_dataset(records: Iterable[Record], layout: Layout, frame: str, source: str, split_seed: int = 0) -> Dataset:
-    """Arrays of every record of frame kind ``frame``, split per trial as the layout's study prescribes.
+def build_dataset(
+    records: Iterable[Record], layout: Layout, frame: str, source: str, split_seed: int = 0, split: str = STUDY_SPLIT
+) -> Dataset:
+    """Arrays of every record of frame kind ``frame``, split per trial as the layout's study prescribes
+    (``split`` "study"), or all in one split (``split`` "train" or "test": separate training and test inputs).
 
     Raises ``ValueError`` naming the trial for a record of another frame kind, source or an unknown name.
     """
@@ -174,7 +180,12 @@ def build_dataset(records: Iterable[Record], layout: Layout, frame: str, source:
             )
         if trials.setdefault(r.trial_id, (r.action, r.object_type)) != (r.action, r.object_type):
             raise ValueError(f"trial {r.trial_id} has records of different actions or objects")
-    splits = assign_splits(trials, layout.study, seed=split_seed)
+    if split == STUDY_SPLIT:
+        splits = assign_splits(trials, layout.study, seed=split_seed)
+    elif split in (TRAIN, TEST):
+        splits = dict.fromkeys(trials, split)
+    else:
+        raise ValueError(f"unknown split {split!r}: expected one of {', '.join(SPLITS)}")
     return Dataset(
         layout=layout,
         frame=frame,

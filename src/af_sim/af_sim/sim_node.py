@@ -12,10 +12,13 @@ Publishes (all stamped with simulation time, frame ``world``):
 Simulation time runs on across trials: each trial starts where the previous one ended (settling included).
 
 Lockstep contract (parameter ``lockstep_cameras``: ``0``, ``[0, 30]`` or ``"0,30"``; empty = free run): after
-publishing a tick whose WorldState has ``header.stamp`` S, the node waits until every listed camera has published a
-``sensor_msgs/CameraInfo`` on ``/af/observer_<k>/camera_info`` with ``header.stamp`` exactly S (a camera
-node acknowledges a tick by publishing the CameraInfo of the frame it rendered for it, after its images).
-If a camera has not answered within ``camera_timeout`` seconds (wall time), its frame counts as missing
+publishing a tick whose WorldState has ``header.stamp`` S, the node waits until every listed viewpoint has
+acknowledged S. With ``lockstep_ack`` ``camera_info`` (default) the acknowledgement is a ``sensor_msgs/CameraInfo``
+on ``/af/observer_<k>/camera_info`` with ``header.stamp`` exactly S (a camera node publishes the CameraInfo of the
+frame it rendered for a tick, after its images). With ``detections`` it is an ``af_msgs/Detection`` of stamp S
+from a depth detector on ``/af/observer_<k>/detections`` (simulator-source detections acknowledge nothing): the
+whole perception pipeline then runs in step, so a detector slower than its camera loses no frame.
+If a viewpoint has not answered within ``camera_timeout`` seconds (wall time), its frame counts as missing
 (logged, counted in ``missing_frames``) and the node goes on. In free run the node publishes in real time
 scaled by ``realtime_factor`` (0: as fast as possible).
 
@@ -41,7 +44,7 @@ from sensor_msgs.msg import CameraInfo, JointState
 
 from af_core import node as af_node
 from af_core import topics
-from af_msgs.msg import TrialEvent, WorldState
+from af_msgs.msg import Detection, TrialEvent, WorldState
 from af_sim import actions
 from af_sim import trial as trials
 
@@ -55,6 +58,7 @@ EVENT_QOS = QoSProfile(
 )
 STATE_QOS = QoSProfile(depth=50, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 POLL_PERIOD = 0.002
+LOCKSTEP_ACKS = ("camera_info", "detections")
 WAIT_LOG_PERIOD = 10.0
 """Seconds between the warnings while the node waits for subscribers."""
 """Seconds between checks whether the next tick is due (real time reached or all cameras answered)."""
@@ -155,6 +159,9 @@ class SimNode(Node):
         object_text = declare(self, "objects", "", "comma-separated objects; empty: all of the study's")
         per_combination = declare(self, "trials_per_combination", 1, "trials of every (action, object) pair")
         seed = declare(self, "seed", 0, "trial k draws its angle and position from seed + k")
+        self.first_trial_id = declare(
+            self, "first_trial_id", 1, "id of the first trial (a schedule run in parts keeps ids and draws unique)"
+        )
         shuffle = declare(self, "shuffle", False, "run the schedule in a random order drawn from the seed")
         self.on_done = declare(self, "on_done", "idle", "after the schedule: idle (keep serving) or exit")
         # Dynamically typed so that 0, [0, 30] and "0,30" all work from the command line.
@@ -166,6 +173,9 @@ class SimNode(Node):
                 dynamic_typing=True,
             ),
         ).value
+        self.ack = ack = declare(
+            self, "lockstep_ack", "camera_info", "what acknowledges a tick: camera_info or detections"
+        )
         self.camera_timeout = declare(
             self, "camera_timeout", 2.0, "seconds to wait for a camera before a missing frame"
         )
@@ -179,14 +189,16 @@ class SimNode(Node):
         )
         if study not in trials.STUDY_ACTIONS:
             raise ValueError(f"bad study {study!r}: expected one of {', '.join(trials.STUDY_ACTIONS)}")
+        if ack not in LOCKSTEP_ACKS:
+            raise ValueError(f"bad lockstep_ack {ack!r}: expected one of {', '.join(LOCKSTEP_ACKS)}")
         if self.on_done not in ("idle", "exit"):
             raise ValueError(f"bad on_done {self.on_done!r}: expected idle or exit")
         if per_combination < 1 or self.camera_timeout <= 0 or self.realtime_factor < 0 or start_delay < 0:
             raise ValueError(
                 "trials_per_combination must be >= 1, camera_timeout > 0, realtime_factor >= 0 and start_delay >= 0"
             )
-        if seed < 0:
-            raise ValueError(f"bad seed {seed}: expected a non-negative integer")
+        if seed < 0 or self.first_trial_id < 1:
+            raise ValueError(f"bad seed {seed} or first_trial_id {self.first_trial_id}: expected seed >= 0, id >= 1")
         self.cameras = viewpoint_list(cameras)
         try:
             self.schedule = schedule(
@@ -195,7 +207,7 @@ class SimNode(Node):
                 parse_list(action_text, trials.STUDY_ACTIONS[study], "actions"),
                 parse_list(object_text, trials.STUDY_OBJECTS[study], "objects"),
                 per_combination,
-                seed,
+                seed + self.first_trial_id - 1,
                 shuffle,
             )
         except trials.TrialInputError as error:
@@ -213,9 +225,9 @@ class SimNode(Node):
         self.acknowledged: dict[int, set[int]] = {k: set() for k in self.cameras}
         for viewpoint in self.cameras:
             self.create_subscription(
-                CameraInfo,
-                topics.observer_topic(viewpoint, "camera_info"),
-                lambda msg, k=viewpoint: self.acknowledged[k].add(stamp_ns(msg.header.stamp)),
+                CameraInfo if ack == "camera_info" else Detection,
+                topics.observer_topic(viewpoint, ack),
+                lambda msg, k=viewpoint: self._on_ack(k, msg),
                 # Best effort matches the cameras' sensor-data QoS as well as reliable publishers.
                 qos_profile_sensor_data,
             )
@@ -236,6 +248,10 @@ class SimNode(Node):
         mode = f"lockstep with cameras {self.cameras}" if self.cameras else "free run"
         self.get_logger().info(f"{len(self.schedule)} trials, {mode}")
         self.timer = self.create_timer(POLL_PERIOD, self.on_timer)
+
+    def _on_ack(self, viewpoint: int, msg: CameraInfo | Detection) -> None:
+        if getattr(msg, "source", "depth") != "sim":
+            self.acknowledged[viewpoint].add(stamp_ns(msg.header.stamp))
 
     def destroy_node(self):
         self.runner.close()
@@ -274,7 +290,7 @@ class SimNode(Node):
             missing = [k for k, acks in self.acknowledged.items() if self.pending.stamp_ns not in acks]
             self.missing_frames += len(missing)
             self.get_logger().warning(
-                f"tick {self.tick}: no camera_info from viewpoints {missing} within {self.camera_timeout} s "
+                f"tick {self.tick}: no {self.ack} from viewpoints {missing} within {self.camera_timeout} s "
                 f"({self.missing_frames} missing frames so far)"
             )
             for acks in self.acknowledged.values():
@@ -325,7 +341,7 @@ class SimNode(Node):
         self.clock_pub.publish(Clock(clock=now))
         state = WorldState(
             tick=self.tick,
-            trial_id=self.trial_index + 1,
+            trial_id=self.first_trial_id + self.trial_index,
             object_type=spec.object_type,
             joint_names=names,
             joint_positions=[float(v) for v in sample.joint_positions],
@@ -348,7 +364,7 @@ class SimNode(Node):
             initial = pose(result.object_initial, result.object_orientations[0])
         event = TrialEvent(
             event=kind,
-            trial_id=self.trial_index + 1,
+            trial_id=self.first_trial_id + self.trial_index,
             study=spec.study,
             setting=spec.setting,
             action=spec.action,

@@ -29,10 +29,12 @@ HELP = "start the whole graph from one parameter file, watch it live, stop it wi
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", nargs="?", help="ROS 2 parameter file (default: af_core's data/graph.yaml)")
     parser.add_argument("--observers", help="'all' or viewpoints in degrees like 0,30,-90")
-    parser.add_argument("--source", choices=("sim", "depth"), help="detector input: sim ground truth or depth cameras")
+    parser.add_argument(
+        "--source", choices=("sim", "depth", "both"), help="detector input: sim ground truth, depth cameras or both"
+    )
     parser.add_argument("--model", help="model file from 'af train': starts the predictor and the live table")
     parser.add_argument("--record", metavar="DIR", help="also record the graph into this new bag directory")
-    parser.add_argument("--lockstep", action="store_true", default=None, help="sim waits for every camera (depth)")
+    parser.add_argument("--lockstep", action="store_true", default=None, help="sim waits for every depth detector")
     parser.add_argument("--trials", type=int, help="trials per action and object, then stop (default: until Ctrl-C)")
     parser.add_argument("--log-dir", help="directory of logs/ and params/ (default out/up)")
     parser.add_argument("--on-node-exit", choices=("restart", "stop"), help="what a dying node does to the graph")

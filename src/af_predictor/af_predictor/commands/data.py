@@ -9,7 +9,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from af_core.cli import UsageError
-from af_predictor.dataset import Dataset, build_dataset
+from af_predictor.dataset import SPLITS, Dataset, build_dataset
 from af_predictor.layout import STUDIES, study_layout
 from af_predictor.sources import Source, records_from_bags, records_from_trials
 
@@ -18,16 +18,23 @@ def add_input_arguments(parser: argparse.ArgumentParser) -> None:
     inputs = parser.add_mutually_exclusive_group(required=True)
     inputs.add_argument("--bags", nargs="+", metavar="BAG", help="bag directories with windows and trial events")
     inputs.add_argument("--trials", metavar="FILE", help="JSON lines of simulated trials ('af trial --json')")
+    parser.add_argument(
+        "--split",
+        choices=SPLITS,
+        default=SPLITS[0],
+        help="study: the study's train/test split of the input's trials (default); train or test: every trial is in "
+        "that split (separate training and test inputs)",
+    )
 
 
-def _source(args: argparse.Namespace, frame: str) -> Source:
+def _source(args: argparse.Namespace, frame: str, source: str) -> Source:
     paths = args.bags if args.bags else [args.trials]
     for path in paths:
         if not Path(path).exists():
             raise UsageError(f"no such {'bag directory' if args.bags else 'trials file'}: {path}")
     try:
         if args.bags:
-            return records_from_bags(args.bags, frame)
+            return records_from_bags(args.bags, frame, source)
         return records_from_trials(args.trials, frame, progress=lambda it: tqdm(it, desc="trials", unit="trial"))
     except ValueError as error:  # af_bag's BagError and malformed trials are ValueErrors naming the input
         raise UsageError(str(error)) from None
@@ -40,9 +47,11 @@ def load_dataset(
     and the trials' setting ("fixed", "variable", or "" when they do not say)."""
     if args.trials and source != "sim":
         raise UsageError(f"--trials gives simulator-provided data (source 'sim'), not {source!r}: use --bags")
-    found = _source(args, frame)
+    found = _source(args, frame, source)
     if not found.records:
-        raise UsageError(f"no {frame} windows with ground truth in the input (dropped: {dict(found.dropped)})")
+        raise UsageError(
+            f"no {frame} windows from source {source} with ground truth in the input (dropped: {dict(found.dropped)})"
+        )
     if study is None:
         if len(found.studies) != 1:
             raise UsageError(f"the input declares studies {sorted(found.studies)}: pass --study {'|'.join(STUDIES)}")
@@ -50,7 +59,7 @@ def load_dataset(
     if found.dropped:
         print(f"dropped windows: {dict(found.dropped)}", file=sys.stderr)
     try:
-        data = build_dataset(found.records, study_layout(study), frame, source, split_seed=split_seed)
+        data = build_dataset(found.records, study_layout(study), frame, source, split_seed, args.split)
     except ValueError as error:
         raise UsageError(str(error)) from None
     return data, ",".join(sorted(found.settings))

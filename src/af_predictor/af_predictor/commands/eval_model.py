@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     data, setting = load_dataset(args, model.frame, model.source, model.layout.study, split_seed)
     if data.layout != model.layout:
         raise UsageError(f"the data's layout {data.layout.to_dict()} is not the model's {model.layout.to_dict()}")
-    if data.training().sha256() != model.data_sha256:
+    if args.split != "test" and data.training().sha256() != model.data_sha256:
         print("warning: these data are not the model's training data; the test split may overlap it", file=sys.stderr)
     test = data.test()
     if len(test) == 0:
