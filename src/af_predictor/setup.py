@@ -21,7 +21,7 @@ setup(
         "af.commands": [
             "train = af_predictor.commands.train_model",
             "eval = af_predictor.commands.eval_model",
-            "demo = af_predictor.commands.demo",
+            "experiment = af_predictor.commands.experiment",
         ],
     },
 )

@@ -6,12 +6,15 @@ from __future__ import annotations
 
 import csv
 from collections import defaultdict
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from af_core.topics import REPORT_AXIS_DEG, canonical_viewpoint
+from af_perception.geometry import ObserverGeometry
 
 TARGETS = ("hand", "object")
 
@@ -42,6 +45,21 @@ class ErrorTable:
 
     def keys(self):
         return sorted({k[:3] for k in self.distances} | {k[:3] for k in self.unseen})
+
+    def to_dict(self) -> dict[str, dict[str, dict[str, dict[str, list]]]]:
+        """``{object: {target: {action: {"mean", "std", "unseen", "samples": [13]}}}}`` on ``REPORT_AXIS_DEG``
+        (cm; ``None`` where nothing was seen); ``target`` is "gripper" or "object"."""
+        out: dict = {}
+        for object_type, target, action in self.keys():
+            columns = {"mean": [], "std": [], "unseen": [], "samples": []}
+            for axis in REPORT_AXIS_DEG:
+                *statistics, samples = self.cell((object_type, target, action, canonical_viewpoint(axis)))
+                for name, value in zip(("mean", "std", "unseen"), statistics, strict=True):
+                    columns[name].append(round(value, 4) if np.isfinite(value) else None)
+                columns["samples"].append(samples)
+            name = "gripper" if target == "hand" else "object"
+            out.setdefault(object_type, {}).setdefault(name, {})[action] = columns
+        return out
 
     def markdown(self) -> str:
         """One table per (object, target): rows = report axis -180..180, columns = actions."""
@@ -79,3 +97,32 @@ class ErrorTable:
                     writer.writerow([object_type, target, action, axis, f"{mean:.4f}", f"{std:.4f}", f"{unseen:.4f}",
                                      total])  # fmt: skip
         return [md, table]
+
+
+def table_from_messages(
+    world_states: Iterable[Any], detections: Iterable[Any], trial_events: Iterable[Any], geometry: ObserverGeometry
+) -> ErrorTable:
+    """The error table of a recorded run: each depth ``af_msgs/Detection`` against the simulator positions of the
+    ``WorldState`` with the same tick, in that observer's frame; action and object from the trials' END events.
+
+    Detections of the sim source, of ticks no world state has, or of trials without an END event are skipped.
+    """
+    truth = {int(s.tick): s for s in world_states}
+    trials = {int(e.trial_id): (e.object_type, e.action) for e in trial_events if int(e.event) == 1}
+    table = ErrorTable()
+    for msg in detections:
+        state, trial = truth.get(int(msg.tick)), trials.get(int(msg.trial_id))
+        if msg.source != "depth" or state is None or trial is None:
+            continue
+        world = np.array([[p.x, p.y, p.z] for p in (state.gripper_pose.position, state.object_pose.position)])
+        seen = geometry.world_to_observer(world, int(msg.viewpoint_deg))
+        for target, point, visible, expected in zip(
+            TARGETS, (msg.hand, msg.object), (msg.hand_visible, msg.object_visible), seen, strict=True
+        ):
+            key = (trial[0], target, trial[1], canonical_viewpoint(int(msg.viewpoint_deg)))
+            position = np.array([point.x, point.y, point.z])
+            if visible and np.isfinite(position).all():
+                table.distances[key].append(float(np.linalg.norm(position - expected)))
+            else:
+                table.unseen[key] += 1
+    return table

@@ -1,0 +1,125 @@
+"""Run the thesis's experiment through the live graph and write its results and report.
+
+For each study of the profile: the graph (sim in lockstep, per observer a camera, a depth detector and a
+simulator detector, the transformer and the recorder) records training trials from the actor's viewpoint and
+test trials from every observer; an AF and an EF ensemble per perception source are trained on the actor's view
+and evaluated from every viewpoint. Writes DIR/results.json, DIR/report.md and DIR/report.html and prints the
+headline table. Interrupted (Ctrl-C), it keeps every finished stage: the same command resumes the run.
+
+Profiles: quick (the README's main job), single (chapter V), multi (chapter VI), thesis (both at full size).
+The options after --profile change a profile's sizes (a smaller run to try things, or a test).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from af_core import ros_env, topics
+from af_core.cli import UsageError
+
+HELP = "run the experiment through the live graph (profiles quick, single, multi, thesis) and write the report"
+
+
+def _ints(text: str) -> tuple[int, ...]:
+    try:
+        values = tuple(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+    if not values:
+        raise argparse.ArgumentTypeError("expected at least one integer")
+    return values
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(part.strip() for part in text.split(",") if part.strip())
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from af_predictor.experiment import PROFILES, SOURCES
+
+    listing = "; ".join(f"{p.name}: {p.summary}" for p in PROFILES.values())
+    parser.add_argument("--profile", choices=list(PROFILES), default="quick", help=f"what to run ({listing})")
+    parser.add_argument("--out", help="experiment directory (default out/<profile>); rerun to resume it")
+    parser.add_argument("--train-trials", type=int, help="training trials per action and object")
+    parser.add_argument("--test-trials", type=int, help="test trials per action and object")
+    parser.add_argument("--chunk-trials", type=int, help="trials per action and object in one bag")
+    parser.add_argument("--seeds", type=_ints, help="ensemble seeds, comma-separated")
+    parser.add_argument("--epochs", type=int, help="training epochs")
+    parser.add_argument("--observers", help="test viewpoints: 'all' or degrees like 0,90,180 (must include 0)")
+    parser.add_argument("--actions", type=_names, help="comma-separated subset of the studies' actions")
+    parser.add_argument("--objects", type=_names, help="comma-separated subset of the studies' objects")
+    parser.add_argument(
+        "--sources", type=_names, default=SOURCES, help="perception sources, comma-separated (default sim,depth)"
+    )
+    parser.add_argument(
+        "--hand-model",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="the depth detectors' gripper model fit (default off; about 70 ms per frame and view)",
+    )
+    parser.add_argument("--seed", type=int, help="trial draws: the trial with id t uses seed + t - 1 (default 1)")
+
+
+def _profile(args: argparse.Namespace):
+    from af_predictor.experiment import PROFILES, SOURCES, with_overrides
+
+    bad = [s for s in args.sources if s not in SOURCES]
+    if bad or not args.sources:
+        raise UsageError(f"--sources: expected a comma-separated subset of {', '.join(SOURCES)}, got {args.sources}")
+    try:
+        observers = tuple(topics.parse_viewpoints(args.observers)) if args.observers else None
+        return with_overrides(
+            PROFILES[args.profile],
+            train_trials=args.train_trials,
+            test_trials=args.test_trials,
+            chunk_trials=args.chunk_trials,
+            seeds=args.seeds,
+            epochs=args.epochs,
+            observers=observers,
+            actions=args.actions,
+            objects=args.objects,
+            hand_model=args.hand_model,
+            seed=args.seed,
+        )
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+
+
+def run(args: argparse.Namespace) -> int:
+    from af_predictor.experiment import Experiment, ExperimentError, Interrupted, estimate_seconds
+    from af_predictor.report import headline_table, write_report
+
+    profile = _profile(args)
+    sources = tuple(s for s in ("sim", "depth") if s in args.sources)
+    out = Path(args.out or f"out/{profile.name}")
+    experiment = Experiment(profile, out, sources)
+    graphs, models = experiment.plan.graphs, experiment.plan.models
+    trials = sum(s.per_combination * profile.combinations(s.study) for s in graphs)
+    print(
+        f"af experiment {profile.name}: {profile.summary}\n"
+        f"  {len(graphs)} graph runs ({trials} trials), {len(models)} models ({', '.join(sources)}; AF and EF); "
+        f"estimated {estimate_seconds(profile, sources) / 60:.0f} minutes on a 2-core machine; writing {out}",
+        flush=True,
+    )
+    started = time.monotonic()
+    try:
+        experiment.check_profile()
+        with ros_env.reserve_domain() as domain:
+            os.environ["ROS_DOMAIN_ID"] = str(domain)  # af up and its nodes run in this domain
+            experiment.run_graphs()
+        experiment.run_models()
+        print("writing the report", flush=True)
+        results = write_report(experiment, (time.monotonic() - started) / 60)
+    except Interrupted as stop:
+        print(f"af experiment: {stop}: finished stages are kept in {out}; the same command resumes", file=sys.stderr)
+        return 130
+    except ExperimentError as error:
+        print(f"af experiment: {error}", file=sys.stderr)
+        return 1
+    print("\n".join(headline_table(results["runs"])))
+    print(f"report: {out / 'report.md'} ({out / 'report.html'}); results: {out / 'results.json'}")
+    return 0

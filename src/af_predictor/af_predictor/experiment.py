@@ -1,0 +1,431 @@
+"""The thesis's experiment through the live graph: profiles, the stages of a run, and resuming a run.
+
+A profile names studies (a study and its object setting), trial counts, seeds and epochs. For each study the
+node graph (``af up``: sim in lockstep, one camera and two detectors per observer, one on simulator positions and
+one on depth images, the transformer and the recorder) records
+
+- training bags from the actor's viewpoint only: self-observation, what the predictor learns from;
+- test bags from all twelve viewpoints, of other trials (ids after the training trials', draws of their own);
+
+in chunks of at most ``chunk_trials`` trials per action and object. Then for each perception source and frame
+kind ``af train`` fits an ensemble on the training bags and ``af eval`` scores it on the test bags. Both sources
+see the same trials: the two detectors of an observer watch the same run.
+
+Every stage that finishes writes a marker (``DIR/stages/<name>.json``, its settings) after its output; a rerun
+skips the stages whose marker matches and redoes the others, so an interrupted run resumes where it stopped
+(an unfinished bag is discarded: the bag of a stopped graph holds fewer trials than its chunk).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import signal
+import subprocess
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from af_core import topics
+
+ACTOR = 0
+FRAMES = ("af", "ef")
+SOURCES = ("sim", "depth")
+STUDY_OBJECTS = {"single": ("vertical_cylinder",), "multi": ("vertical_cylinder", "sphere", "horizontal_cylinder")}
+STUDY_ACTIONS = {
+    "single": ("push", "poke", "move_away", "bring_to_mouth"),
+    "multi": ("push", "move_away", "bring_to_mouth", "bring_left", "bring_right"),
+}
+TICKS_PER_TRIAL = 21
+"""Recorded samples of every trial: 20 equal intervals of the spline (thesis 4.3)."""
+
+
+class ExperimentError(RuntimeError):
+    """A stage failed; the message names it and where its log is."""
+
+
+class Interrupted(RuntimeError):
+    """SIGINT or SIGTERM stopped the run; finished stages are kept."""
+
+
+@dataclass(frozen=True)
+class Study:
+    """One study as the experiment runs it: ``study`` single|multi and ``setting`` fixed|variable (the
+    single-object study fixes push and poke and varies the grasp actions: its setting is "mixed")."""
+
+    study: str
+    setting: str
+
+    @property
+    def name(self) -> str:
+        return f"{self.study}-{self.setting}"
+
+
+@dataclass(frozen=True)
+class Profile:
+    """What an experiment runs. Trial counts are per action and object; ``epochs`` None: the thesis's."""
+
+    name: str
+    title: str
+    studies: tuple[Study, ...]
+    train_trials: int
+    test_trials: int
+    seeds: tuple[int, ...]
+    epochs: int | None
+    chunk_trials: int
+    observers: tuple[int, ...] = tuple(topics.VIEWPOINTS_DEG)
+    actions: tuple[str, ...] = ()
+    """Empty: all of each study's."""
+    objects: tuple[str, ...] = ()
+    hand_model: bool = False
+    """The depth detectors' gripper model fit (af_perception.gripper): off by default, see docs/experiment.md."""
+    seed: int = 1
+    """The trial with id t draws from seed + t - 1."""
+
+    @property
+    def summary(self) -> str:
+        """What the profile runs, from its fields (so that command-line changes show)."""
+        studies = " and ".join(
+            f"{s.name} ({len(self.study_objects(s))} objects x {len(self.study_actions(s))} actions)"
+            for s in self.studies
+        )
+        epochs = "the thesis's epochs" if self.epochs is None else f"{self.epochs} epochs"
+        return (
+            f"{self.title}: {studies}; {self.train_trials} training and {self.test_trials} test trials per action "
+            f"and object; {len(self.seeds)} seeds, {epochs}"
+        )
+
+    def study_actions(self, study: Study) -> tuple[str, ...]:
+        return self.actions or STUDY_ACTIONS[study.study]
+
+    def study_objects(self, study: Study) -> tuple[str, ...]:
+        return self.objects or STUDY_OBJECTS[study.study]
+
+    def combinations(self, study: Study) -> int:
+        return len(self.study_actions(study)) * len(self.study_objects(study))
+
+
+THESIS_SEEDS = (7, 13, 26, 32, 48, 56, 5, 357, 9, 845)
+SINGLE = Study("single", "mixed")
+MULTI_FIXED, MULTI_VARIABLE = Study("multi", "fixed"), Study("multi", "variable")
+
+PROFILES: dict[str, Profile] = {
+    p.name: p
+    for p in (
+        Profile(
+            "quick",
+            "the main job, small",
+            (MULTI_FIXED,),
+            train_trials=16,
+            test_trials=4,
+            seeds=THESIS_SEEDS[:3],
+            epochs=2000,
+            chunk_trials=16,
+        ),
+        Profile(
+            "single",
+            "chapter V",
+            (SINGLE,),
+            train_trials=80,
+            test_trials=20,
+            seeds=THESIS_SEEDS[:5],
+            epochs=None,
+            chunk_trials=40,
+        ),
+        Profile(
+            "multi",
+            "chapter VI",
+            (MULTI_FIXED, MULTI_VARIABLE),
+            train_trials=80,
+            test_trials=20,
+            seeds=THESIS_SEEDS[:5],
+            epochs=None,
+            chunk_trials=40,
+        ),
+        Profile(
+            "thesis",
+            "chapters V and VI at the thesis's sizes",
+            (SINGLE, MULTI_FIXED, MULTI_VARIABLE),
+            train_trials=800,
+            test_trials=200,
+            seeds=THESIS_SEEDS,
+            epochs=None,
+            chunk_trials=50,
+        ),
+    )
+}
+
+
+# -- the plan -------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class GraphStage:
+    """One ``af up`` run that records one bag: a chunk of a study's training or test trials."""
+
+    study: Study
+    split: str
+    chunk: int
+    observers: tuple[int, ...]
+    per_combination: int
+    first_trial_id: int
+    sources: tuple[str, ...]
+
+    @property
+    def name(self) -> str:
+        return f"{self.study.name}-{self.split}-{self.chunk:03d}"
+
+
+@dataclass(frozen=True)
+class ModelStage:
+    """``af train`` on a study's training bags and ``af eval`` on its test bags, for one source and frame."""
+
+    study: Study
+    source: str
+    frame: str
+    train_bags: tuple[str, ...]
+    test_bags: tuple[str, ...]
+
+    @property
+    def name(self) -> str:
+        return f"{self.study.name}-{self.source}-{self.frame}"
+
+
+@dataclass
+class Plan:
+    graphs: list[GraphStage] = field(default_factory=list)
+    models: list[ModelStage] = field(default_factory=list)
+
+
+def _chunks(total: int, size: int) -> list[int]:
+    return [min(size, total - start) for start in range(0, total, size)]
+
+
+def plan(profile: Profile, sources: Sequence[str] = SOURCES) -> Plan:
+    """Every stage of ``profile``: the graph runs in order, then the models."""
+    result = Plan()
+    for study in profile.studies:
+        next_id = 1
+        bags: dict[str, list[str]] = {"train": [], "test": []}
+        for split, total, observers in (
+            ("train", profile.train_trials, (ACTOR,)),
+            ("test", profile.test_trials, profile.observers),
+        ):
+            for chunk, size in enumerate(_chunks(total, profile.chunk_trials)):
+                stage = GraphStage(study, split, chunk, observers, size, next_id, tuple(sources))
+                result.graphs.append(stage)
+                bags[split].append(stage.name)
+                next_id += size * profile.combinations(study)
+        for source in sources:
+            for frame in FRAMES:
+                result.models.append(ModelStage(study, source, frame, tuple(bags["train"]), tuple(bags["test"])))
+    return result
+
+
+def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES) -> float:
+    """Rough wall time on the 2-core development machine, from measured rates (docs/experiment.md)."""
+    depth = "depth" in sources
+    graph_s = 0.0
+    for stage in plan(profile, sources).graphs:
+        ticks = stage.per_combination * profile.combinations(stage.study) * TICKS_PER_TRIAL
+        cameras = len(stage.observers) if depth else 0
+        per_tick = 0.030 + 0.008 * cameras + (0.035 * cameras if profile.hand_model else 0.0)
+        graph_s += 8.0 + 1.0 * len(stage.observers) * (2 + depth) + ticks * per_tick
+    train_s = 0.0
+    for study in profile.studies:
+        epochs = profile.epochs or (4000 if study.study == "single" else 5000)
+        samples = profile.train_trials * profile.combinations(study)
+        batches = math.ceil(samples / 64)
+        # One vectorised ensemble: about 0.25 ms per batch and seed here, plus a start-up of a few seconds.
+        train_s += len(sources) * len(FRAMES) * (6.0 + epochs * batches * len(profile.seeds) * 2.5e-4)
+    return graph_s + train_s + 30.0
+
+
+# -- running stages -------------------------------------------------------------------------------------------
+def graph_config(profile: Profile, stage: GraphStage, log_dir: Path) -> str:
+    """The ROS 2 parameter file of one graph run (docs/launch.md): reproducible, as fast as the cameras allow."""
+    depth = "depth" in stage.sources
+    source = "both" if depth and "sim" in stage.sources else ("depth" if depth else "sim")
+    observers = ", ".join(str(v) for v in stage.observers)
+    setting = "" if stage.study.setting == "mixed" else stage.study.setting
+    lines = [
+        f"# af experiment {profile.name}: {stage.name}",
+        "launcher:",
+        "  ros__parameters:",
+        f"    observers: [{observers}]",
+        f"    source: {source}",
+        f"    lockstep: {'true' if depth else 'false'}",
+        "    on_node_exit: stop",
+        "    random_seed: false",
+        f"    trials: {stage.per_combination}",
+        f"    log_dir: {log_dir}",
+        "sim_node:",
+        "  ros__parameters:",
+        f"    study: {stage.study.study}",
+        f"    setting: '{setting}'",
+        f"    actions: '{','.join(profile.study_actions(stage.study))}'",
+        f"    objects: '{','.join(profile.study_objects(stage.study))}'",
+        f"    seed: {profile.seed}",
+        f"    first_trial_id: {stage.first_trial_id}",
+        "    realtime_factor: 0.0",
+        "    start_delay: 1.0",
+        "    camera_timeout: 10.0",
+        "/**:",
+        "  ros__parameters:",
+        f"    study: {stage.study.study}",
+    ]
+    if depth:
+        lines.append(f"    hand_model: {'true' if profile.hand_model else 'false'}")
+    return "\n".join(lines) + "\n"
+
+
+Runner = Callable[[list[str], Path], int]
+
+
+def run_command(argv: list[str], log: Path) -> int:
+    """Run an ``af`` command, its output teed to the console and ``log``; SIGINT and SIGTERM are passed on
+    and end the run with :class:`Interrupted` once the command has stopped."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    received: list[int] = []
+    with log.open("a") as sink:
+        process = subprocess.Popen(
+            [str(Path(sys.prefix) / "bin" / "af"), *argv],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            bufsize=1,
+            start_new_session=True,  # signals reach it from us only, once
+        )
+
+        def forward(signum, _frame):
+            received.append(signum)
+            process.send_signal(signal.SIGINT)
+
+        previous = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            for line in process.stdout:
+                sink.write(line)
+                sys.stdout.write(line)
+            code = process.wait()
+        finally:
+            for s, handler in previous.items():
+                signal.signal(s, handler)
+    if received:
+        raise Interrupted(f"{signal.Signals(received[0]).name} during 'af {argv[0]}'")
+    return code
+
+
+class Experiment:
+    """One experiment directory: runs the stages of ``profile`` that have no matching marker."""
+
+    def __init__(self, profile: Profile, out: Path, sources: Sequence[str] = SOURCES, runner: Runner = run_command):
+        self.profile, self.out, self.sources, self.runner = profile, Path(out), tuple(sources), runner
+        self.plan = plan(profile, self.sources)
+
+    def bag(self, name: str) -> Path:
+        return self.out / "bags" / name
+
+    def model(self, stage: ModelStage) -> Path:
+        return self.out / "models" / f"{stage.name}.afm"
+
+    def evaluation(self, stage: ModelStage) -> Path:
+        return self.out / "eval" / stage.name
+
+    def _marker(self, name: str) -> Path:
+        return self.out / "stages" / f"{name}.json"
+
+    def _done(self, name: str, settings: dict[str, Any]) -> bool:
+        marker = self._marker(name)
+        return marker.is_file() and json.loads(marker.read_text()) == settings
+
+    def _finish(self, name: str, settings: dict[str, Any]) -> None:
+        marker = self._marker(name)
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.with_suffix(".tmp").write_text(json.dumps(settings, indent=1, sort_keys=True))
+        marker.with_suffix(".tmp").replace(marker)
+
+    def _af(self, argv: list[str], log: Path, what: str) -> None:
+        code = self.runner(argv, log)
+        if code != 0:
+            raise ExperimentError(f"{what}: 'af {' '.join(argv)}' failed with exit code {code}; log: {log}")
+
+    def check_profile(self) -> None:
+        """Refuse a directory written by another profile: resuming it would mix two experiments."""
+        recorded = self.out / "profile.json"
+        settings = {**asdict(self.profile), "sources": list(self.sources)}
+        settings = json.loads(json.dumps(settings))
+        if recorded.is_file() and json.loads(recorded.read_text()) != settings:
+            raise ExperimentError(
+                f"{self.out} holds an experiment with other settings ({recorded}): choose another --out to run this one"
+            )
+        self.out.mkdir(parents=True, exist_ok=True)
+        recorded.write_text(json.dumps(settings, indent=1, sort_keys=True))
+
+    def run_graphs(self, progress: Callable[[str], None] = print) -> None:
+        for index, stage in enumerate(self.plan.graphs, start=1):
+            settings = {**asdict(stage), "profile": self.profile.name}
+            settings = json.loads(json.dumps(settings))
+            head = f"[{index}/{len(self.plan.graphs)}] graph {stage.name}"
+            if self._done(stage.name, settings):
+                progress(f"{head}: done before, kept ({self.bag(stage.name)})")
+                continue
+            bag = self.bag(stage.name)
+            if bag.exists():
+                progress(f"{head}: discarding the unfinished bag {bag}")
+                shutil.rmtree(bag)
+            trials = stage.per_combination * self.profile.combinations(stage.study)
+            progress(f"{head}: {trials} trials, observers {list(stage.observers)}")
+            logs = self.out / "logs" / stage.name
+            config = self.out / "graphs" / f"{stage.name}.yaml"
+            config.parent.mkdir(parents=True, exist_ok=True)
+            config.write_text(graph_config(self.profile, stage, logs))
+            bag.parent.mkdir(parents=True, exist_ok=True)
+            self._af(["up", str(config), "--record", str(bag)], logs / "af_up.log", head)
+            self._finish(stage.name, settings)
+
+    def run_models(self, progress: Callable[[str], None] = print) -> None:
+        for index, stage in enumerate(self.plan.models, start=1):
+            settings = {
+                **json.loads(json.dumps(asdict(stage))),
+                "seeds": list(self.profile.seeds),
+                "epochs": self.profile.epochs,
+            }
+            head = f"[{index}/{len(self.plan.models)}] model {stage.name}"
+            if self._done(stage.name, settings):
+                progress(f"{head}: done before, kept ({self.model(stage)})")
+                continue
+            progress(f"{head}: train on {len(stage.train_bags)} bag(s), evaluate on {len(stage.test_bags)}")
+            log = self.out / "logs" / f"{stage.name}.log"
+            model = self.model(stage)
+            model.parent.mkdir(parents=True, exist_ok=True)
+            train = ["train", "--bags", *map(str, map(self.bag, stage.train_bags)), "--split", "train"]
+            train += ["--frame", stage.frame, "--source", stage.source, "--out", str(model)]
+            train += ["--seeds", ",".join(map(str, self.profile.seeds))]
+            if self.profile.epochs is not None:
+                train += ["--epochs", str(self.profile.epochs)]
+            self._af(train, log, head)
+            evaluate = ["eval", "--model", str(model), "--bags", *map(str, map(self.bag, stage.test_bags))]
+            self._af([*evaluate, "--split", "test", "--out", str(self.evaluation(stage))], log, head)
+            self._finish(stage.name, settings)
+
+
+def with_overrides(profile: Profile, **overrides: Any) -> Profile:
+    """``profile`` with the given fields replaced (``None`` values are ignored); raises ``ValueError`` naming a
+    bad value."""
+    changed = replace(profile, **{k: v for k, v in overrides.items() if v is not None})
+    if changed.train_trials < 1 or changed.test_trials < 1 or changed.chunk_trials < 1:
+        raise ValueError("trial counts must be at least 1 per action and object")
+    if changed.epochs is not None and changed.epochs < 1:
+        raise ValueError(f"epochs must be at least 1, got {changed.epochs}")
+    if ACTOR not in changed.observers:
+        raise ValueError("the observers must include the actor's viewpoint 0 (its view of the test trials)")
+    for study in changed.studies:
+        for kind, chosen, accepted in (
+            ("action", changed.actions, STUDY_ACTIONS[study.study]),
+            ("object", changed.objects, STUDY_OBJECTS[study.study]),
+        ):
+            bad = [name for name in chosen if name not in accepted]
+            if bad:
+                raise ValueError(f"unknown {kind} {bad[0]!r} in the {study.study}-object study: expected {accepted}")
+    return changed

@@ -1,0 +1,345 @@
+"""The experiment's results file and report: what ``af experiment`` writes after its stages.
+
+``results.json`` gathers every model's evaluation (``af eval``'s structure, one entry of ``runs`` per study,
+setting, source and frame) and the depth-perception errors measured on the test bags; ``report.md`` (and
+``report.html``) show the headline table, the comparison with the thesis, where a viewpoint falls short and why,
+the thesis-style figures, the perception error tables, sample trajectories and one annotated camera frame per
+viewpoint. Everything is computed from the files of the run.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from af_core import topics
+from af_predictor.experiment import Experiment, ModelStage, Study
+
+TARGETS = {"sim": 0.98, "depth": 0.95}
+"""The AF accuracy every viewpoint, action and object must reach (the quick profile's acceptance figures)."""
+
+THESIS = {
+    ("af", "sim"): "100 % at every viewpoint (5.1.2; 6.1.1, figure 26)",
+    ("ef", "sim"): "100 % at 0 deg, a bell-shaped fall, near 0 opposite for most actions (5.1.2; 6.1.1, figure 19)",
+    ("af", "depth"): "high; drops at -30 and 60 deg for the sphere and the horizontal cylinder (6.2, figure 22)",
+    ("ef", "depth"): "bell-shaped as with simulator data; push no longer flat; a dip at -30 deg (6.2, figure 21)",
+}
+"""What the thesis's text states for each frame and source; its figures hold the curves, its text few numbers."""
+
+
+def _mean(values: list[float | None]) -> float | None:
+    kept = [v for v in values if v is not None]
+    return float(np.mean(kept)) if kept else None
+
+
+def per_viewpoint_accuracy(run: dict[str, Any]) -> list[float | None]:
+    """Accuracy per report viewpoint (13), averaged over the run's objects and actions that have a value."""
+    cells = [run["accuracy"][o][a]["mean"] for o in run["objects"] for a in run["actions"]]
+    return [_mean([cell[i] for cell in cells]) for i in range(len(topics.REPORT_AXIS_DEG))]
+
+
+def observed(run: dict[str, Any]) -> list[int]:
+    """Indices of the report axis with data, -180 left out (the same observer as 180)."""
+    views = per_viewpoint_accuracy(run)
+    return [i for i, v in enumerate(topics.REPORT_AXIS_DEG) if v != -180 and views[i] is not None]
+
+
+def headline(run: dict[str, Any]) -> dict[str, Any]:
+    """Minimum and mean over viewpoints of the per-viewpoint accuracy, accuracy at 0 and 180 degrees, and the
+    worst single cell (object, action, viewpoint)."""
+    views = per_viewpoint_accuracy(run)
+    seen = observed(run)
+    worst = None
+    for obj in run["objects"]:
+        for action in run["actions"]:
+            means = run["accuracy"][obj][action]["mean"]
+            for i in seen:
+                if means[i] is not None and (worst is None or means[i] < worst[0]):
+                    worst = (means[i], obj, action, topics.REPORT_AXIS_DEG[i])
+    return {
+        "min": min(views[i] for i in seen) if seen else None,
+        "mean": _mean([views[i] for i in seen]),
+        "at_0": views[topics.REPORT_AXIS_DEG.index(0)],
+        "at_180": views[topics.REPORT_AXIS_DEG.index(180)],
+        "worst": worst,
+    }
+
+
+def shortfalls(run: dict[str, Any], perception: dict[str, Any] | None) -> list[str]:
+    """One line per AF cell below its target, with the depth-perception figures of that object, action and
+    viewpoint (the usual reason); empty for EF runs and when every cell reaches the target."""
+    if run["frame"] != "af":
+        return []
+    target = TARGETS[run["source"]]
+    lines = []
+    for obj in run["objects"]:
+        for action in run["actions"]:
+            means = run["accuracy"][obj][action]["mean"]
+            for i in observed(run):
+                if means[i] is None or means[i] >= target:
+                    continue
+                viewpoint = topics.REPORT_AXIS_DEG[i]
+                line = f"{obj} {action} at {viewpoint} deg: {means[i]:.2f} (target {target:.2f})"
+                cells = (perception or {}).get(obj, {})
+                why = []
+                for name in ("gripper", "object"):
+                    cell = cells.get(name, {}).get(action)
+                    if cell and cell["samples"][i]:
+                        error = "-" if cell["mean"][i] is None else f"{cell['mean'][i]:.1f} cm"
+                        why.append(f"{name} error {error}, unseen {cell['unseen'][i]:.0%}")
+                if run["source"] == "depth" and why:
+                    line += "; depth perception there: " + "; ".join(why)
+                lines.append(line)
+    return lines
+
+
+def _table(rows: list[list[str]], header: list[str], align: str) -> list[str]:
+    return ["| " + " | ".join(header) + " |", "|" + "|".join(align) + "|"] + ["| " + " | ".join(r) + " |" for r in rows]
+
+
+def _number(value: float | None, digits: int = 3) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def headline_table(runs: list[dict[str, Any]]) -> list[str]:
+    rows = []
+    for run in runs:
+        h = headline(run)
+        worst = h["worst"]
+        cell = "-" if worst is None else f"{worst[0]:.2f} ({worst[1]}, {worst[2]}, {worst[3]} deg)"
+        rows.append(
+            [
+                f"{run['study']}-{run['setting']}",
+                run["frame"].upper(),
+                run["source"],
+                _number(h["min"]),
+                _number(h["mean"]),
+                _number(h["at_0"]),
+                _number(h["at_180"]),
+                cell,
+            ]
+        )
+    header = ["study", "frame", "source", "min over viewpoints", "mean", "at 0 deg", "at 180 deg", "worst cell"]
+    return _table(rows, header, ["---", "---", "---", "---:", "---:", "---:", "---:", "---"])
+
+
+def thesis_table(runs: list[dict[str, Any]]) -> list[str]:
+    rows = []
+    for run in runs:
+        text = THESIS[(run["frame"], run["source"])]
+        h = headline(run)
+        ours = f"min {_number(h['min'], 2)}, mean {_number(h['mean'], 2)}, 0 deg {_number(h['at_0'], 2)}, " + (
+            f"180 deg {_number(h['at_180'], 2)}"
+        )
+        rows.append([f"{run['study']}-{run['setting']}", run["frame"].upper(), run["source"], text, ours])
+    return _table(rows, ["study", "frame", "source", "thesis (text)", "this run"], ["---"] * 5)
+
+
+def trials_from_bag(bag: Path) -> list[dict[str, Any]]:
+    """Hand trajectories (world frame) of a bag's trials with their action, object and initial object position."""
+    from af_bag.reader import read_messages
+
+    hands: dict[int, list[list[float]]] = defaultdict(list)
+    ends = {}
+    for topic, msg, _ in read_messages(bag, [topics.WORLD_STATE, topics.TRIAL_EVENTS]):
+        if topic == topics.WORLD_STATE and msg.trial_id:
+            p = msg.gripper_pose.position
+            hands[int(msg.trial_id)].append([p.x, p.y, p.z])
+        elif topic == topics.TRIAL_EVENTS and msg.event == 1:
+            ends[int(msg.trial_id)] = msg
+    trials = []
+    for trial_id in sorted(set(hands) & set(ends)):
+        end, p = ends[trial_id], ends[trial_id].object_initial_pose.position
+        trials.append(
+            {
+                "action": end.action,
+                "object": end.object_type,
+                "hand": hands[trial_id],
+                "object_initial": [p.x, p.y, p.z],
+            }
+        )
+    return trials
+
+
+def perception_table(bags: list[Path], study: str):
+    """The depth-perception error table of the test bags (:func:`af_perception.errors.table_from_messages`)."""
+    from af_bag.reader import read_messages
+    from af_perception.errors import table_from_messages
+    from af_perception.scene import SimScene
+
+    states, detections, events = [], [], []
+    wanted = [topics.WORLD_STATE, topics.TRIAL_EVENTS, f"{topics.NAMESPACE}/observer_*/detections"]
+    for bag in bags:
+        for topic, msg, _ in read_messages(bag, wanted):
+            {topics.WORLD_STATE: states, topics.TRIAL_EVENTS: events}.get(topic, detections).append(msg)
+    with SimScene(study) as scene:
+        return table_from_messages(states, detections, events, scene.geometry)
+
+
+def camera_frames(bag: Path, study: str, viewpoints: list[int], hand_model: bool, path: Path) -> Path | None:
+    """Render one recorded world state of ``bag`` (its first trial, 40 % of the way through) from every viewpoint
+    with the camera node's renderer and draw the detector's blobs and estimates on it (thesis figure 25)."""
+    from af_bag.reader import read_messages
+    from af_perception.overlay import annotated_views
+    from af_perception.scene import SimScene
+    from af_predictor.plots import plot_camera_frames
+
+    states = [m for _, m, _ in read_messages(bag, [topics.WORLD_STATE]) if m.trial_id]
+    if not states:
+        return None
+    first = [s for s in states if s.trial_id == states[0].trial_id]
+    state = first[int(0.4 * (len(first) - 1))]
+    p, q = state.object_pose.position, state.object_pose.orientation
+    g = state.gripper_pose.position
+    with SimScene(study) as scene:
+        views = annotated_views(
+            scene,
+            list(state.joint_names),
+            list(state.joint_positions),
+            state.object_type,
+            (np.array([p.x, p.y, p.z]), np.array([q.x, q.y, q.z, q.w])),
+            np.array([g.x, g.y, g.z]),
+            viewpoints,
+            hand_model=hand_model,
+        )
+    title = (
+        f"trial {state.trial_id} ({state.object_type}), tick {state.tick}: yellow = object blobs, cyan = gripper "
+        "blobs; dot = depth estimate, ring = simulator position"
+    )
+    return plot_camera_frames(views, path, title)
+
+
+def collect_runs(experiment: Experiment) -> list[dict[str, Any]]:
+    """The evaluations of every finished model stage, with where they came from."""
+    runs = []
+    for stage in experiment.plan.models:
+        results = experiment.evaluation(stage) / "results.json"
+        if not results.is_file():
+            continue
+        run = json.loads(results.read_text())
+        run["setting"] = stage.study.setting
+        run["model"] = str(experiment.model(stage).relative_to(experiment.out))
+        run["train_bags"] = [f"bags/{name}" for name in stage.train_bags]
+        run["test_bags"] = [f"bags/{name}" for name in stage.test_bags]
+        run["figure"] = str((experiment.evaluation(stage) / "results.png").relative_to(experiment.out))
+        runs.append(run)
+    return runs
+
+
+def _test_bags(experiment: Experiment, study: Study) -> list[Path]:
+    stage: ModelStage = next(s for s in experiment.plan.models if s.study == study)
+    return [experiment.bag(name) for name in stage.test_bags]
+
+
+def write_report(experiment: Experiment, minutes: float) -> dict[str, Any]:
+    """Write ``results.json``, ``report.md``, ``report.html`` and the figures; returns the results."""
+    import markdown
+
+    from af_predictor.plots import plot_trajectories
+
+    out, profile = experiment.out, experiment.profile
+    figures = out / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
+    runs = collect_runs(experiment)
+    perception, sections = {}, []
+    for study in profile.studies:
+        bags = _test_bags(experiment, study)
+        if not all((bag / "metadata.yaml").is_file() for bag in bags):
+            continue
+        lines = [f"## {study.name}: figures and data", ""]
+        for run in runs:
+            if (run["study"], run["setting"]) == (study.study, study.setting):
+                lines += [f"![{run['frame']} {run['source']}]({run['figure']})", ""]
+        if "depth" in experiment.sources:
+            table = perception_table(bags, study.study)
+            table.write(out / "perception" / study.name)
+            perception[study.name] = table.to_dict()
+            lines += [
+                "### Depth-perception error (test trials, every observer; like thesis tables 1-6)",
+                "",
+                "Mean ± std of the 3D distance between the depth detector's estimate and the simulator's position, "
+                "over the samples the detector saw, and in brackets the fraction it did not see (the thesis "
+                f"replaced those by a 5 m placeholder). CSV: `perception/{study.name}/perception_errors.csv`.",
+                "",
+                table.markdown().replace("### ", "#### "),
+            ]
+            frames = camera_frames(
+                bags[0], study.study, list(profile.observers), profile.hand_model, figures / f"{study.name}-frames.png"
+            )
+            if frames is not None:
+                lines += ["### One camera frame per viewpoint (like thesis figure 25)", ""]
+                lines += [f"![camera frames]({frames.relative_to(out)})", ""]
+        trajectories = plot_trajectories(trials_from_bag(bags[0]), figures / f"{study.name}-trajectories.png")
+        lines += ["### Sample trajectories (like thesis figures 9-10)", "", f"![]({trajectories.relative_to(out)})", ""]
+        sections += lines
+    results = {
+        "profile": profile.name,
+        "viewpoints_deg": list(topics.REPORT_AXIS_DEG),
+        "minutes": round(minutes, 2),
+        "settings": json.loads((out / "profile.json").read_text()),
+        "runs": runs,
+        "perception_error_cm": perception,
+    }
+    (out / "results.json").write_text(json.dumps(results, indent=1, allow_nan=False) + "\n")
+    short = []
+    for run in runs:
+        found = shortfalls(run, perception.get(f"{run['study']}-{run['setting']}"))
+        if found:
+            short += [f"- {run['frame'].upper()}, {run['source']} data, {run['study']}-{run['setting']}:"]
+            short += [f"  - {line}" for line in found]
+    if not short:
+        short = ["Every AF cell reaches its target (0.98 with simulator data, 0.95 with depth data)."]
+    seeds = ", ".join(map(str, profile.seeds))
+    epochs = profile.epochs or "the thesis's"
+    text = [
+        f"# AF mirror experiment: profile {profile.name}",
+        "",
+        f"{profile.summary}. Through the live graph (sim in lockstep, a camera, a depth detector and a simulator "
+        f"detector per observer, transformer, recorder); trained on the actor's view (0 deg) of the training "
+        f"trials, tested on other trials from observers {list(profile.observers)}; seeds {seeds}, {epochs} epochs; "
+        f"gripper model fit {'on' if profile.hand_model else 'off'}; {minutes:.1f} minutes.",
+        "",
+        "## Headline: action accuracy (mean over seeds, averaged over actions and objects per viewpoint)",
+        "",
+        *headline_table(runs),
+        "",
+        "## Against the thesis",
+        "",
+        *thesis_table(runs),
+        "",
+        "## Where an AF viewpoint falls short of its target, and why",
+        "",
+        *short,
+        "",
+        *sections,
+        "## Files",
+        "",
+        "`results.json` (every number above), `eval/<run>/results.{json,csv,png}`, `models/*.afm`, `bags/` "
+        "(rosbag2 + mcap: world states, detections, windows, trial events), `logs/`, `graphs/` (the graphs' "
+        "parameter files), `perception/`, `figures/`.",
+        "",
+    ]
+    (out / "report.md").write_text("\n".join(text))
+    body = markdown.markdown("\n".join(text), extensions=["tables"])
+    (out / "report.html").write_text(HTML.format(title=f"AF mirror experiment: {profile.name}", body=body))
+    return results
+
+
+HTML = """<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{title}</title>
+<style>
+body {{ font-family: system-ui, sans-serif; max-width: 75em; margin: 2em auto; padding: 0 1em; line-height: 1.4; }}
+table {{ border-collapse: collapse; margin: 1em 0; font-size: 0.9em; }}
+th, td {{ border: 1px solid #ccc; padding: 0.2em 0.5em; }}
+th {{ background: #f0f0f0; }}
+img {{ max-width: 100%; }}
+code {{ background: #f4f4f4; padding: 0 0.2em; }}
+</style></head>
+<body>
+{body}
+</body></html>
+"""
