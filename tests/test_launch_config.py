@@ -59,6 +59,23 @@ def test_af_graph_prints_nodes_parameters_topics_and_types():
     assert "pub   /af/trial_events  [af_msgs/msg/TrialEvent]" in out
     assert "param viewpoint_deg = -90" in out and "param lockstep_cameras = '0,-90'" in out
     assert "/lib/af_perception/detector_node" in out
+    # In lockstep the depth detectors, the end of the perception pipeline, acknowledge each tick.
+    assert "param lockstep_ack = 'detections'" in out
+    assert re.search(r"^sim_node .*?sub   /af/observer_m90/detections", out, re.M | re.S)
+
+
+def test_source_both_runs_a_sim_and_a_depth_detector_per_observer_on_one_topic():
+    graph = launcher.build_graph(None, {"observers": "0,90", "source": "both", "lockstep": True})
+    detectors = {n.name: n.parameters for n in graph.nodes if n.kind == "detector"}
+    assert set(detectors) == {"detector_0", "sim_detector_0", "detector_90", "sim_detector_90"}
+    assert detectors["sim_detector_90"]["source"] == "sim" and detectors["detector_90"]["source"] == "depth"
+    assert [n.name for n in graph.nodes if n.kind == "camera"] == ["camera_0", "camera_90"]
+    publishers = [
+        n.name for n in graph.nodes if ("/af/observer_90/detections", "af_msgs/msg/Detection") in n.topics([0, 90])[0]
+    ]
+    assert publishers == ["sim_detector_90", "detector_90"]
+    with pytest.raises(launcher.ConfigError, match="source depth or both"):
+        launcher.build_graph(None, {"observers": "0", "source": "sim", "lockstep": True})
 
 
 def test_the_default_config_is_valid_and_the_sim_node_starts_last(tmp_path):

@@ -11,7 +11,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo
 
 from af_core import topics
-from af_msgs.msg import TrialEvent, WorldState
+from af_msgs.msg import Detection, TrialEvent, WorldState
 from af_sim.sim_node import EVENT_QOS, STATE_QOS
 from conftest import PYTHON
 
@@ -32,7 +32,7 @@ def start_sim(processes, **params):
 class Probe:
     """Subscribes to the sim node's outputs in the test process."""
 
-    def __init__(self, context, echo_viewpoint: int | None = None):
+    def __init__(self, context, echo_viewpoint: int | None = None, echo_source: str | None = None):
         self.node = rclpy.create_node("sim_probe", context=context)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
@@ -41,17 +41,19 @@ class Probe:
         self.node.create_subscription(TrialEvent, topics.TRIAL_EVENTS, self.events.append, EVENT_QOS)
         self.node.create_subscription(WorldState, topics.WORLD_STATE, self.on_state, STATE_QOS)
         self.echo = None
+        self.echo_source = echo_source  # set: acknowledge with a Detection of this source, else a CameraInfo
         if echo_viewpoint is not None:
+            kind, suffix = (CameraInfo, "camera_info") if echo_source is None else (Detection, "detections")
             self.echo = self.node.create_publisher(
-                CameraInfo, topics.observer_topic(echo_viewpoint, "camera_info"), qos_profile_sensor_data
+                kind, topics.observer_topic(echo_viewpoint, suffix), qos_profile_sensor_data
             )
 
     def on_state(self, msg: WorldState) -> None:
         self.states.append(msg)
         if self.echo is not None:
-            info = CameraInfo()
-            info.header = msg.header
-            self.echo.publish(info)
+            ack = CameraInfo() if self.echo_source is None else Detection(source=self.echo_source)
+            ack.header = msg.header
+            self.echo.publish(ack)
 
     def spin_until(self, predicate, timeout: float) -> bool:
         deadline = time.monotonic() + timeout
@@ -91,6 +93,20 @@ def test_lockstep_advances_with_a_camera_that_echoes_camera_info(processes, rclp
     # In lockstep no tick is lost: every world state of the trial arrived, in order.
     assert [s.tick for s in probe.states] == list(range(1, 22))
     assert probe.spin_until(lambda: "0 missing frames" in sim.log_tail(), timeout=10), sim.log_tail()
+
+
+def test_lockstep_on_detections_counts_depth_detections_only(processes, rclpy_context):
+    sim = start_sim(processes, lockstep_cameras="0", lockstep_ack="detections", camera_timeout=5.0, on_done="exit")
+    probe = Probe(rclpy_context, echo_viewpoint=0, echo_source="depth")
+    assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
+    assert [s.tick for s in probe.states] == list(range(1, 22))
+    assert sim.popen.wait(timeout=30) == 0 and "0 missing frames" in sim.log_tail(), sim.log_tail()
+    probe.node.destroy_node()
+    # Simulator-source detections do not depend on rendering: they acknowledge nothing.
+    sim = start_sim(processes, lockstep_cameras="0", lockstep_ack="detections", camera_timeout=0.2, on_done="exit")
+    probe = Probe(rclpy_context, echo_viewpoint=0, echo_source="sim")
+    assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
+    assert sim.popen.wait(timeout=30) == 0 and "21 missing frames" in sim.log_tail(), sim.log_tail()
 
 
 def test_lockstep_without_cameras_times_out_instead_of_hanging(processes, rclpy_context):

@@ -167,7 +167,10 @@ def _detect_gripper(mask, depth, camera, camera_pose, model, settings, pixels, c
         green = mask > 0
     near = np.abs(points @ rotation[:, 2] - np.median(points @ rotation[:, 2])) <= DEPTH_GATE
     points = points[near]
-    fit = fit_gripper(points, model, FreeSpace(camera, rotation, depth, green))
+    toward = None
+    if hint is not None and np.isfinite(hint).all():
+        toward = np.asarray(hint) - np.asarray(camera_pose.position)
+    fit = fit_gripper(points, model, FreeSpace(camera, rotation, depth, green), toward)
     if fit.status != "model":
         return Detection(False, np.full(3, np.nan), pixels, len(points), centroid, fit.status)
     return Detection(True, fit.position + np.asarray(camera_pose.position), pixels, len(points), centroid, "model")

@@ -38,6 +38,8 @@ MIN_POINTS = 12
 MAX_POINTS = 160
 """More green points than this are thinned evenly (cost; the fit needs far fewer)."""
 FREE_SPACE_WEIGHT = 4.0
+APPROACH_PRIOR_RANGE = 0.25
+"""An object this close to the green points' mean (m) tells the fit which way the fingertips face."""
 """Weight of the contradicted fraction of camera-facing model surface against the mean squared distance / HUBER^2."""
 MAX_RMS = 0.006
 """A fit whose robust RMS point-to-model distance exceeds this (m) does not explain the points."""
@@ -175,15 +177,27 @@ def starts(points: np.ndarray, model: GripperModel):
                 yield rotation, mean + behind + approach * (model.finger[2] / 2 - model.inset)
 
 
-def fit_gripper(points: np.ndarray, model: GripperModel | None = None, free_space=None) -> GripperFit:
+def fit_gripper(
+    points: np.ndarray, model: GripperModel | None = None, free_space=None, toward: np.ndarray | None = None
+) -> GripperFit:
     """Fit the gripper model to ``points`` (N, 3) (camera at the origin); ``free_space`` optionally a callable
-    (model-surface points (M, 3) with outward normals (M, 3)) -> fraction contradicted by the image."""
+    (model-surface points (M, 3) with outward normals (M, 3)) -> fraction contradicted by the image.
+
+    ``toward`` (3,), same frame: the object, when it is within ``APPROACH_PRIOR_RANGE`` of the points. A hand
+    near an object faces it fingertips first (every action approaches, grasps or carries that way); from behind
+    the hand, where the forearm hides the palm, the surface alone cannot tell the two approach directions apart.
+    """
     model = model or GripperModel()
     if len(points) < MIN_POINTS:
         return GripperFit(np.full(3, np.nan), np.full((3, 3), np.nan), np.nan, np.nan, np.nan, "too_few_points")
     if len(points) > MAX_POINTS:
         points = points[np.linspace(0, len(points) - 1, MAX_POINTS).astype(int)]
+    if toward is not None and np.linalg.norm(np.asarray(toward) - points.mean(axis=0)) > APPROACH_PRIOR_RANGE:
+        toward = None
     candidates = [refine(points, r, p, model.travel / 2, model, iterations=6) for r, p in starts(points, model)]
+    if toward is not None:
+        facing = [c for c in candidates if c[0][:, 2] @ (np.asarray(toward) - c[1]) > 0]
+        candidates = facing or candidates
     candidates.sort(key=lambda c: c[3])
     best = None
     for rotation, position, opening, cost in candidates[:4]:

@@ -13,7 +13,7 @@ after ``grace_s``). Exit code 0 when every node ended cleanly, 1 otherwise, 2 fo
 Examples::
 
     af up                                   # the default live configuration, all twelve observers
-    af up --observers 0,180 --model out/demo/model_af.afm
+    af up --observers 0,180 --model out/quick/models/multi-fixed-sim-af.afm
     af up my_graph.yaml --source depth --observers 0 --lockstep --record out/bag_live
 """
 

@@ -6,7 +6,7 @@
 launcher:  # the launcher's own settings (no node has this name; ROS ignores it)
   ros__parameters:
     observers: all          # 'all' or a list of viewpoints in degrees, like [0, 90, 180]
-    source: sim             # sim: ground truth through each observer's frame; depth: cameras and colour blobs
+    source: sim             # sim: ground truth through each observer's frame; depth: cameras and colour blobs; both: one of each
     on_node_exit: restart   # restart a node that dies (at most max_restarts times), or stop the graph
     max_restarts: 3
     grace_s: 5.0            # SIGINT, then SIGTERM, then SIGKILL, each after this many seconds

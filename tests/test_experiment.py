@@ -1,0 +1,203 @@
+"""af experiment: the plan of a profile, and a miniature profile through the real graph, interrupted and resumed.
+
+The miniature run's numbers are checked against the bags themselves, read with rosbags (not af_bag): the sample
+counts per cell are the windows the graph recorded, and the accuracies are what the written model makes of them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from af_core import launcher
+from af_core.topics import REPORT_AXIS_DEG, VIEWPOINTS_DEG, canonical_viewpoint
+from af_predictor.dataset import encode
+from af_predictor.experiment import PROFILES, SOURCES, GraphStage, graph_config, plan, with_overrides
+from af_predictor.modelfile import load_model
+from af_predictor.predict import member_outputs
+from af_predictor.report import headline, shortfalls
+
+AF = str(Path(sys.prefix) / "bin" / "af")
+
+
+def test_every_profile_plans_unique_trial_ids_training_from_the_actor_and_tests_from_every_observer():
+    for profile in PROFILES.values():
+        stages = plan(profile)
+        for study in profile.studies:
+            graphs = [g for g in stages.graphs if g.study == study]
+            ids = []
+            for g in graphs:
+                ids += range(g.first_trial_id, g.first_trial_id + g.per_combination * profile.combinations(study))
+                assert g.observers == ((0,) if g.split == "train" else tuple(VIEWPOINTS_DEG)), g
+            assert ids == list(range(1, len(ids) + 1)), profile.name  # no trial twice, none skipped
+            per_split = Counter()
+            for g in graphs:
+                per_split[g.split] += g.per_combination
+            assert per_split == {"train": profile.train_trials, "test": profile.test_trials}
+        assert len(stages.models) == len(profile.studies) * len(SOURCES) * 2
+    thesis = PROFILES["thesis"]
+    assert thesis.train_trials + thesis.test_trials == 1000 and len(thesis.seeds) == 10 and thesis.epochs is None
+
+
+def test_a_graph_stage_config_is_one_the_launcher_accepts(tmp_path):
+    profile = with_overrides(PROFILES["quick"], observers=(0, 90))
+    stage = GraphStage(profile.studies[0], "test", 2, (0, 90), 4, 301, SOURCES)
+    path = tmp_path / "graph.yaml"
+    path.write_text(graph_config(profile, stage, tmp_path / "logs"))
+    graph = launcher.build_graph(path, {"record": str(tmp_path / "bag")})
+    names = [node.name for node in graph.nodes]
+    assert names[:2] == ["camera_0", "camera_90"] and "sim_detector_90" in names and "detector_90" in names
+    sim = graph.nodes[-1].parameters
+    assert sim["first_trial_id"] == 301 and sim["trials_per_combination"] == 4 and sim["lockstep_ack"] == "detections"
+    assert yaml.safe_load(path.read_text())["/**"]["ros__parameters"]["hand_model"] is False
+
+
+def test_bad_overrides_name_the_problem():
+    with pytest.raises(ValueError, match="viewpoint 0"):
+        with_overrides(PROFILES["quick"], observers=(90, 180))
+    with pytest.raises(ValueError, match="poke"):
+        with_overrides(PROFILES["quick"], actions=("poke",))  # the multi-object study has no poke
+    with pytest.raises(ValueError, match="at least 1"):
+        with_overrides(PROFILES["quick"], test_trials=0)
+
+
+def _run(accuracy_at: dict[int, float], frame: str = "af", source: str = "sim") -> dict:
+    mean = [accuracy_at.get(canonical_viewpoint(v)) for v in REPORT_AXIS_DEG]
+    return {
+        "study": "multi",
+        "setting": "fixed",
+        "frame": frame,
+        "source": source,
+        "objects": ["sphere"],
+        "actions": ["push"],
+        "accuracy": {"sphere": {"push": {"mean": mean, "std": [0.0] * 13}}},
+    }
+
+
+def test_headline_counts_the_180_degree_observer_once_and_shortfalls_name_the_perception():
+    run = _run({0: 1.0, 90: 0.5, 180: 0.9}, source="depth")
+    top = headline(run)
+    assert top["min"] == 0.5 and math.isclose(top["mean"], 0.8) and top["worst"] == (0.5, "sphere", "push", 90)
+    cell = {k: [None] * 13 for k in ("mean", "std", "unseen")}
+    cell["samples"] = [0] * 13
+    i = REPORT_AXIS_DEG.index(90)
+    cell["mean"][i], cell["unseen"][i], cell["samples"][i] = 4.2, 0.25, 40
+    lines = shortfalls(run, {"sphere": {"gripper": {"push": cell}}})
+    assert len(lines) == 2 and "at 90 deg: 0.50" in lines[0] and "gripper error 4.2 cm, unseen 25%" in lines[0]
+    assert shortfalls(_run({0: 1.0, 90: 0.5}, frame="ef"), None) == []
+
+
+MINI = [
+    "--train-trials", "2", "--chunk-trials", "1", "--test-trials", "1", "--seeds", "7", "--epochs", "40",
+    "--observers", "0,180", "--actions", "push,bring_left", "--objects", "sphere",
+]  # fmt: skip
+
+
+def _windows(bags: list[Path]) -> list:
+    store = get_typestore(Stores.ROS2_JAZZY)
+    found = []
+    with AnyReader(bags, default_typestore=store) as reader:
+        ends = {}
+        connections = [c for c in reader.connections if c.topic.endswith("/window") or c.topic == "/af/trial_events"]
+        for connection, _, data in reader.messages(connections=connections):
+            msg = reader.deserialize(data, connection.msgtype)
+            if connection.topic == "/af/trial_events":
+                if msg.event == 1:
+                    ends[msg.trial_id] = msg
+            else:
+                found.append(msg)
+    return [(w, ends[w.trial_id]) for w in found if w.trial_id in ends]
+
+
+def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
+    out = tmp_path / "exp"
+    argv = [AF, "experiment", "--out", str(out), *MINI]
+    first = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        marker = out / "stages" / "multi-fixed-train-000.json"
+        deadline = time.monotonic() + 300
+        while not marker.exists() and time.monotonic() < deadline and first.poll() is None:
+            time.sleep(0.2)
+        assert marker.exists(), first.communicate(timeout=60)[0][-3000:]
+        time.sleep(3.0)  # the second graph is starting or running
+        first.send_signal(signal.SIGINT)
+        text = first.communicate(timeout=120)[0]
+    finally:
+        if first.poll() is None:
+            first.kill()
+            first.wait()
+    assert first.returncode == 130, text[-3000:]
+    assert "finished stages are kept" in text
+    finished = out / "bags" / "multi-fixed-train-000"
+    before = {p.name: p.read_bytes() for p in finished.iterdir()}
+
+    second = subprocess.run(argv, capture_output=True, text=True, timeout=900)
+    assert second.returncode == 0, second.stdout[-3000:] + second.stderr[-3000:]
+    assert "graph multi-fixed-train-000: done before, kept" in second.stdout
+    assert {p.name: p.read_bytes() for p in finished.iterdir()} == before, "a finished bag was rewritten"
+    assert "| multi-fixed | AF | sim |" in second.stdout and "report:" in second.stdout
+
+    results = json.loads((out / "results.json").read_text())
+    assert results["profile"] == "quick" and results["viewpoints_deg"] == list(range(-180, 181, 30))
+    assert {(r["source"], r["frame"]) for r in results["runs"]} == {(s, f) for s in SOURCES for f in ("af", "ef")}
+    test_windows = _windows([out / "bags" / "multi-fixed-test-000"])
+    for run in results["runs"]:
+        assert (run["study"], run["setting"], run["seeds"]) == ("multi", "fixed", [7])
+        for metric in ("accuracy", "angle_rmse_deg", "effect_rmse_cm"):
+            for obj in run["objects"]:
+                for action in run["actions"]:
+                    cell = run[metric][obj][action]
+                    assert len(cell["mean"]) == len(cell["std"]) == 13 and cell["mean"][0] == cell["mean"][-1]
+        # The counts are the recorded windows; the accuracy is what the written model makes of them.
+        model = load_model(out / run["model"])
+        for action in ("push", "bring_left"):
+            for viewpoint in (0, 180):
+                mine = [
+                    w
+                    for w, end in test_windows
+                    if (w.source, w.frame_kind, end.action, w.viewpoint_deg)
+                    == (run["source"], run["frame"], action, viewpoint)
+                ]
+                i = REPORT_AXIS_DEG.index(viewpoint)
+                assert run["n_samples"]["sphere"][action][i] == len(mine)
+                if not mine:
+                    continue
+                X = np.stack(
+                    [encode(model.layout, np.array([[p.x, p.y, p.z] for p in w.hand]), "sphere") for w in mine]
+                )
+                outputs = member_outputs(model, X)[0][:, model.layout.action]
+                accuracy = float(np.mean(np.array(model.layout.actions)[outputs.argmax(axis=1)] == action))
+                assert math.isclose(run["accuracy"]["sphere"][action]["mean"][i], accuracy), (run["source"], action)
+    errors = results["perception_error_cm"]["multi-fixed"]["sphere"]
+    assert set(errors) == {"gripper", "object"} and len(errors["object"]["push"]["mean"]) == 13
+    assert errors["object"]["push"]["samples"][REPORT_AXIS_DEG.index(180)] == 21  # every tick of the test trial
+    report = (out / "report.md").read_text()
+    assert "## Against the thesis" in report and "figures/multi-fixed-frames.png" in report
+    assert (out / "report.html").read_text().startswith("<!DOCTYPE html>")
+    assert (out / "figures" / "multi-fixed-trajectories.png").stat().st_size > 10_000
+
+
+def test_bad_input_is_a_usage_error(tmp_path):
+    for extra, message in [
+        (["--observers", "90,180"], "viewpoint 0"),
+        (["--observers", "45"], "45"),
+        (["--sources", "lidar"], "--sources"),
+        (["--objects", "cube"], "cube"),
+    ]:
+        result = subprocess.run(
+            [AF, "experiment", "--out", str(tmp_path / "x"), *extra], capture_output=True, text=True
+        )
+        assert result.returncode == 2 and message in result.stderr, (extra, result.stderr)
+        assert "Traceback" not in result.stderr
