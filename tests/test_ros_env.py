@@ -32,3 +32,16 @@ def test_reserved_domains_are_distinct():
     with ros_env.reserve_domain() as first, ros_env.reserve_domain() as second:
         assert first != second
         assert first in ros_env.DOMAIN_RANGE and second in ros_env.DOMAIN_RANGE
+
+
+def test_a_just_released_domain_is_not_handed_out_again(monkeypatch, tmp_path):
+    # A participant that died without goodbye stays in DDS discovery for its lease: the next run must not meet it.
+    monkeypatch.setattr(ros_env, "DOMAIN_LOCK_DIR", tmp_path)
+    monkeypatch.setattr(ros_env, "DOMAIN_RANGE", range(1, 4))
+    seen = []
+    for _ in range(3):
+        with ros_env.reserve_domain() as domain:
+            seen.append(domain)
+    assert sorted(seen) == [1, 2, 3]
+    with ros_env.reserve_domain() as domain:  # every domain was just released: one is reused rather than none
+        assert domain in (1, 2, 3)

@@ -23,6 +23,9 @@ def start_sim(processes, **params):
         "actions": "push",
         "objects": "vertical_cylinder",
         "start_delay": 3.0,
+        # The probe subscribes after the sim starts: without this the first ticks could go out before it matched
+        # (and a volatile subscription drops what was published before its own side of the match: start_delay).
+        "wait_for_subscribers": "/af/world_state=1,/af/trial_events=1",
         **params,
     }.items():
         args += ["-p", f"{name}:={value}"]
@@ -135,7 +138,7 @@ def test_shuffled_schedule_holds_the_same_trials_in_a_seeded_order():
 
 
 def test_awaited_subscribers_hold_the_first_trial_until_they_match(processes, rclpy_context):
-    sim = start_sim(processes, start_delay=0.0, realtime_factor=0.0, wait_for_subscribers="/af/world_state=1")
+    sim = start_sim(processes, start_delay=2.0, realtime_factor=0.0, wait_for_subscribers="/af/world_state=1")
     time.sleep(6.0)  # far past start-up: without a subscriber the sim must still be waiting
     probe = Probe(rclpy_context)
     assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()

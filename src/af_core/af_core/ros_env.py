@@ -10,9 +10,11 @@ Users who run a graph across machines set ``AF_DDS_LOOPBACK=0`` and provide thei
 from __future__ import annotations
 
 import fcntl
+import itertools
 import os
 import sys
 import tempfile
+import time
 from collections.abc import Iterator, MutableMapping
 from contextlib import contextmanager
 from importlib import resources
@@ -59,8 +61,19 @@ def configure(environ: MutableMapping[str, str] | None = None) -> MutableMapping
 
 DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "af-ros-domains"
 DOMAIN_RANGE = range(1, 101)
+DOMAIN_REUSE_S = 30.0
+"""Seconds after its release before a domain is handed out again (longer than Fast DDS's default lease, 20 s)."""
+_reservations = itertools.count()
 """Domain ids handed out by :func:`reserve_domain`; their RTPS ports (7400 + 250 * id + offsets) stay below
 the Linux ephemeral port range."""
+
+
+def _released_at(text: str) -> float:
+    """The release time a domain's lock file holds (0 if none: never used, or written by an older version)."""
+    try:
+        return float(text.strip())
+    except ValueError:
+        return 0.0
 
 
 @contextmanager
@@ -68,22 +81,35 @@ def reserve_domain() -> Iterator[int]:
     """Reserve a ``ROS_DOMAIN_ID`` no other process of this machine holds, for the ``with`` block.
 
     Tests, benchmarks and demos each run in their own domain, so parallel runs never see each other's
-    nodes. The reservation is an advisory file lock, released when the block ends or the process dies.
+    nodes. The reservation is an advisory file lock, released when the block ends or the process dies. A domain
+    released less than ``DOMAIN_REUSE_S`` ago is taken only when no other is free: DDS keeps a participant that
+    ended without saying goodbye (a killed node) until its lease expires, and a new run in that domain would
+    count the dead node's subscriptions as its own.
     """
     DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    start = os.getpid() % len(DOMAIN_RANGE)
-    for offset in range(len(DOMAIN_RANGE)):
-        domain = DOMAIN_RANGE[(start + offset) % len(DOMAIN_RANGE)]
-        handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "w")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            handle.close()
-            continue
-        try:
-            yield domain
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-            handle.close()
-        return
+    start = (os.getpid() + next(_reservations)) % len(DOMAIN_RANGE)
+    order = [DOMAIN_RANGE[(start + offset) % len(DOMAIN_RANGE)] for offset in range(len(DOMAIN_RANGE))]
+    for fresh_only in (True, False):
+        for domain in order:
+            handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "a+")
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.close()
+                continue
+            handle.seek(0)
+            if fresh_only and time.time() - _released_at(handle.read()) < DOMAIN_REUSE_S:
+                fcntl.flock(handle, fcntl.LOCK_UN)
+                handle.close()
+                continue
+            try:
+                yield domain
+            finally:
+                handle.seek(0)
+                handle.truncate()
+                handle.write(f"{time.time():.3f}\n")
+                handle.flush()
+                fcntl.flock(handle, fcntl.LOCK_UN)
+                handle.close()
+            return
     raise RuntimeError(f"every ROS domain id in {DOMAIN_RANGE.start}..{DOMAIN_RANGE.stop - 1} is reserved")

@@ -269,7 +269,7 @@ def graph_config(profile: Profile, stage: GraphStage, log_dir: Path) -> str:
         f"    seed: {profile.seed}",
         f"    first_trial_id: {stage.first_trial_id}",
         "    realtime_factor: 0.0",
-        "    start_delay: 1.0",
+        "    start_delay: 2.0",
         "    camera_timeout: 10.0",
         "/**:",
         "  ros__parameters:",

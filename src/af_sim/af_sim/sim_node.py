@@ -24,7 +24,8 @@ scaled by ``realtime_factor`` (0: as fast as possible).
 
 Start: a message published before a subscription has matched is lost to it, so with ``wait_for_subscribers``
 (``"/af/world_state=2,/af/trial_events=3"``) the first trial waits until those publishers have matched that many
-subscriptions, and then ``start_delay`` more seconds. The launcher sets it from the graph it started.
+subscriptions, and then ``start_delay`` more seconds: the subscriber's side of a match can come later, and a
+volatile subscription drops what was published before it. The launcher sets it from the graph it started.
 """
 
 from __future__ import annotations
