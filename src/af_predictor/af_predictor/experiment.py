@@ -34,11 +34,6 @@ from af_core import topics
 ACTOR = 0
 FRAMES = ("af", "ef")
 SOURCES = ("sim", "depth")
-STUDY_OBJECTS = {"single": ("vertical_cylinder",), "multi": ("vertical_cylinder", "sphere", "horizontal_cylinder")}
-STUDY_ACTIONS = {
-    "single": ("push", "poke", "move_away", "bring_to_mouth"),
-    "multi": ("push", "move_away", "bring_to_mouth", "bring_left", "bring_right"),
-}
 TICKS_PER_TRIAL = 21
 """Recorded samples of every trial: 20 equal intervals of the spline (thesis 4.3)."""
 
@@ -49,6 +44,13 @@ class ExperimentError(RuntimeError):
 
 class Interrupted(RuntimeError):
     """SIGINT or SIGTERM stopped the run; finished stages are kept."""
+
+
+def study_names(study: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The actions and objects of ``study`` (af_sim's; imported here, since pybullet greets on import)."""
+    from af_sim.trial import STUDY_ACTIONS, STUDY_OBJECTS
+
+    return STUDY_ACTIONS[study], STUDY_OBJECTS[study]
 
 
 @dataclass(frozen=True)
@@ -99,10 +101,10 @@ class Profile:
         )
 
     def study_actions(self, study: Study) -> tuple[str, ...]:
-        return self.actions or STUDY_ACTIONS[study.study]
+        return self.actions or study_names(study.study)[0]
 
     def study_objects(self, study: Study) -> tuple[str, ...]:
-        return self.objects or STUDY_OBJECTS[study.study]
+        return self.objects or study_names(study.study)[1]
 
     def combinations(self, study: Study) -> int:
         return len(self.study_actions(study)) * len(self.study_objects(study))
@@ -421,10 +423,8 @@ def with_overrides(profile: Profile, **overrides: Any) -> Profile:
     if ACTOR not in changed.observers:
         raise ValueError("the observers must include the actor's viewpoint 0 (its view of the test trials)")
     for study in changed.studies:
-        for kind, chosen, accepted in (
-            ("action", changed.actions, STUDY_ACTIONS[study.study]),
-            ("object", changed.objects, STUDY_OBJECTS[study.study]),
-        ):
+        actions, objects = study_names(study.study)
+        for kind, chosen, accepted in (("action", changed.actions, actions), ("object", changed.objects, objects)):
             bad = [name for name in chosen if name not in accepted]
             if bad:
                 raise ValueError(f"unknown {kind} {bad[0]!r} in the {study.study}-object study: expected {accepted}")

@@ -20,18 +20,9 @@ from pathlib import Path
 
 from af_core import ros_env, topics
 from af_core.cli import UsageError
+from af_predictor.commands.train_model import int_list
 
 HELP = "run the experiment through the live graph (profiles quick, single, multi, thesis) and write the report"
-
-
-def _ints(text: str) -> tuple[int, ...]:
-    try:
-        values = tuple(int(part) for part in text.split(",") if part.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
-    if not values:
-        raise argparse.ArgumentTypeError("expected at least one integer")
-    return values
 
 
 def _names(text: str) -> tuple[str, ...]:
@@ -47,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--train-trials", type=int, help="training trials per action and object")
     parser.add_argument("--test-trials", type=int, help="test trials per action and object")
     parser.add_argument("--chunk-trials", type=int, help="trials per action and object in one bag")
-    parser.add_argument("--seeds", type=_ints, help="ensemble seeds, comma-separated")
+    parser.add_argument("--seeds", type=int_list, help="ensemble seeds, comma-separated")
     parser.add_argument("--epochs", type=int, help="training epochs")
     parser.add_argument("--observers", help="test viewpoints: 'all' or degrees like 0,90,180 (must include 0)")
     parser.add_argument("--actions", type=_names, help="comma-separated subset of the studies' actions")
