@@ -64,7 +64,7 @@ def test_af_graph_prints_nodes_parameters_topics_and_types():
     assert re.search(r"^sim_node .*?sub   /af/observer_m90/detections", out, re.M | re.S)
 
 
-def test_source_both_runs_a_sim_and_a_depth_detector_per_observer_on_one_topic():
+def test_source_both_runs_a_sim_and_a_depth_detector_per_observer_on_one_topic(tmp_path):
     graph = launcher.build_graph(None, {"observers": "0,90", "source": "both", "lockstep": True})
     detectors = {n.name: n.parameters for n in graph.nodes if n.kind == "detector"}
     assert set(detectors) == {"detector_0", "sim_detector_0", "detector_90", "sim_detector_90"}
@@ -74,6 +74,11 @@ def test_source_both_runs_a_sim_and_a_depth_detector_per_observer_on_one_topic()
         n.name for n in graph.nodes if ("/af/observer_90/detections", "af_msgs/msg/Detection") in n.topics([0, 90])[0]
     ]
     assert publishers == ["sim_detector_90", "detector_90"]
+    model = tmp_path / "m.afm"
+    model.write_bytes(b"x")
+    graph = launcher.build_graph(None, {"observers": "0", "source": "both", "model": str(model)})
+    predictor = next(n for n in graph.nodes if n.kind == "predictor")
+    assert predictor.parameters["window_source"] == "model"  # it predicts the windows of its model's source
     with pytest.raises(launcher.ConfigError, match="source depth or both"):
         launcher.build_graph(None, {"observers": "0", "source": "sim", "lockstep": True})
 

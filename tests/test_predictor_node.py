@@ -29,7 +29,9 @@ def node_argv(model_path, *params: str) -> list[str]:
     return args
 
 
-def window_message(trial_id: int, viewpoint: int, hand: np.ndarray, kind="ef", object_type="vertical_cylinder"):
+def window_message(
+    trial_id: int, viewpoint: int, hand: np.ndarray, kind="ef", object_type="vertical_cylinder", source="sim"
+):
     from geometry_msgs.msg import Point
 
     from af_msgs.msg import FrameWindow
@@ -38,7 +40,7 @@ def window_message(trial_id: int, viewpoint: int, hand: np.ndarray, kind="ef", o
         trial_id=trial_id,
         viewpoint_deg=viewpoint,
         frame_kind=kind,
-        source="sim",
+        source=source,
         object_type=object_type,
         hand=[Point(x=float(x), y=float(y), z=float(z)) for x, y, z in hand],
         sample_period=1 / 16,
@@ -58,7 +60,9 @@ def test_node_predicts_good_windows_and_counts_bad_ones(processes, rclpy_context
 
     model, data = model_and_data
     path = save_model(model, tmp_path / "toy.afmodel")
-    node_process = processes.start("predictor", node_argv(path, "viewpoints:=[0, 90]", "summary_period_s:=0.3"))
+    node_process = processes.start(
+        "predictor", node_argv(path, "viewpoints:=[0, 90]", "summary_period_s:=0.3", "window_source:=model")
+    )
 
     import rclpy
 
@@ -102,10 +106,12 @@ def test_node_predicts_good_windows_and_counts_bad_ones(processes, rclpy_context
         (90, window_message(4, 90, push, object_type="cube")),
         (90, window_message(5, 90, push[:4])),
         (90, window_message(6, 90, poke)),
+        (0, window_message(8, 0, push, source="depth")),  # the model's source is sim: skipped
     ]
     for k, msg in sent:
         publishers[k].publish(msg)
     expected = {"predictions_published": 2, "non_finite": 1, "other_frame_kind": 1, "unknown_object": 1}
+    expected["other_source"] = 1
     expected["wrong_length"] = 1
     assert spin_until(lambda: len(received) >= 2 and counts == expected, 30), (counts, node_process.log_tail())
     assert node_process.running(), node_process.log_tail()

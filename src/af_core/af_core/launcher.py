@@ -93,7 +93,10 @@ NODE_KINDS: dict[str, NodeKind] = {
             "predictor",
             "af_predictor",
             "predictor_node",
-            frozenset("model_path viewpoints strict_frame_kind range_margin queue_depth summary_period_s".split()),
+            frozenset(
+                "model_path viewpoints strict_frame_kind window_source range_margin queue_depth "
+                "summary_period_s".split()
+            ),
             "af_predictor/af_predictor/node.py",
         ),
         NodeKind(
@@ -387,6 +390,9 @@ def build_graph(config_path: Path | None, cli: dict[str, Any]) -> Graph:
         if not model.is_file():
             raise ConfigError(f"model {model} does not exist (write one with 'af train')")
         overrides = {"model_path": str(model.resolve()), "viewpoints": viewpoints}
+        if settings["source"] == "both":
+            # Windows of both sources arrive; the model predicts those of the source it was trained on.
+            overrides["window_source"] = "model"
         nodes.append(NodeSpec(FIXED_NAMES["predictor"], "predictor", None, overrides))
     if settings["record"]:
         record = Path(settings["record"])

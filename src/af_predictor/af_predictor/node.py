@@ -8,7 +8,9 @@ to the log (one line per change) and to ``/diagnostics``.
 
 The transformer publishes an AF and an EF window per trial; a model uses one kind, so windows of the other
 kind are normal traffic: counted as ``other_frame_kind`` and skipped. With ``strict_frame_kind`` true they are
-counted as rejected and warned about instead (for graphs that should only carry the model's kind). Bad
+counted as rejected and warned about instead (for graphs that should only carry the model's kind). With
+``window_source`` set (sim, depth, or model: the model's own; ``af up`` sets model in a graph with both sources)
+windows of the other source are counted as ``other_source`` and skipped. Bad
 windows (NaN, wrong length, unknown object type) are logged (throttled), counted, and get no prediction.
 A model file that does not load stops the node at start-up with exit code 2.
 
@@ -35,7 +37,7 @@ from af_predictor.modelfile import load_model
 from af_predictor.predict import RANGE_MARGIN, EnsemblePrediction, predict_window
 
 NODE_NAME = "af_predictor"
-INFORMATION_COUNTS = frozenset({"predictions_published", "other_frame_kind", "out_of_range"})
+INFORMATION_COUNTS = frozenset({"predictions_published", "other_frame_kind", "other_source", "out_of_range"})
 """Counts that describe normal traffic; every other count is a rejected window."""
 THROTTLE_S = 5.0
 
@@ -80,6 +82,12 @@ class PredictorNode(Node):
         self.margin = af_node.declare(
             self, "range_margin", RANGE_MARGIN, "Slack beyond the training range, of its span."
         )
+        self.window_source = declare(
+            self,
+            "window_source",
+            "",
+            "Predict only windows of this source: sim, depth or model (the model's); '': all.",
+        )
         depth = declare(self, "queue_depth", 50, "Reliable keep-last depth of subscriptions and publishers.")
         summary_period = af_node.declare(
             self, "summary_period_s", 10.0, "Period of the count log line and /diagnostics, s."
@@ -89,12 +97,18 @@ class PredictorNode(Node):
         viewpoints = topics.viewpoint_parameter(viewpoints)
         if not (math.isfinite(self.margin) and self.margin >= 0):
             raise ValueError(f"bad parameter 'range_margin': must be a finite number >= 0, got {self.margin!r}")
+        if self.window_source not in ("", "sim", "depth", "model"):
+            raise ValueError(
+                f"bad parameter 'window_source': expected '', sim, depth or model, got {self.window_source!r}"
+            )
         if depth < 1:
             raise ValueError(f"bad parameter 'queue_depth': must be >= 1, got {depth}")
         if not (math.isfinite(summary_period) and summary_period > 0):
             raise ValueError(f"bad parameter 'summary_period_s': must be a finite number > 0 s, got {summary_period!r}")
         configure_torch()  # one window at a time: threads only add hand-over latency
         self.model = load_model(path)  # ModelFileError is a ValueError: exit code 2 with the file and the defect
+        if self.window_source == "model":
+            self.window_source = self.model.source
         self.counts: Counter = Counter()
         self._prediction_publishers = {
             k: self.create_publisher(Prediction, topics.observer_topic(k, "prediction"), reliable_qos(depth))
@@ -119,6 +133,9 @@ class PredictorNode(Node):
         )
 
     def _on_window(self, viewpoint: int, msg: FrameWindow) -> None:
+        if self.window_source and msg.source != self.window_source:
+            self.counts["other_source"] += 1
+            return
         if msg.frame_kind != self.model.frame:
             if self.strict:
                 self.counts["rejected_frame_kind"] += 1
