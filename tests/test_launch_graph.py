@@ -218,3 +218,50 @@ def test_a_finished_schedule_stops_the_graph_with_exit_code_zero(tmp_path, proce
     assert code == 0, text[-3000:]
     assert "the sim's schedule is done: stopping the graph" in text and "[live] observer_0: 4 windows" in text, text
     assert "stopped 3 nodes" in text
+
+
+def test_depth_and_sim_detectors_in_lockstep_flow_end_to_end_to_predictions(tmp_path, processes, rclpy_context, model):
+    import rclpy.executors
+    from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+    from sensor_msgs.msg import Image
+
+    from af_msgs.msg import Detection, FrameWindow, Prediction
+
+    config = write_config(tmp_path / "graph.yaml", VIEWS, "stop", realtime=0.0)
+    node = rclpy.create_node("launch_depth_probe", context=rclpy_context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    seen: dict[str, list] = {"images": [], "detections": [], "windows": [], "predictions": []}
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    for k in VIEWS:
+        node.create_subscription(
+            Image, topics.observer_topic(k, "color/image_raw"), seen["images"].append, qos_profile_sensor_data
+        )
+        node.create_subscription(Detection, topics.observer_topic(k, "detections"), seen["detections"].append, qos)
+        node.create_subscription(FrameWindow, topics.observer_topic(k, "window"), seen["windows"].append, qos)
+        node.create_subscription(Prediction, topics.observer_topic(k, "prediction"), seen["predictions"].append, qos)
+    argv = [AF, "up", str(config), "--source", "both", "--lockstep", "--trials", "1", "--model", str(model)]
+    launcher = processes.start("launcher", [*argv, "--log-dir", str(tmp_path)])
+    try:
+        while launcher.running():
+            executor.spin_once(timeout_sec=0.05)
+        for _ in range(40):  # what is still in flight
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+    text = output(launcher)
+    assert launcher.popen.returncode == 0, text[-3000:]
+    assert "schedule done: 2 trials, 42 ticks, 0 missing frames" in text, text[-3000:]
+    # Images from both cameras; from each observer a depth and a sim detection of every tick (lockstep: none lost).
+    assert {msg.header.frame_id for msg in seen["images"]} >= {"observer_0_optical", "observer_180_optical"}
+    per_source = {(d.viewpoint_deg, d.source): 0 for d in seen["detections"]}
+    for d in seen["detections"]:
+        per_source[(d.viewpoint_deg, d.source)] += 1
+    assert per_source == {(k, s): 42 for k in VIEWS for s in ("sim", "depth")}, per_source
+    # Windows of both sources; predictions only of the model's source (sim) and kind (af), one per such window.
+    assert {(w.source, w.frame_kind) for w in seen["windows"]} == {
+        (s, f) for s in ("sim", "depth") for f in ("af", "ef")
+    }
+    modelled = {(w.trial_id, w.viewpoint_deg) for w in seen["windows"] if (w.source, w.frame_kind) == ("sim", "af")}
+    assert {(p.trial_id, p.viewpoint_deg) for p in seen["predictions"]} == modelled and len(modelled) == 4

@@ -22,6 +22,7 @@ from af_bag.errors import BagError
 from af_bag.reader import open_bag, read_raw, topic_matcher
 from af_bag.schema import message_class
 from af_core import topics as af_topics
+from af_core.node import MATCH_SETTLE_S
 
 DEPTH = 200
 """History depth of every replay publisher; the replayer never has more than half of it unacknowledged."""
@@ -86,7 +87,8 @@ class Replayer:
         self._unacked: Counter[str] = Counter()
 
     def wait_for_subscribers(self, timeout: float) -> list[str]:
-        """Wait until every publisher has matched a subscription (or ``timeout``); returns those without one."""
+        """Wait until every publisher has matched a subscription (or ``timeout``), then ``MATCH_SETTLE_S`` for the
+        subscribers' side of the match; returns the topics without a subscription."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if all(p.get_subscription_count() > 0 for p in self.publishers.values()):
@@ -94,6 +96,7 @@ class Replayer:
             time.sleep(0.02)
         missing = [name for name, p in self.publishers.items() if p.get_subscription_count() == 0]
         self.summary.without_subscribers = missing
+        time.sleep(MATCH_SETTLE_S)
         return missing
 
     def run(self, rate: float = 1.0, loop: bool = False, progress: bool = True) -> ReplaySummary:

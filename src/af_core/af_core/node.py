@@ -8,6 +8,11 @@ from typing import Any
 
 from af_core import ros_env
 
+MATCH_SETTLE_S = 1.0
+"""Seconds a publisher waits after its subscriptions matched before it publishes what nobody may miss: a match is
+seen by the two sides at different times, and a volatile subscription drops what was published before its own
+side matched (measured: a sim that published at once lost its first ticks, or all of a fast trial)."""
+
 
 def declare(node: Any, name: str, default: Any, description: str, *, read_only: bool = False) -> Any:
     """Declare a typed parameter with a description and return its value.
@@ -60,6 +65,11 @@ def run(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> i
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # rclpy's SIGTERM handler can shut the context down while the executor builds its wait set; the RCLError
+        # ("the given context is not valid") is then that shutdown, not a failure (seen in CI).
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()

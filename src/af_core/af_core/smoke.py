@@ -17,6 +17,7 @@ from typing import Any
 
 from af_core import topics
 from af_core.messages import same_data, to_dict, type_name
+from af_core.node import MATCH_SETTLE_S
 
 SMOKE_TOPIC_PREFIX = f"{topics.NAMESPACE}/smoke"
 
@@ -139,6 +140,9 @@ def talk(count: int, period: float, wait_timeout: float) -> int:
         if time.monotonic() > deadline:
             node.get_logger().error(f"no listener matched within {wait_timeout} s")
             return 1
+        rclpy.spin_once(node, timeout_sec=0.05)
+    settle = time.monotonic() + MATCH_SETTLE_S
+    while time.monotonic() < settle:
         rclpy.spin_once(node, timeout_sec=0.05)
     for index in range(count):
         for name, msg in sample_messages(index, time.time_ns()).items():
