@@ -114,7 +114,8 @@ class Counter:
     def __init__(self, context):
         import rclpy
         import rclpy.executors
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+        from sensor_msgs.msg import Image
 
         from af_msgs.msg import Detection, FrameWindow, Prediction, WorldState
 
@@ -127,13 +128,16 @@ class Counter:
         subscribed = [(WorldState, topics.WORLD_STATE)]
         for k in VIEWS:
             subscribed += [
+                (Image, topics.observer_topic(k, "color/image_raw")),
                 (Detection, topics.observer_topic(k, "detections")),
                 (FrameWindow, topics.observer_topic(k, "window")),
                 (Prediction, topics.observer_topic(k, "prediction")),
             ]
         for kind, topic in subscribed:
             self.counts[topic] = 0
-            self.node.create_subscription(kind, topic, lambda msg, t=topic: self._count(t), qos)
+            # Cameras publish best effort (sensor data): a reliable subscription would not match them.
+            profile = qos_profile_sensor_data if kind is Image else qos
+            self.node.create_subscription(kind, topic, lambda msg, t=topic: self._count(t), profile)
 
     def _count(self, topic: str) -> None:
         self.counts[topic] += 1
@@ -156,16 +160,18 @@ def test_full_graph_restarts_a_killed_detector_and_stops_cleanly_on_sigint(tmp_p
     config = write_config(tmp_path / "graph.yaml", VIEWS, "restart")
     counter = Counter(rclpy_context)
     started = time.monotonic()
-    launcher = processes.start("launcher", [AF, "up", str(config), "--model", str(model), "--log-dir", str(tmp_path)])
+    argv = [AF, "up", str(config), "--source", "depth", "--lockstep", "--model", str(model), "--log-dir", str(tmp_path)]
+    launcher = processes.start("launcher", argv)
     seen: dict[int, psutil.Process] = {}
     try:
-        # A trial flows end to end: world state, detections, windows and a prediction on every observer.
+        # A trial flows end to end: world state, images, detections, windows and a prediction on every observer.
         assert counter.spin_until(lambda: all(counter.counts.values()), timeout=150), (counter.counts, output(launcher))
         first_prediction = min(v for t, v in counter.first.items() if t.endswith("/prediction")) - started
         ready = re.search(r"graph ready in ([\d.]+) s", output(launcher))
         print(f"graph ready {ready.group(1)} s; first prediction {first_prediction:.1f} s after 'af up'")
         nodes = children(launcher.pid)
-        assert set(nodes) == {"detector_0", "detector_180", "af_transformer", "af_predictor", "sim_node"}, nodes
+        expected = {"camera_0", "camera_180", "detector_0", "detector_180", "af_transformer", "af_predictor"}
+        assert set(nodes) == {*expected, "sim_node"}, nodes
         seen.update({p.pid: p for p in nodes.values()})
         assert wait_until(lambda: "[live] observer_180: trial" in output(launcher), timeout=30), output(launcher)
         assert "[detector_180] " in output(launcher) and (tmp_path / "logs" / "detector_180.log").stat().st_size > 0
@@ -190,7 +196,16 @@ def test_full_graph_restarts_a_killed_detector_and_stops_cleanly_on_sigint(tmp_p
     text = output(launcher)
     assert "SIGINT: stopping the graph" in text, text[-3000:]
     order = [m.group(1) for m in re.finditer(r"stopping (\w+) \(pid", text)]
-    assert order == ["sim_node", "af_predictor", "af_transformer", "detector_180", "detector_0"], order
+    newest_first = [
+        "sim_node",
+        "af_predictor",
+        "af_transformer",
+        "detector_180",
+        "detector_0",
+        "camera_180",
+        "camera_0",
+    ]
+    assert order == newest_first, order
     assert code == 1, "a node died during the run: the exit code says so"
     assert_all_gone(seen)
 

@@ -232,7 +232,8 @@ def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES) -> floa
     for stage in plan(profile, sources).graphs:
         ticks = stage.per_combination * profile.combinations(stage.study) * TICKS_PER_TRIAL
         cameras = len(stage.observers) if depth else 0
-        per_tick = 0.030 + 0.008 * cameras + (0.035 * cameras if profile.hand_model else 0.0)
+        # Measured with the quick profile: 0.049 s per tick with one camera, 0.20 s with twelve.
+        per_tick = 0.035 + 0.014 * cameras + (0.035 * cameras if profile.hand_model else 0.0)
         graph_s += 8.0 + 1.0 * len(stage.observers) * (2 + depth) + ticks * per_tick
     train_s = 0.0
     for study in profile.studies:
