@@ -65,10 +65,10 @@ def run(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> i
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RuntimeError:
+    except RuntimeError as error:
         # rclpy's SIGTERM handler can shut the context down while the executor builds its wait set; the RCLError
         # ("the given context is not valid") is then that shutdown, not a failure (seen in CI).
-        if rclpy.ok():
+        if rclpy.ok() or "context is not valid" not in str(error):
             raise
     finally:
         if node is not None:

@@ -61,11 +61,11 @@ def configure(environ: MutableMapping[str, str] | None = None) -> MutableMapping
 
 DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "af-ros-domains"
 DOMAIN_RANGE = range(1, 101)
+"""Domain ids handed out by :func:`reserve_domain`; their RTPS ports (7400 + 250 * id + offsets) stay below
+the Linux ephemeral port range."""
 DOMAIN_REUSE_S = 30.0
 """Seconds after its release before a domain is handed out again (longer than Fast DDS's default lease, 20 s)."""
 _reservations = itertools.count()
-"""Domain ids handed out by :func:`reserve_domain`; their RTPS ports (7400 + 250 * id + offsets) stay below
-the Linux ephemeral port range."""
 
 
 def _released_at(text: str) -> float:

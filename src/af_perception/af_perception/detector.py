@@ -154,9 +154,12 @@ def _detect_gripper(mask, depth, camera, camera_pose, model, settings, pixels, c
                 break
         else:
             groups.append([k])
+    # The object, in the camera-centred frame of the points: picks the acting gripper and its approach direction.
+    local = (
+        np.asarray(hint) - np.asarray(camera_pose.position) if hint is not None and np.isfinite(hint).all() else None
+    )
     if len(groups) > 1:
-        if hint is not None and np.isfinite(hint).all():
-            local = np.asarray(hint) - np.asarray(camera_pose.position)
+        if local is not None:
             chosen = min(groups, key=lambda g: min(np.linalg.norm(medians[k] - local) for k in g))
         else:
             chosen = groups[0]
@@ -167,10 +170,7 @@ def _detect_gripper(mask, depth, camera, camera_pose, model, settings, pixels, c
         green = mask > 0
     near = np.abs(points @ rotation[:, 2] - np.median(points @ rotation[:, 2])) <= DEPTH_GATE
     points = points[near]
-    toward = None
-    if hint is not None and np.isfinite(hint).all():
-        toward = np.asarray(hint) - np.asarray(camera_pose.position)
-    fit = fit_gripper(points, model, FreeSpace(camera, rotation, depth, green), toward)
+    fit = fit_gripper(points, model, FreeSpace(camera, rotation, depth, green), local)
     if fit.status != "model":
         return Detection(False, np.full(3, np.nan), pixels, len(points), centroid, fit.status)
     return Detection(True, fit.position + np.asarray(camera_pose.position), pixels, len(points), centroid, "model")

@@ -103,15 +103,16 @@ def table_from_messages(
     world_states: Iterable[Any], detections: Iterable[Any], trial_events: Iterable[Any], geometry: ObserverGeometry
 ) -> ErrorTable:
     """The error table of a recorded run: each depth ``af_msgs/Detection`` against the simulator positions of the
-    ``WorldState`` with the same tick, in that observer's frame; action and object from the trials' END events.
+    ``WorldState`` with the same trial and tick (several runs count ticks from 1 each), in that observer's frame;
+    action and object from the trials' END events.
 
     Detections of the sim source, of ticks no world state has, or of trials without an END event are skipped.
     """
-    truth = {int(s.tick): s for s in world_states}
+    truth = {(int(s.trial_id), int(s.tick)): s for s in world_states}
     trials = {int(e.trial_id): (e.object_type, e.action) for e in trial_events if int(e.event) == 1}
     table = ErrorTable()
     for msg in detections:
-        state, trial = truth.get(int(msg.tick)), trials.get(int(msg.trial_id))
+        state, trial = truth.get((int(msg.trial_id), int(msg.tick))), trials.get(int(msg.trial_id))
         if msg.source != "depth" or state is None or trial is None:
             continue
         world = np.array([[p.x, p.y, p.z] for p in (state.gripper_pose.position, state.object_pose.position)])

@@ -14,11 +14,11 @@ import cv2
 import numpy as np
 
 from af_perception import camera as camera_model
-from af_perception.detector import GREEN_BANDS, RED_BANDS, DetectorSettings, Target, blob_mask, detect, hsv_mask
+from af_perception.detector import DetectorSettings, Target, blob_mask, detect, hsv_mask
 from af_perception.geometry import Pose
-from af_perception.gripper import GripperModel
+from af_perception.pipeline import detection_targets
 from af_perception.render import Renderer
-from af_perception.scene import SimScene, object_prior
+from af_perception.scene import SimScene
 
 OUTLINE = {"object": (255, 255, 0), "hand": (0, 255, 255)}
 """Outline colours (RGB): yellow around the red object's blobs, cyan around the green gripper's."""
@@ -93,8 +93,7 @@ def annotated_views(
     scene.apply(joint_names, joint_positions, object_type, object_pose)
     camera = camera_model.kinect(downsample)
     renderer = Renderer(scene.client, camera)
-    hand = Target("hand", GREEN_BANDS, gripper=GripperModel() if hand_model else None)
-    targets = (Target("object", RED_BANDS, object_prior(object_type, scene.study)), hand)
+    targets = detection_targets(object_type, scene.study, hand_model)
     in_observer = scene.geometry.optical_in_observer()
     world = np.stack([np.asarray(hand_world, float), np.asarray(object_pose[0], float)])
     views = []

@@ -62,6 +62,13 @@ class ViewpointPerception:
         }
 
 
+def detection_targets(object_type: str, study: str, hand_model: bool = True) -> tuple[Target, Target]:
+    """The gripper and object targets of the detector node's defaults for ``object_type`` of ``study``
+    (``hand_model``: the gripper model fit, :mod:`af_perception.gripper`)."""
+    hand = Target("hand", GREEN_BANDS, gripper=GripperModel() if hand_model else None)
+    return hand, Target("object", RED_BANDS, object_prior(object_type, study))
+
+
 def perceive_trial(
     scene: SimScene,
     result,
@@ -92,8 +99,7 @@ def perceive_trial(
     else:
         camera = camera_model.kinect(downsample)
         renderer = Renderer(scene.client, camera)
-        hand = Target("hand", GREEN_BANDS, gripper=GripperModel())
-        targets = (hand, Target("object", RED_BANDS, object_prior(result.spec.object_type, scene.study)))
+        targets = detection_targets(result.spec.object_type, scene.study)
         poses = [scene.geometry.camera_pose(vp) for vp in viewpoints]
         in_observer = scene.geometry.optical_in_observer()
         for t in range(steps):

@@ -20,16 +20,18 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from af_core import topics
+from af_core import ros_env, topics
 
 ACTOR = 0
 FRAMES = ("af", "ef")
@@ -291,22 +293,28 @@ def run_command(argv: list[str], log: Path) -> int:
     and end the run with :class:`Interrupted` once the command has stopped."""
     log.parent.mkdir(parents=True, exist_ok=True)
     received: list[int] = []
-    with log.open("a") as sink:
-        process = subprocess.Popen(
-            [str(Path(sys.prefix) / "bin" / "af"), *argv],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            bufsize=1,
-            start_new_session=True,  # signals reach it from us only, once
-        )
+    started: list[subprocess.Popen] = []
 
-        def forward(signum, _frame):
-            received.append(signum)
+    def forward(signum, _frame):
+        received.append(signum)
+        for process in started:
             process.send_signal(signal.SIGINT)
 
-        previous = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
+    # Installed before the start, so that no signal finds the command running without us passing it on.
+    previous = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
+    with log.open("a") as sink:
         try:
+            process = subprocess.Popen(
+                [str(Path(sys.prefix) / "bin" / "af"), *argv],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+                bufsize=1,
+                start_new_session=True,  # signals reach it from us only, once
+            )
+            started.append(process)
+            if received:
+                process.send_signal(signal.SIGINT)
             for line in process.stdout:
                 sink.write(line)
                 sys.stdout.write(line)
@@ -338,15 +346,24 @@ class Experiment:
     def _marker(self, name: str) -> Path:
         return self.out / "stages" / f"{name}.json"
 
-    def _done(self, name: str, settings: dict[str, Any]) -> bool:
+    def _done(self, name: str, settings: dict[str, Any], outputs: Sequence[Path]) -> bool:
+        """Whether the stage finished with these settings and its outputs are still there."""
         marker = self._marker(name)
-        return marker.is_file() and json.loads(marker.read_text()) == settings
+        if not marker.is_file() or not all(path.exists() for path in outputs):
+            return False
+        return json.loads(marker.read_text()).get("settings") == settings
 
-    def _finish(self, name: str, settings: dict[str, Any]) -> None:
+    def _finish(self, name: str, settings: dict[str, Any], seconds: float) -> None:
         marker = self._marker(name)
         marker.parent.mkdir(parents=True, exist_ok=True)
-        marker.with_suffix(".tmp").write_text(json.dumps(settings, indent=1, sort_keys=True))
+        text = json.dumps({"settings": settings, "seconds": round(seconds, 1)}, indent=1, sort_keys=True)
+        marker.with_suffix(".tmp").write_text(text)
         marker.with_suffix(".tmp").replace(marker)
+
+    def stage_seconds(self) -> float:
+        """Wall time of every finished stage, over all the invocations that ran them."""
+        markers = [self._marker(s.name) for s in [*self.plan.graphs, *self.plan.models]]
+        return sum(json.loads(m.read_text()).get("seconds", 0.0) for m in markers if m.is_file())
 
     def _af(self, argv: list[str], log: Path, what: str) -> None:
         code = self.runner(argv, log)
@@ -370,10 +387,10 @@ class Experiment:
             settings = {**asdict(stage), "profile": self.profile.name}
             settings = json.loads(json.dumps(settings))
             head = f"[{index}/{len(self.plan.graphs)}] graph {stage.name}"
-            if self._done(stage.name, settings):
-                progress(f"{head}: done before, kept ({self.bag(stage.name)})")
-                continue
             bag = self.bag(stage.name)
+            if self._done(stage.name, settings, [bag / "metadata.yaml"]):
+                progress(f"{head}: done before, kept ({bag})")
+                continue
             if bag.exists():
                 progress(f"{head}: discarding the unfinished bag {bag}")
                 shutil.rmtree(bag)
@@ -384,8 +401,13 @@ class Experiment:
             config.parent.mkdir(parents=True, exist_ok=True)
             config.write_text(graph_config(self.profile, stage, logs))
             bag.parent.mkdir(parents=True, exist_ok=True)
-            self._af(["up", str(config), "--record", str(bag)], logs / "af_up.log", head)
-            self._finish(stage.name, settings)
+            began = time.monotonic()
+            # A domain of its own per graph: the last graph's participants may linger in discovery for a while.
+            with ros_env.reserve_domain() as domain:
+                os.environ["ROS_DOMAIN_ID"] = str(domain)
+                self._af(["up", str(config), "--record", str(bag)], logs / "af_up.log", head)
+            self._check_trials(stage, bag)
+            self._finish(stage.name, settings, time.monotonic() - began)
 
     def run_models(self, progress: Callable[[str], None] = print) -> None:
         for index, stage in enumerate(self.plan.models, start=1):
@@ -395,9 +417,11 @@ class Experiment:
                 "epochs": self.profile.epochs,
             }
             head = f"[{index}/{len(self.plan.models)}] model {stage.name}"
-            if self._done(stage.name, settings):
+            outputs = [self.model(stage), self.evaluation(stage) / "results.json"]
+            if self._done(stage.name, settings, outputs):
                 progress(f"{head}: done before, kept ({self.model(stage)})")
                 continue
+            began = time.monotonic()
             progress(f"{head}: train on {len(stage.train_bags)} bag(s), evaluate on {len(stage.test_bags)}")
             log = self.out / "logs" / f"{stage.name}.log"
             model = self.model(stage)
@@ -410,7 +434,21 @@ class Experiment:
             self._af(train, log, head)
             evaluate = ["eval", "--model", str(model), "--bags", *map(str, map(self.bag, stage.test_bags))]
             self._af([*evaluate, "--split", "test", "--out", str(self.evaluation(stage))], log, head)
-            self._finish(stage.name, settings)
+            self._finish(stage.name, settings, time.monotonic() - began)
+
+    def _check_trials(self, stage: GraphStage, bag: Path) -> None:
+        """Refuse a bag that lacks a trial of its chunk (a graph that ended early)."""
+        from af_bag.info import bag_info
+
+        count = stage.per_combination * self.profile.combinations(stage.study)
+        expected = set(range(stage.first_trial_id, stage.first_trial_id + count))
+        complete = {t.trial_id for t in bag_info(bag).trials if t.started and t.ended}
+        if not expected <= complete:
+            missing = sorted(expected - complete)
+            raise ExperimentError(
+                f"{bag} lacks {len(missing)} of its {count} trials (first missing: {missing[0]}); logs: "
+                f"{self.out / 'logs' / stage.name}"
+            )
 
 
 def with_overrides(profile: Profile, **overrides: Any) -> Profile:
@@ -421,6 +459,8 @@ def with_overrides(profile: Profile, **overrides: Any) -> Profile:
         raise ValueError("trial counts must be at least 1 per action and object")
     if changed.epochs is not None and changed.epochs < 1:
         raise ValueError(f"epochs must be at least 1, got {changed.epochs}")
+    if changed.seed < 0 or not changed.seeds:
+        raise ValueError(f"the trial seed must be >= 0 (got {changed.seed}) and there must be at least one seed")
     if ACTOR not in changed.observers:
         raise ValueError("the observers must include the actor's viewpoint 0 (its view of the test trials)")
     for study in changed.studies:

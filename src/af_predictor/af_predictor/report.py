@@ -236,7 +236,8 @@ def _test_bags(experiment: Experiment, study: Study) -> list[Path]:
 
 
 def write_report(experiment: Experiment, minutes: float) -> dict[str, Any]:
-    """Write ``results.json``, ``report.md``, ``report.html`` and the figures; returns the results."""
+    """Write ``results.json``, ``report.md``, ``report.html`` and the figures; returns the results. ``minutes``:
+    the wall time of the stages, over every invocation that ran them."""
     import markdown
 
     from af_predictor.plots import plot_trajectories
@@ -301,7 +302,7 @@ def write_report(experiment: Experiment, minutes: float) -> dict[str, Any]:
         f"{profile.summary}. Through the live graph (sim in lockstep, a camera, a depth detector and a simulator "
         f"detector per observer, transformer, recorder); trained on the actor's view (0 deg) of the training "
         f"trials, tested on other trials from observers {list(profile.observers)}; seeds {seeds}, {epochs} epochs; "
-        f"gripper model fit {'on' if profile.hand_model else 'off'}; {minutes:.1f} minutes.",
+        f"gripper model fit {'on' if profile.hand_model else 'off'}; {minutes:.1f} minutes of graph runs and training.",
         "",
         "## Headline: action accuracy (mean over seeds, averaged over actions and objects per viewpoint)",
         "",

@@ -59,10 +59,10 @@ EVENT_QOS = QoSProfile(
 )
 STATE_QOS = QoSProfile(depth=50, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 POLL_PERIOD = 0.002
+"""Seconds between checks whether the next tick is due (real time reached or all cameras answered)."""
 LOCKSTEP_ACKS = ("camera_info", "detections")
 WAIT_LOG_PERIOD = 10.0
 """Seconds between the warnings while the node waits for subscribers."""
-"""Seconds between checks whether the next tick is due (real time reached or all cameras answered)."""
 
 
 def stamp(seconds: float) -> Time:

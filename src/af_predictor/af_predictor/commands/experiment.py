@@ -13,12 +13,11 @@ The options after --profile change a profile's sizes (a smaller run to try thing
 from __future__ import annotations
 
 import argparse
-import os
+import signal
 import sys
-import time
 from pathlib import Path
 
-from af_core import ros_env, topics
+from af_core import topics
 from af_core.cli import UsageError
 from af_predictor.commands.train_model import int_list
 
@@ -80,12 +79,16 @@ def _profile(args: argparse.Namespace):
         raise UsageError(str(error)) from None
 
 
+def _interrupt(_signum, _frame) -> None:
+    raise KeyboardInterrupt
+
+
 def run(args: argparse.Namespace) -> int:
-    from af_predictor.experiment import Experiment, ExperimentError, Interrupted, estimate_seconds
+    from af_predictor.experiment import SOURCES, Experiment, ExperimentError, Interrupted, estimate_seconds
     from af_predictor.report import headline_table, write_report
 
     profile = _profile(args)
-    sources = tuple(s for s in ("sim", "depth") if s in args.sources)
+    sources = tuple(s for s in SOURCES if s in args.sources)
     out = Path(args.out or f"out/{profile.name}")
     experiment = Experiment(profile, out, sources)
     graphs, models = experiment.plan.graphs, experiment.plan.models
@@ -96,21 +99,24 @@ def run(args: argparse.Namespace) -> int:
         f"estimated {estimate_seconds(profile, sources) / 60:.0f} minutes on a 2-core machine; writing {out}",
         flush=True,
     )
-    started = time.monotonic()
+    # SIGTERM between stages ends the run like Ctrl-C (during a stage the stage's command gets it first).
+    previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         experiment.check_profile()
-        with ros_env.reserve_domain() as domain:
-            os.environ["ROS_DOMAIN_ID"] = str(domain)  # af up and its nodes run in this domain
-            experiment.run_graphs()
+        experiment.run_graphs()
         experiment.run_models()
         print("writing the report", flush=True)
-        results = write_report(experiment, (time.monotonic() - started) / 60)
-    except Interrupted as stop:
-        print(f"af experiment: {stop}: finished stages are kept in {out}; the same command resumes", file=sys.stderr)
+        results = write_report(experiment, experiment.stage_seconds() / 60)
+    except (Interrupted, KeyboardInterrupt) as stop:
+        # Ctrl-C during a stage reaches its command (Interrupted); between stages it is a KeyboardInterrupt.
+        what = stop if isinstance(stop, Interrupted) else "interrupted between stages"
+        print(f"af experiment: {what}: finished stages are kept in {out}; the same command resumes", file=sys.stderr)
         return 130
     except ExperimentError as error:
         print(f"af experiment: {error}", file=sys.stderr)
         return 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     print("\n".join(headline_table(results["runs"])))
     print(f"report: {out / 'report.md'} ({out / 'report.html'}); results: {out / 'results.json'}")
     return 0
