@@ -41,9 +41,6 @@ FREE_SPACE_WEIGHT = 4.0
 """Weight of the contradicted fraction of camera-facing model surface against the mean squared distance / HUBER^2."""
 APPROACH_PRIOR_RANGE = 0.25
 """An object this close to the green points' mean (m) tells the fit which way the fingertips face."""
-APPROACH_PRIOR_SLACK = 0.02
-"""A candidate whose centre lies up to this far (m) past the object along its approach axis still faces it: while
-the hand holds the object, the object's centre is at the gripper's centre point and the sign says nothing."""
 MAX_RMS = 0.006
 """A fit whose robust RMS point-to-model distance exceeds this (m) does not explain the points."""
 
@@ -199,7 +196,7 @@ def fit_gripper(
         toward = None
     candidates = [refine(points, r, p, model.travel / 2, model, iterations=6) for r, p in starts(points, model)]
     if toward is not None:
-        facing = [c for c in candidates if c[0][:, 2] @ (np.asarray(toward) - c[1]) > -APPROACH_PRIOR_SLACK]
+        facing = [c for c in candidates if c[0][:, 2] @ (np.asarray(toward) - c[1]) > 0]
         candidates = facing or candidates
     candidates.sort(key=lambda c: c[3])
     best = None
