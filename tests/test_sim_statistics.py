@@ -1,7 +1,7 @@
 """Success rates over random trials (thesis ranges): poke knocks the cylinder over, grasps reach their goals.
 
-``AF_SIM_STATISTICS_TRIALS`` sets the trials per case (default 10 for grasps, poke always at least 50); the poke
-figure in docs/simulation.md was measured with ``AF_SIM_STATISTICS_TRIALS=50``, the grasp figures with 10 per case.
+``AF_SIM_STATISTICS_TRIALS`` sets the trials per case (default 10 for grasps, poke always at least 50); the
+figures in docs/simulation.md were measured with ``AF_SIM_STATISTICS_TRIALS=50`` (and with 10 per grasp case).
 """
 
 from __future__ import annotations
