@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from af_perception.gripper import GripperModel, fit_gripper, surface_samples
+from af_perception.gripper import GripperModel, find_wrist, fit_gripper, surface_samples
 
 
 def _rotation(rng) -> np.ndarray:
@@ -50,3 +50,53 @@ def test_an_object_near_the_fingertips_decides_the_approach_direction():
     # Far from the hand the object says nothing about it: the prior is not applied.
     far = position + 0.5 * rotation[:, 2]
     assert np.allclose(fit_gripper(points, model, toward=far).position, fit_gripper(points, model).position)
+
+
+def _sphere_cap(centre, radius, rng, count=80):
+    """Points on the half of a sphere that faces a camera at the origin."""
+    directions = rng.normal(size=(count * 3, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    points = centre + radius * directions
+    return points[np.einsum("ij,ij->i", directions, points) < 0][:count]
+
+
+def test_wrist_sphere_is_found_among_stray_dark_points():
+    model, rng = GripperModel(), np.random.default_rng(7)
+    wrist = np.array([0.05, -0.02, 0.6])
+    green = wrist + np.array([0.0, 0.0, 0.06]) + rng.normal(scale=0.01, size=(40, 3))
+    dark = np.vstack([_sphere_cap(wrist, model.wrist_radius, rng), rng.uniform(-0.5, 0.5, size=(30, 3)) + [0, 0, 1]])
+    found = find_wrist(dark, green, model)
+    assert found is not None and np.linalg.norm(found - wrist) < 0.002
+    # A flat dark patch is no wrist, and a wrist far from the green points belongs to something else.
+    patch = np.column_stack([rng.uniform(-0.03, 0.03, (60, 2)), np.zeros(60)]) + wrist
+    assert find_wrist(patch, green, model) is None
+    assert find_wrist(_sphere_cap(wrist + [0.3, 0, 0], model.wrist_radius, rng), green, model) is None
+
+
+def _behind_forearm(points, wrist, backwards, radius=0.034, length=0.3):
+    """``points`` not hidden from a camera at the origin by a forearm: a cylinder from ``wrist`` along ``backwards``."""
+    along_ray = np.linspace(0.0, 0.97, 60)[None, :, None] * points[:, None, :]  # (N, 60, 3) towards each point
+    offset = along_ray - wrist
+    axial = offset @ backwards
+    radial = np.linalg.norm(offset - axial[..., None] * backwards, axis=2)
+    hidden = ((axial > 0) & (axial < length) & (radial < radius)).any(axis=1)
+    return points[~hidden]
+
+
+def test_the_wrist_places_a_gripper_seen_from_behind():
+    # Fingertips pointing away from the camera, the forearm hiding the middle of the hand: what is left is the
+    # palm's ends and the fingers' outer sides. The hand turns about the wrist, 9 cm behind the centre point.
+    model, rng = GripperModel(), np.random.default_rng(11)
+    recovered = 0
+    for _ in range(12):
+        rotation = _rotation(rng)
+        if rotation[:, 2] @ [0.0, 0.0, 1.0] < 0:
+            rotation = rotation @ np.diag([1.0, -1.0, -1.0])  # approach along +z, away from the camera
+        position = np.array([0.0, 0.0, 0.7]) + rng.normal(scale=0.05, size=3)
+        wrist = position - model.wrist_offset * rotation[:, 2]
+        points = _behind_forearm(_visible_surface(rotation, position, model.travel / 3, model), wrist, -rotation[:, 2])
+        assert len(points) >= 20
+        fit = fit_gripper(points, model, wrist=wrist)
+        assert fit.wrist and fit.status == "model"
+        recovered += np.linalg.norm(fit.position - position) < 0.01
+    assert recovered == 12, recovered

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from af_core.topics import VIEWPOINTS_DEG
 from af_frame.observers import to_observer_frame
 from af_perception.pipeline import perceive_trial
 from af_perception.scene import SimScene, fixed_pivot
@@ -67,22 +68,15 @@ def test_depth_object_within_1_cm_from_several_viewpoints(scene, trials, obj):
         assert view.errors("object")[0] < 0.01, (obj, vp, view.errors("object")[0])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the gripper model fit (af_perception.gripper) puts the centre point within 0.3-0.4 cm from the side "
-    "views of this sample but not from viewpoint 0, the actor's own head camera (8.4 cm: its forearm hides most "
-    "of the gripper and the fit takes the wrong approach direction); docs/perception.md, limitations",
-)
-def test_depth_gripper_within_1_cm_near_the_object(scene, trials):
+def test_depth_gripper_within_1_cm_near_the_object_from_every_viewpoint(scene, trials):
+    # Samples 6-10: the hand 28 cm to 8 cm from the sphere, closing in to grasp it. From viewpoint 0, the actor's
+    # own head camera, the forearm hides most of the gripper: the wrist sphere is what places it.
     result = trials["sphere"]
-    views = perceive_trial(scene, _Slice(result, 8), VIEWPOINTS, source="depth")
-    for view in views.values():
-        assert view.hand_visible[0] and view.errors("hand")[0] < 0.01
-
-
-def test_depth_gripper_model_within_1_cm_near_the_object_from_side_views(scene, trials):
-    result = trials["sphere"]
-    views = perceive_trial(scene, _Slice(result, 8), (90, 180, -120), source="depth")
-    for vp, view in views.items():
-        assert view.hand_visible[0], vp
-        assert view.errors("hand")[0] < 0.01, (vp, view.errors("hand")[0])
+    errors = {vp: [] for vp in VIEWPOINTS_DEG}
+    for index in range(6, 11):
+        for vp, view in perceive_trial(scene, _Slice(result, index), VIEWPOINTS_DEG, source="depth").items():
+            errors[vp].append(view.errors("hand")[0] if view.hand_visible[0] else np.nan)
+    for vp, values in errors.items():
+        values = np.array(values)
+        assert np.count_nonzero(np.isfinite(values)) >= 4, (vp, values)
+        assert np.nanmean(values) < 0.01, (vp, values)

@@ -17,7 +17,7 @@ import numpy as np
 
 from af_perception.camera import CameraModel
 from af_perception.geometry import Pose
-from af_perception.gripper import FreeSpace, GripperModel, fit_gripper
+from af_perception.gripper import FreeSpace, GripperModel, find_wrist, fit_gripper
 from af_perception.shapes import ShapePrior, centre_estimate
 
 HsvBand = tuple[tuple[int, int, int], tuple[int, int, int]]
@@ -25,6 +25,9 @@ HsvBand = tuple[tuple[int, int, int], tuple[int, int, int]]
 
 RED_BANDS: tuple[HsvBand, ...] = (((0, 120, 60), (10, 255, 255)), ((170, 120, 60), (180, 255, 255)))
 GREEN_BANDS: tuple[HsvBand, ...] = (((40, 120, 60), (85, 255, 255)),)
+WRIST_BANDS: tuple[HsvBand, ...] = (((100, 4, 40), (140, 40, 170)),)
+"""af_sim's dark grey (0.45, 0.45, 0.47): a faint blue that the robot's white and light grey parts, the table and
+the floor (all exactly neutral, saturation 0) do not have."""
 DEPTH_GATE = 0.15
 """Blob points further than this (m) from the blob's median depth are background seen through or beside it."""
 _ERODE_KERNEL = np.ones((3, 3), np.uint8)
@@ -39,6 +42,8 @@ class Target:
     prior: ShapePrior = field(default_factory=ShapePrior)
     gripper: GripperModel | None = None
     """Set: the target is the gripper, its position the model fit's centre point (:mod:`af_perception.gripper`)."""
+    wrist_bands: tuple[HsvBand, ...] = ()
+    """With ``gripper``: the wrist's colour; its sphere fixes the point the hand turns about (empty: not used)."""
 
 
 @dataclass(frozen=True)
@@ -60,7 +65,8 @@ class Detection:
     points: int
     centroid: tuple[float, float]
     status: str = "ok"
-    """Why not visible ("no_blob", "no_depth", and for the gripper model "too_few_points", "poor_fit"), or how
+    """Why not visible ("no_blob", "no_depth", and for the gripper model "ambiguous", "truncated",
+    "too_few_points", "poor_fit"), or how
     the position was found ("ok"; "model" for a gripper model fit)."""
 
     @classmethod
@@ -113,7 +119,7 @@ def detect_target(
         return Detection.unseen()
     centroid = (moments["m10"] / moments["m00"], moments["m01"] / moments["m00"])
     if target.gripper is not None:
-        return _detect_gripper(mask, depth, camera, camera_pose, target.gripper, settings, pixels, centroid, hint)
+        return _detect_gripper(hsv, mask, depth, camera, camera_pose, target, settings, pixels, centroid, hint)
     inner = cv2.erode(mask, _ERODE_KERNEL)
     # Small or thin blobs (far, or mostly hidden) would vanish under erosion: use them whole.
     rows, cols = np.nonzero(inner if cv2.countNonZero(inner) >= settings.min_points else mask)
@@ -130,19 +136,27 @@ def detect_target(
     return Detection(True, position, pixels, len(points), centroid)
 
 
-def _detect_gripper(mask, depth, camera, camera_pose, model, settings, pixels, centroid, hint) -> Detection:
-    """The gripper: every green pixel with depth (the fingers are one or two pixels wide: no erosion; the
-    renderer's pixels are not mixed), grouped into 3D clusters (both arms have green grippers); the cluster
-    nearest ``hint`` (else the largest) is fitted with the box model, checked against the image's free space."""
-    count, labels = cv2.connectedComponents(mask, connectivity=8)
+def _back_project(mask, depth, camera, rotation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows, columns (N,) of the pixels of ``mask`` with valid depth and their points (N, 3) in the output
+    frame's axes, camera at the origin."""
     rows, cols = np.nonzero(mask)
     z = depth[rows, cols]
     valid = np.isfinite(z) & (z >= camera.near) & (z <= camera.far)
-    if np.count_nonzero(valid) < settings.min_points:
-        return Detection.unseen(pixels, centroid, "no_depth")
     rows, cols, z = rows[valid], cols[valid], z[valid]
+    return rows, cols, camera.back_project(cols, rows, z) @ rotation.T
+
+
+def _detect_gripper(hsv, mask, depth, camera, camera_pose, target, settings, pixels, centroid, hint) -> Detection:
+    """The gripper: every green pixel with depth (the fingers are one or two pixels wide: no erosion; the
+    renderer's pixels are not mixed), grouped into 3D clusters (both arms have green grippers); the cluster
+    nearest ``hint`` (else the largest) is fitted with the hand model about its wrist, if the wrist is seen,
+    checked against the image's free space."""
+    model = target.gripper
+    _, labels = cv2.connectedComponents(mask, connectivity=8)
     rotation = np.asarray(camera_pose.rotation)
-    points = camera.back_project(cols, rows, z) @ rotation.T
+    rows, cols, points = _back_project(mask, depth, camera, rotation)
+    if len(points) < settings.min_points:
+        return Detection.unseen(pixels, centroid, "no_depth")
     label = labels[rows, cols]
     # Components whose medians lie within the depth gate of each other are one gripper (fingers split apart).
     medians = {k: np.median(points[label == k], axis=0) for k in np.unique(label)}
@@ -159,10 +173,10 @@ def _detect_gripper(mask, depth, camera, camera_pose, model, settings, pixels, c
         np.asarray(hint) - np.asarray(camera_pose.position) if hint is not None and np.isfinite(hint).all() else None
     )
     if len(groups) > 1:
-        if local is not None:
-            chosen = min(groups, key=lambda g: min(np.linalg.norm(medians[k] - local) for k in g))
-        else:
-            chosen = groups[0]
+        if local is None:
+            # Which of several grippers acts is told by the object; without it, guessing could pick the idle one.
+            return Detection(False, np.full(3, np.nan), pixels, len(points), centroid, "ambiguous")
+        chosen = min(groups, key=lambda g: min(np.linalg.norm(medians[k] - local) for k in g))
         keep = np.isin(label, chosen)
         points = points[keep]
         green = np.isin(labels, chosen)
@@ -170,7 +184,13 @@ def _detect_gripper(mask, depth, camera, camera_pose, model, settings, pixels, c
         green = mask > 0
     near = np.abs(points @ rotation[:, 2] - np.median(points @ rotation[:, 2])) <= DEPTH_GATE
     points = points[near]
-    fit = fit_gripper(points, model, FreeSpace(camera, rotation, depth, green), local)
+    wrist = None
+    if target.wrist_bands:
+        wrist = find_wrist(_back_project(hsv_mask(hsv, target.wrist_bands), depth, camera, rotation)[2], points, model)
+    if wrist is None and (green[0].any() or green[-1].any() or green[:, 0].any() or green[:, -1].any()):
+        # Cut off by the image border, with no wrist to turn about: too little of the hand to place its centre.
+        return Detection(False, np.full(3, np.nan), pixels, len(points), centroid, "truncated")
+    fit = fit_gripper(points, model, FreeSpace(camera, rotation, depth, green), local, wrist)
     if fit.status != "model":
         return Detection(False, np.full(3, np.nan), pixels, len(points), centroid, fit.status)
     return Detection(True, fit.position + np.asarray(camera_pose.position), pixels, len(points), centroid, "model")

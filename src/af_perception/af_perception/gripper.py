@@ -1,4 +1,4 @@
-"""The gripper's centre point from its visible green surface: a fit of the known palm-and-fingers box model.
+"""The gripper's centre point from its visible green surface and its dark wrist: a fit of the known hand model.
 
 The simulator's hand position (``<side>_gripper_center`` of :mod:`af_sim.robot`) is the point between the finger
 pads 1.5 cm short of the fingertips, in empty space 4-8 cm from the middle of the visible green surface, in a
@@ -8,17 +8,25 @@ geometry constants:
 
 * palm box, size ``PALM_SIZE``, centre ``(0, 0, -(L - inset + palm_z/2))``;
 * two finger boxes, size ``FINGER_SIZE``, centres ``(0, ±(q + thickness/2), -(L/2 - inset))``, q the opening of
-  each finger (0 closed .. ``FINGER_TRAVEL``).
+  each finger (0 closed .. ``FINGER_TRAVEL``);
+* the wrist: a dark grey sphere of radius ``WRIST_RADIUS`` centred on the hand axis at ``(0, 0, -d)``,
+  d = ``WRIST_TO_PALM`` + palm_z/2 + L - inset (9 cm).
 
-The fit: 7 parameters (the pose, 6, and q) minimising the robust (Huber) sum of squared signed distances of the
-green points to the union of the three boxes, Levenberg-Marquardt with analytic Jacobians, from several starts
-built from the principal axes of the points (which axis is the approach and its sign are not known in advance).
-The surface fit alone leaves some poses ambiguous (a box face seen edge-on, the model turned so that points lie on
-faces that should be hidden), so each converged candidate is also scored by free space: model surface that faces
-the camera and lies inside the image must be seen green there, or hidden behind something nearer; model surface
-projected where the camera sees further background counts against it. The candidate with the lowest combined score
-wins; its origin is the hand position. Too few points, or no candidate that explains the image, and the caller
-falls back (see :func:`fit_gripper`'s ``status``).
+From behind the hand (the actor's own head camera looks down its forearm) only slivers of the palm show: the
+surface alone admits many poses, several centimetres apart. The wrist settles it. Its sphere, fitted to the dark
+pixels next to the gripper (:func:`find_wrist`), fixes the point the hand turns about, leaving the orientation and
+the opening (4 parameters) to the green points. Without a wrist in view (seen from the front, the palm hides it)
+the pose is fitted whole (7 parameters).
+
+The fit: the robust (Huber) sum of squared signed distances of the green points to the union of the three boxes,
+Levenberg-Marquardt with analytic Jacobians, run for many start poses at once (numpy over a leading candidate
+axis). Starts: with a wrist, approach directions spread over the sphere that put the points ahead of the wrist,
+each with four rolls; without one, every principal axis of the points, either sign, as the approach. The
+cheapest are refined; each refined candidate is also scored by free space: model surface that faces the camera and
+lies inside the image must be seen green there, or hidden behind something nearer; model surface projected where
+the camera sees further background counts against it. The lowest combined score wins; its origin is the hand
+position. Too few points, or no candidate that explains the image, and the caller reports the hand not visible
+(see :func:`fit_gripper`'s ``status``).
 
 Points are in a levelled frame with the camera at the origin (the observer frame's axes), metres.
 """
@@ -26,97 +34,178 @@ Points are in a levelled frame with the camera at the origin (the observer frame
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
+from af_perception.shapes import fit_sphere
 from af_sim import robot
 
 HUBER = 0.005
 """Point-to-model distance (m) beyond which a point's weight falls off (stray points, mixed pixels)."""
 MIN_POINTS = 12
-"""Fewer green points and the model is not fitted (the caller falls back and flags it)."""
-MAX_POINTS = 160
+"""Fewer green points and the model is not fitted (the caller flags the hand not visible)."""
+MAX_POINTS = 80
 """More green points than this are thinned evenly (cost; the fit needs far fewer)."""
 FREE_SPACE_WEIGHT = 4.0
 """Weight of the contradicted fraction of camera-facing model surface against the mean squared distance / HUBER^2."""
 APPROACH_PRIOR_RANGE = 0.25
-"""An object this close to the green points' mean (m) tells the fit which way the fingertips face."""
+"""Without a wrist: an object this close to the green points' mean (m) tells which way the fingertips face."""
 MAX_RMS = 0.006
 """A fit whose robust RMS point-to-model distance exceeds this (m) does not explain the points."""
+COARSE = 20
+"""Start poses, the cheapest, that take ``COARSE_STEPS`` Levenberg-Marquardt steps."""
+COARSE_STEPS = 3
+REFINED = 5
+"""Of those, the best by surface and free space, refined for up to ``FINE_STEPS`` more."""
+FINE_STEPS = 8
+WRIST_GATE = 0.12
+"""Dark points further than this (m) from the green points' median cannot be this gripper's wrist."""
+WRIST_MIN_POINTS = 6
+WRIST_MAX_RMS = 0.004
+"""A wrist sphere fit with a larger RMS distance (m) of its inliers is not trusted."""
+_DIRECTIONS = 64
+_ROLLS = 4
 
 
 @dataclass(frozen=True)
 class GripperModel:
-    """Box sizes (m) of af_sim's gripper and the centre point's inset from the fingertips."""
+    """Box sizes (m) of af_sim's gripper, the centre point's inset from the fingertips and the wrist sphere."""
 
     palm: tuple[float, float, float] = robot.PALM_SIZE
     finger: tuple[float, float, float] = robot.FINGER_SIZE
     travel: float = robot.FINGER_TRAVEL
     inset: float = robot.TOOL_INSET
+    wrist_radius: float = robot.WRIST_RADIUS
+    wrist_to_palm: float = robot.WRIST_TO_PALM
 
-    def boxes(self, opening: float) -> tuple[np.ndarray, np.ndarray]:
-        """Centres (3, 3) and half sizes (3, 3) of palm, left finger, right finger in the gripper-centre frame."""
+    @property
+    def wrist_offset(self) -> float:
+        """Distance (m) from the wrist centre forward along the approach axis to the centre point."""
+        return self.wrist_to_palm + self.palm[2] / 2 + self.finger[2] - self.inset
+
+    def boxes(self, openings) -> tuple[np.ndarray, np.ndarray]:
+        """Centres (..., 3, 3) for ``openings`` (...) and half sizes (3, 3) of palm, left finger, right finger in
+        the gripper-centre frame."""
+        openings = np.asarray(openings, dtype=float)
         length = self.finger[2]
-        finger_z = -(length / 2 - self.inset)
-        palm_z = -(length - self.inset + self.palm[2] / 2)
-        half_y = opening + self.finger[1] / 2
-        centres = np.array([[0.0, 0.0, palm_z], [0.0, half_y, finger_z], [0.0, -half_y, finger_z]])
-        halves = np.array([self.palm, self.finger, self.finger]) / 2
-        return centres, halves
+        centres = np.zeros((*openings.shape, 3, 3))
+        centres[..., 0, 2] = -(length - self.inset + self.palm[2] / 2)
+        centres[..., 1:, 2] = -(length / 2 - self.inset)
+        centres[..., 1, 1] = openings + self.finger[1] / 2
+        centres[..., 2, 1] = -(openings + self.finger[1] / 2)
+        return centres, np.array([self.palm, self.finger, self.finger]) / 2
+
+    @property
+    def surface(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Samples (M, 3) 1 cm apart on the box faces at opening 0, their outward normals (M, 3), and per sample
+        the sign (M,) with which the opening moves it along y (0 palm, +1 left finger, -1 right finger)."""
+        return _model_surface(self)
+
+
+@lru_cache(maxsize=8)
+def _model_surface(model: GripperModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    centres, halves = model.boxes(0.0)
+    samples, normals, signs = [], [], []
+    for centre, half, sign in zip(centres, halves, (0.0, 1.0, -1.0), strict=True):
+        face_samples, face_normals = _box_surface(centre, half, 0.01)
+        samples.append(face_samples)
+        normals.append(face_normals)
+        signs.append(np.full(len(face_samples), sign))
+    return np.concatenate(samples), np.concatenate(normals), np.concatenate(signs)
+
+
+def _box_surface(centre: np.ndarray, half: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points (M, 3) on the faces of a box and their outward normals (M, 3)."""
+    samples, normals = [], []
+    for axis in range(3):
+        others = [i for i in range(3) if i != axis]
+        grids = []
+        for other in others:
+            line = np.linspace(-half[other], half[other], max(2, int(round(2 * half[other] / step)) + 1))
+            grids.append(line[1:-1] if len(line) > 2 else line)
+        uu, vv = np.meshgrid(*grids)
+        for sign in (1.0, -1.0):
+            face = np.zeros((uu.size, 3))
+            face[:, others[0]], face[:, others[1]] = uu.ravel(), vv.ravel()
+            face[:, axis] = sign * half[axis]
+            normal = np.zeros((uu.size, 3))
+            normal[:, axis] = sign
+            samples.append(face + centre)
+            normals.append(normal)
+    return np.concatenate(samples), np.concatenate(normals)
 
 
 @dataclass(frozen=True)
 class GripperFit:
     """``position`` (3,) of the centre point, ``rotation`` (3, 3) gripper-centre frame axes as columns,
     ``opening`` per finger (m), ``rms`` robust point-to-model RMS (m), ``free_space`` fraction of camera-facing
-    model surface contradicted by the image, ``status`` "model" (fitted) or why not."""
+    model surface contradicted by the image, ``wrist`` whether a wrist fixed the pivot, ``status`` "model"
+    (fitted) or why not."""
 
     position: np.ndarray
     rotation: np.ndarray
     opening: float
     rms: float
     free_space: float
+    wrist: bool
     status: str
 
 
-def _residuals(points: np.ndarray, rotation: np.ndarray, position: np.ndarray, opening: float, model: GripperModel):
-    """Signed distances (N,) of ``points`` to the model's union of boxes and their Jacobian (N, 7) w.r.t.
-    (translation, rotation increment in the body frame, opening)."""
-    body = (points - position) @ rotation
-    centres, halves = model.boxes(opening)
-    offsets = body[:, None, :] - centres[None]  # (N, 3 boxes, 3)
-    signs = np.where(offsets >= 0, 1.0, -1.0)
-    excess = np.abs(offsets) - halves[None]
-    outside = np.maximum(excess, 0.0)
-    outer = np.linalg.norm(outside, axis=2)
-    inner = np.minimum(excess.max(axis=2), 0.0)
-    sdf = outer + inner
-    box = np.argmin(sdf, axis=1)
-    rows = np.arange(len(points))
-    distance = sdf[rows, box]
-    out_b, exc_b, sign_b = outside[rows, box], excess[rows, box], signs[rows, box]
-    outer_b = outer[rows, box]
-    gradient = np.where(
-        (outer_b > 0)[:, None],
-        sign_b * out_b / np.maximum(outer_b, 1e-12)[:, None],
-        sign_b * (exc_b == exc_b.max(axis=1, keepdims=True)),
-    )
-    jacobian = np.empty((len(points), 7))
-    jacobian[:, :3] = -gradient @ rotation.T
-    jacobian[:, 3:6] = np.cross(gradient, body)
+def _residuals(points, rotations, positions, openings, model: GripperModel, wrist_offset: float | None, jacobian=True):
+    """Signed distances (C, N) of ``points`` (N, 3) to each candidate's union of boxes and, if ``jacobian``, their
+    Jacobians (C, N, P): P = 7 (translation, rotation increment in the body frame, opening) or, with the centre
+    point tied to the wrist at ``wrist_offset`` behind it, P = 4 (rotation increment, opening).
+
+    Coordinates are kept as separate (C, N) arrays: numpy reduces over a trailing axis of 3 slowly.
+    """
+    body = ((points[None] - positions[:, None]) @ rotations).transpose(2, 0, 1)  # (3, C, N)
+    centres, halves = model.boxes(openings)  # (C, 3 boxes, 3), (3 boxes, 3)
+    sdf, excess = [], []
+    for b in range(3):
+        box_excess = np.abs(body - centres[:, b].T[:, :, None]) - halves[b][:, None, None]
+        excess.append(box_excess)
+        outside = np.maximum(box_excess, 0.0)
+        inner = np.minimum(np.maximum(np.maximum(box_excess[0], box_excess[1]), box_excess[2]), 0.0)
+        sdf.append(np.sqrt(outside[0] ** 2 + outside[1] ** 2 + outside[2] ** 2) + inner)
+    sdf = np.stack(sdf)  # (3 boxes, C, N)
+    box = np.argmin(sdf, axis=0)
+    distance = _pick(box, sdf)
+    if not jacobian:
+        return distance, None
+    chosen_excess = _pick(box, excess)  # (3, C, N)
+    offsets = body - _pick(box, centres.transpose(1, 2, 0)[:, :, :, None])  # (3, C, N)
+    sign = np.where(offsets >= 0, 1.0, -1.0)
+    outside = np.maximum(chosen_excess, 0.0)
+    outer = np.sqrt(outside[0] ** 2 + outside[1] ** 2 + outside[2] ** 2)
+    largest = np.maximum(np.maximum(chosen_excess[0], chosen_excess[1]), chosen_excess[2])
+    gradient = np.where(outer > 0, sign * outside / np.maximum(outer, 1e-12), sign * (chosen_excess == largest))
     side = np.where(box == 1, 1.0, np.where(box == 2, -1.0, 0.0))
-    jacobian[:, 6] = -gradient[:, 1] * side
-    return distance, jacobian
+    lx, ly, lz = body[0], body[1], body[2] + (0.0 if wrist_offset is None else wrist_offset)
+    gx, gy, gz = gradient
+    # d(distance)/d(rotation increment) = gradient x lever (the lever from the point the body turns about).
+    columns = [gy * lz - gz * ly, gz * lx - gx * lz, gx * ly - gy * lx, -gy * side]
+    if wrist_offset is None:
+        translation = -(gradient.transpose(1, 2, 0) @ rotations.transpose(0, 2, 1))
+        columns = [translation[..., 0], translation[..., 1], translation[..., 2], *columns]
+    return distance, np.stack(columns, axis=2)
 
 
-def _rotate(rotation: np.ndarray, omega: np.ndarray) -> np.ndarray:
-    angle = np.linalg.norm(omega)
-    if angle < 1e-12:
-        return rotation
-    k = omega / angle
-    cross = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    step = np.eye(3) + np.sin(angle) * cross + (1 - np.cos(angle)) * cross @ cross
-    return rotation @ step
+def _pick(box: np.ndarray, per_box) -> np.ndarray:
+    """Per element the value of box ``box`` (C, N) from ``per_box`` (3 boxes, ...)."""
+    return np.where(box == 0, per_box[0], np.where(box == 1, per_box[1], per_box[2]))
+
+
+def _rotate(rotations: np.ndarray, omegas: np.ndarray) -> np.ndarray:
+    """``rotations`` (C, 3, 3) turned by the body-frame rotation vectors ``omegas`` (C, 3) (Rodrigues)."""
+    angles = np.linalg.norm(omegas, axis=1)
+    axes = omegas / np.maximum(angles, 1e-12)[:, None]
+    cross = np.zeros((len(omegas), 3, 3))
+    cross[:, 0, 1], cross[:, 0, 2], cross[:, 1, 2] = -axes[:, 2], axes[:, 1], -axes[:, 0]
+    cross = cross - cross.transpose(0, 2, 1)
+    sin, cos = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
+    steps = np.eye(3) + sin * cross + (1 - cos) * cross @ cross
+    return rotations @ steps
 
 
 def _huber_weights(distance: np.ndarray) -> np.ndarray:
@@ -124,118 +213,210 @@ def _huber_weights(distance: np.ndarray) -> np.ndarray:
     return np.where(magnitude <= HUBER, 1.0, HUBER / np.maximum(magnitude, 1e-12))
 
 
-def _robust_cost(distance: np.ndarray) -> float:
+def _robust_cost(distance: np.ndarray) -> np.ndarray:
+    """Mean Huber cost (C,) of signed distances (C, N)."""
     magnitude = np.abs(distance)
-    return float(np.mean(np.where(magnitude <= HUBER, magnitude**2, HUBER * (2 * magnitude - HUBER))))
+    return np.mean(np.where(magnitude <= HUBER, magnitude**2, HUBER * (2 * magnitude - HUBER)), axis=-1)
 
 
-def refine(points, rotation, position, opening, model: GripperModel, iterations: int = 12):
-    """Levenberg-Marquardt from a start pose; returns (rotation, position, opening, robust cost)."""
-    damping = 1e-3
-    distance, jacobian = _residuals(points, rotation, position, opening, model)
+def _place(rotations: np.ndarray, wrist: np.ndarray, model: GripperModel) -> np.ndarray:
+    """Centre points (C, 3) of gripper ``rotations`` (C, 3, 3) turning about ``wrist`` (3,)."""
+    return wrist + model.wrist_offset * rotations[:, :, 2]
+
+
+def refine(points, rotations, positions, openings, model: GripperModel, wrist=None, iterations: int = 12):
+    """Levenberg-Marquardt of every candidate at once; returns (rotations, positions, openings, robust costs).
+
+    ``wrist`` (3,): the centre point stays ``model.wrist_offset`` ahead of it along the approach axis.
+    """
+    rotations, positions = np.array(rotations, dtype=float), np.array(positions, dtype=float)
+    openings = np.array(openings, dtype=float)
+    offset = None if wrist is None else model.wrist_offset
+    if wrist is not None:
+        positions = _place(rotations, wrist, model)
+    damping = np.full(len(rotations), 1e-3)
+    distance, jacobian = _residuals(points, rotations, positions, openings, model, offset)
     cost = _robust_cost(distance)
+    active = np.arange(len(rotations))
     for _ in range(iterations):
-        weights = _huber_weights(distance)
-        weighted = jacobian * weights[:, None]
-        normal = weighted.T @ jacobian
-        gradient = weighted.T @ distance
-        normal += damping * np.diag(np.diag(normal) + 1e-9)
-        step = -np.linalg.solve(normal, gradient)
-        new_rotation = _rotate(rotation, step[3:6])
-        new_position = position + step[:3]
-        new_opening = float(np.clip(opening + step[6], 0.0, model.travel))
-        new_distance, new_jacobian = _residuals(points, new_rotation, new_position, new_opening, model)
-        new_cost = _robust_cost(new_distance)
-        if new_cost < cost:
-            rotation, position, opening = new_rotation, new_position, new_opening
-            distance, jacobian, cost = new_distance, new_jacobian, new_cost
-            damping = max(damping / 3, 1e-6)
-            if np.linalg.norm(step[:3]) < 1e-5 and np.linalg.norm(step[3:6]) < 1e-4:
-                break
+        jac, dist = jacobian[active], distance[active]
+        weighted = (jac * _huber_weights(dist)[..., None]).transpose(0, 2, 1)
+        normal = weighted @ jac
+        gradient = (weighted @ dist[..., None])[..., 0]
+        parameters = np.arange(normal.shape[1])
+        normal[:, parameters, parameters] *= 1 + damping[active, None]
+        normal[:, parameters, parameters] += 1e-9 * damping[active, None]
+        step = -np.linalg.solve(normal, gradient[..., None])[..., 0]
+        new_rotations = _rotate(rotations[active], step[:, :3] if wrist is not None else step[:, 3:6])
+        new_openings = np.clip(openings[active] + step[:, -1], 0.0, model.travel)
+        if wrist is not None:
+            new_positions = _place(new_rotations, wrist, model)
         else:
-            damping *= 10
-            if damping > 1e4:
-                break
-    return rotation, position, opening, cost
+            new_positions = positions[active] + step[:, :3]
+        new_distance, new_jacobian = _residuals(points, new_rotations, new_positions, new_openings, model, offset)
+        new_cost = _robust_cost(new_distance)
+        better = new_cost < cost[active]
+        moved = active[better]
+        rotations[moved], positions[moved], openings[moved] = new_rotations[better], new_positions[better], new_openings[better]
+        distance[moved], jacobian[moved], cost[moved] = new_distance[better], new_jacobian[better], new_cost[better]
+        damping[active] = np.where(better, np.maximum(damping[active] / 3, 1e-6), damping[active] * 10)
+        converged = better & (np.abs(step[:, :-1]).max(axis=1) < 1e-5)
+        active = active[~converged & (damping[active] <= 1e4)]
+        if len(active) == 0:
+            break
+    return rotations, positions, openings, cost
 
 
-def starts(points: np.ndarray, model: GripperModel):
-    """Start poses (rotation, position): every principal axis of the points, either sign, as the approach
-    direction, with either remaining axis as the closing direction; the centre point placed from the points'
-    mean so that the model's own mean (half-way along the fingers) meets it."""
+def _frames(approaches: np.ndarray, closings: np.ndarray) -> np.ndarray:
+    """Rotations (C, 3, 3) with z = ``approaches`` (C, 3) and y = ``closings`` (C, 3) made orthogonal to it."""
+    closings = closings - np.einsum("ij,ij->i", closings, approaches)[:, None] * approaches
+    closings /= np.linalg.norm(closings, axis=1, keepdims=True)
+    return np.stack([np.cross(closings, approaches), closings, approaches], axis=2)
+
+
+def _directions() -> np.ndarray:
+    """Unit vectors (D, 3) spread evenly over the sphere (a Fibonacci lattice)."""
+    index = np.arange(_DIRECTIONS) + 0.5
+    polar, azimuth = np.arccos(1 - 2 * index / _DIRECTIONS), np.pi * (1 + 5**0.5) * index
+    return np.column_stack([np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth), np.cos(polar)])
+
+
+def _rolled_frames(approaches: np.ndarray) -> np.ndarray:
+    """Rotations (A * 4, 3, 3): each approach direction (A, 3) with four rolls about it, a quarter of a half turn
+    apart (the gripper looks the same turned by half a turn)."""
+    reference = np.where(np.abs(approaches[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    first = np.cross(approaches, reference)
+    first /= np.linalg.norm(first, axis=1, keepdims=True)
+    second = np.cross(approaches, first)
+    rolls = np.arange(_ROLLS) * np.pi / _ROLLS
+    closings = np.cos(rolls)[None, :, None] * first[:, None] + np.sin(rolls)[None, :, None] * second[:, None]
+    return _frames(np.repeat(approaches, _ROLLS, axis=0), closings.reshape(-1, 3))
+
+
+def starts(points: np.ndarray, model: GripperModel) -> tuple[np.ndarray, np.ndarray]:
+    """Start poses without a wrist, rotations (C, 3, 3) and centre points (C, 3): every orientation of
+    :func:`_rolled_frames` over the sphere's directions, placed so that the model's mean surface point lies half a
+    palm depth behind the points' mean (the visible surface is the side facing the camera)."""
+    rotations = _rolled_frames(_directions())
     mean = points.mean(axis=0)
-    _, vectors = np.linalg.eigh(np.cov((points - mean).T))
-    behind = mean / max(np.linalg.norm(mean), 1e-9) * model.finger[0] / 2  # the visible surface is in front
-    for a in range(3):
-        for sign in (1.0, -1.0):
-            approach = sign * vectors[:, a]
-            for b in range(3):
-                if b == a:
-                    continue
-                closing = vectors[:, b]
-                rotation = np.column_stack([np.cross(closing, approach), closing, approach])
-                yield rotation, mean + behind + approach * (model.finger[2] / 2 - model.inset)
+    behind = mean / max(np.linalg.norm(mean), 1e-9) * model.palm[0] / 2
+    surface, _, signs = model.surface
+    centroid = (surface + model.travel / 2 * signs[:, None] * np.array([0.0, 1.0, 0.0])).mean(axis=0)
+    return rotations, mean + behind - rotations @ centroid
+
+
+def wrist_starts(points: np.ndarray, wrist: np.ndarray) -> np.ndarray:
+    """Start rotations (C, 3, 3) about a known ``wrist`` (3,): :func:`_rolled_frames` of the sphere's directions
+    that put at least 90 % of the points ahead of the wrist."""
+    sphere = _directions()
+    ahead = np.mean((points - wrist) @ sphere.T > 0.0, axis=0) >= 0.9
+    return _rolled_frames(sphere[ahead] if ahead.any() else sphere)
+
+
+def find_wrist(points: np.ndarray, green: np.ndarray, model: GripperModel | None = None) -> np.ndarray | None:
+    """The wrist sphere's centre (3,) from the dark points (N, 3) of an image and the gripper's green points
+    (M, 3) (camera at the origin), or None when no sphere of the wrist's radius explains the dark points near
+    the green ones (the wrist hidden, or out of view).
+
+    Only dark points within ``WRIST_GATE`` of the green median count (the elbow, the other arm and the head
+    camera are further). The sphere is fitted, then refitted twice to the points within 8 mm of its surface.
+    """
+    model = model or GripperModel()
+    if len(points) < WRIST_MIN_POINTS or len(green) == 0:
+        return None
+    points = points[np.linalg.norm(points - np.median(green, axis=0), axis=1) <= WRIST_GATE]
+    if len(points) < WRIST_MIN_POINTS:
+        return None
+    median = np.median(points, axis=0)
+    centre = median * (1 + model.wrist_radius / np.sqrt(2) / np.linalg.norm(median))
+    centre = fit_sphere(points, model.wrist_radius, centre)
+    for _ in range(2):
+        inliers = points[np.abs(np.linalg.norm(points - centre, axis=1) - model.wrist_radius) <= 0.008]
+        if len(inliers) < WRIST_MIN_POINTS:
+            return None
+        centre = fit_sphere(inliers, model.wrist_radius, centre)
+    rms = np.sqrt(np.mean((np.linalg.norm(inliers - centre, axis=1) - model.wrist_radius) ** 2))
+    # The green surface lies between 1.5 and 10.5 cm ahead of the wrist centre (palm back to fingertips).
+    reach = np.linalg.norm(green - centre, axis=1)
+    plausible = np.median(reach) <= model.wrist_offset + model.inset + 0.01 and np.min(reach) >= 0.005
+    return centre if rms <= WRIST_MAX_RMS and plausible else None
 
 
 def fit_gripper(
-    points: np.ndarray, model: GripperModel | None = None, free_space=None, toward: np.ndarray | None = None
+    points: np.ndarray,
+    model: GripperModel | None = None,
+    free_space=None,
+    toward: np.ndarray | None = None,
+    wrist: np.ndarray | None = None,
 ) -> GripperFit:
     """Fit the gripper model to ``points`` (N, 3) (camera at the origin); ``free_space`` optionally a callable
-    (model-surface points (M, 3) with outward normals (M, 3)) -> fraction contradicted by the image.
+    (model-surface points (C, M, 3) with outward normals (C, M, 3)) -> fraction (C,) contradicted by the image.
 
-    ``toward`` (3,), same frame: the object, when it is within ``APPROACH_PRIOR_RANGE`` of the points. A hand
-    near an object faces it fingertips first (every action approaches, grasps or carries that way); from behind
-    the hand, where the forearm hides the palm, the surface alone cannot tell the two approach directions apart.
+    ``wrist`` (3,), same frame: the wrist centre (:func:`find_wrist`); the hand then turns about it.
+    ``toward`` (3,), same frame, used only without a wrist: the object, when it is within
+    ``APPROACH_PRIOR_RANGE`` of the points. A hand near an object faces it fingertips first (every action
+    approaches, grasps or carries that way); from behind the hand, where the forearm hides the palm, the surface
+    alone cannot tell the two approach directions apart.
     """
     model = model or GripperModel()
     if len(points) < MIN_POINTS:
-        return GripperFit(np.full(3, np.nan), np.full((3, 3), np.nan), np.nan, np.nan, np.nan, "too_few_points")
+        nothing = np.full(3, np.nan)
+        return GripperFit(nothing, np.full((3, 3), np.nan), np.nan, np.nan, np.nan, wrist is not None, "too_few_points")
     if len(points) > MAX_POINTS:
         points = points[np.linspace(0, len(points) - 1, MAX_POINTS).astype(int)]
-    if toward is not None and np.linalg.norm(np.asarray(toward) - points.mean(axis=0)) > APPROACH_PRIOR_RANGE:
-        toward = None
-    candidates = [refine(points, r, p, model.travel / 2, model, iterations=6) for r, p in starts(points, model)]
-    if toward is not None:
-        facing = [c for c in candidates if c[0][:, 2] @ (np.asarray(toward) - c[1]) > 0]
-        candidates = facing or candidates
-    candidates.sort(key=lambda c: c[3])
-    best = None
-    for rotation, position, opening, cost in candidates[:4]:
-        rotation, position, opening, cost = refine(points, rotation, position, opening, model, iterations=12)
-        contradicted = free_space(*surface_samples(rotation, position, opening, model)) if free_space else 0.0
-        score = cost / HUBER**2 + FREE_SPACE_WEIGHT * contradicted
-        if best is None or score < best[0]:
-            best = (score, rotation, position, opening, cost, contradicted)
-    _, rotation, position, opening, cost, contradicted = best
-    rms = float(np.sqrt(cost))
+    if wrist is not None:
+        rotations = wrist_starts(points, wrist)
+        positions = _place(rotations, wrist, model)
+    else:
+        rotations, positions = starts(points, model)
+    openings = np.full(len(rotations), model.travel / 2)
+    candidates = (rotations, positions, openings)
+
+    def score(candidates, cost):
+        contradicted = free_space(*posed_surface(*candidates, model)) if free_space else np.zeros_like(cost)
+        return cost / HUBER**2 + FREE_SPACE_WEIGHT * contradicted, contradicted
+
+    def keep(candidates, cost, chosen):
+        return tuple(c[chosen] for c in candidates), cost[chosen]
+
+    cost = _robust_cost(_residuals(points, *candidates, model, None, jacobian=False)[0])
+    # Coarse to fine: the cheapest starts, a few steps each, then the best by surface and free space to the end.
+    candidates, cost = keep(candidates, cost, np.argsort(cost)[:COARSE])
+    *candidates, cost = refine(points, *candidates, model, wrist, iterations=COARSE_STEPS)
+    if wrist is None and toward is not None and np.linalg.norm(toward - points.mean(axis=0)) <= APPROACH_PRIOR_RANGE:
+        facing = np.einsum("ci,ci->c", candidates[0][:, :, 2], np.asarray(toward) - candidates[1]) > 0
+        if facing.any():
+            candidates, cost = keep(candidates, cost, facing)
+    candidates, cost = keep(candidates, cost, np.argsort(score(candidates, cost)[0])[:REFINED])
+    rotations, positions, openings, cost = refine(points, *candidates, model, wrist, iterations=FINE_STEPS)
+    total, contradicted = score((rotations, positions, openings), cost)
+    best = int(np.argmin(total))
+    rms = float(np.sqrt(cost[best]))
     status = "model" if rms <= MAX_RMS else "poor_fit"
-    return GripperFit(position, rotation, opening, rms, float(contradicted), status)
+    return GripperFit(
+        positions[best], rotations[best], float(openings[best]), rms, float(contradicted[best]), wrist is not None, status
+    )
+
+
+def posed_surface(rotations, positions, openings, model: GripperModel) -> tuple[np.ndarray, np.ndarray]:
+    """The model's surface samples (C, M, 3) and outward normals (C, M, 3) for candidate poses ``rotations``
+    (C, 3, 3), ``positions`` (C, 3), ``openings`` (C,), in the points' frame."""
+    samples, normals, signs = model.surface
+    body = samples[None] + np.asarray(openings)[:, None, None] * signs[None, :, None] * np.array([0.0, 1.0, 0.0])
+    transposed = rotations.transpose(0, 2, 1)
+    return body @ transposed + np.asarray(positions)[:, None], normals @ transposed
 
 
 def surface_samples(rotation, position, opening, model: GripperModel, step: float = 0.01):
-    """Points (M, 3) on the model's box faces and their outward normals (M, 3), in the points' frame."""
+    """Points (M, 3) on the model's box faces ``step`` apart and their outward normals (M, 3), one pose."""
     centres, halves = model.boxes(opening)
-    samples, normals = [], []
-    for centre, half in zip(centres, halves, strict=True):
-        for axis in range(3):
-            others = [i for i in range(3) if i != axis]
-            u = np.linspace(-half[others[0]], half[others[0]], max(2, int(round(2 * half[others[0]] / step)) + 1))
-            v = np.linspace(-half[others[1]], half[others[1]], max(2, int(round(2 * half[others[1]] / step)) + 1))
-            uu, vv = np.meshgrid(u[1:-1] if len(u) > 2 else u, v[1:-1] if len(v) > 2 else v)
-            for sign in (1.0, -1.0):
-                face = np.zeros((uu.size, 3))
-                face[:, others[0]], face[:, others[1]] = uu.ravel(), vv.ravel()
-                face[:, axis] = sign * half[axis]
-                normal = np.zeros((uu.size, 3))
-                normal[:, axis] = sign
-                samples.append(face + centre)
-                normals.append(normal)
-    body, normal = np.concatenate(samples), np.concatenate(normals)
-    return body @ rotation.T + position, normal @ rotation.T
+    faces = [_box_surface(centre, half, step) for centre, half in zip(centres, halves, strict=True)]
+    body, normal = np.concatenate([f[0] for f in faces]), np.concatenate([f[1] for f in faces])
+    return body @ np.asarray(rotation).T + position, normal @ np.asarray(rotation).T
 
 
 class FreeSpace:
-    """How much of a posed model the image contradicts: of the model surface samples that face the camera and
+    """How much of each posed model the image contradicts: of the model surface samples that face the camera and
     project inside the image, the fraction where the camera sees something clearly further away (the model would
     hide it) or a non-green surface at the model's depth. Samples behind something nearer are not counted against
     (occlusion by the object, the arm or the model itself).
@@ -249,19 +430,19 @@ class FreeSpace:
     def __init__(self, camera, rotation: np.ndarray, depth: np.ndarray, green: np.ndarray):
         self.camera, self.rotation, self.depth, self.green = camera, np.asarray(rotation), depth, green
 
-    def __call__(self, samples: np.ndarray, normals: np.ndarray) -> float:
-        facing = np.einsum("ij,ij->i", samples, normals) < 0
-        optical = samples[facing] @ self.rotation
-        optical = optical[optical[:, 2] > self.camera.near]
-        if len(optical) == 0:
-            return 1.0
-        uv = np.rint(self.camera.project(optical)).astype(int)
-        inside = (uv[:, 0] >= 0) & (uv[:, 0] < self.camera.width) & (uv[:, 1] >= 0) & (uv[:, 1] < self.camera.height)
-        if not inside.any():
-            return 1.0
-        u, v, z = uv[inside, 0], uv[inside, 1], optical[inside, 2]
+    def __call__(self, samples: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """Fractions (C,) for ``samples`` and ``normals`` (C, M, 3)."""
+        optical = samples @ self.rotation
+        z = optical[..., 2]
+        counted = (np.einsum("cmi,cmi->cm", samples, normals) < 0) & (z > self.camera.near)
+        uv = np.rint(self.camera.project(np.where(counted[..., None], optical, [0.0, 0.0, 1.0]).reshape(-1, 3)))
+        u, v = uv[:, 0].astype(int).reshape(z.shape), uv[:, 1].astype(int).reshape(z.shape)
+        counted &= (u >= 0) & (u < self.camera.width) & (v >= 0) & (v < self.camera.height)
+        u, v = np.where(counted, u, 0), np.where(counted, v, 0)
         seen = self.depth[v, u]
         seen = np.where(np.isfinite(seen), seen, np.inf)
         further = seen > z + self.TOLERANCE
         wrong_colour = (np.abs(seen - z) <= self.TOLERANCE) & ~self.green[v, u]
-        return float(np.mean(further | wrong_colour))
+        bad = np.sum((further | wrong_colour) & counted, axis=1)
+        total = np.sum(counted, axis=1)
+        return np.where(total > 0, bad / np.maximum(total, 1), 1.0)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from af_perception import camera as camera_model
-from af_perception.detector import GREEN_BANDS, RED_BANDS, Target, detect
+from af_perception.detector import GREEN_BANDS, RED_BANDS, WRIST_BANDS, Target, detect
 from af_perception.gripper import GripperModel
 from af_perception.render import Renderer
 from af_perception.scene import SimScene, object_prior
@@ -65,7 +65,9 @@ class ViewpointPerception:
 def detection_targets(object_type: str, study: str, hand_model: bool = True) -> tuple[Target, Target]:
     """The gripper and object targets of the detector node's defaults for ``object_type`` of ``study``
     (``hand_model``: the gripper model fit, :mod:`af_perception.gripper`)."""
-    hand = Target("hand", GREEN_BANDS, gripper=GripperModel() if hand_model else None)
+    hand = Target("hand", GREEN_BANDS, gripper=GripperModel(), wrist_bands=WRIST_BANDS) if hand_model else Target(
+        "hand", GREEN_BANDS
+    )
     return hand, Target("object", RED_BANDS, object_prior(object_type, study))
 
 

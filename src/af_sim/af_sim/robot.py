@@ -58,6 +58,8 @@ HEAD_CAMERA_PITCH = 0.87
 MOUTH_OFFSET = (0.10, 0.0, -0.05)
 """Mouth relative to the head centre, m (there is no mouth link; bring-to-mouth aims in front of it)."""
 
+WRIST_RADIUS = 0.028
+"""Dark grey wrist sphere, centred on the wrist joints, m."""
 WRIST_TO_PALM = 0.03
 """Wrist joints to the palm's centre along the hand axis, m."""
 PALM_SIZE = (0.04, 0.10, 0.03)
@@ -216,7 +218,7 @@ def _arm(side: str) -> list[str]:
         _Shape("cylinder", (ARM_RADIUS, UPPER_ARM_LENGTH - 0.02), (0, 0, -UPPER_ARM_LENGTH / 2), LIGHT_GREY_RGBA),
         grey_sphere,
         _Shape("cylinder", (ARM_RADIUS * 0.85, FOREARM_LENGTH - 0.02), (0, 0, -FOREARM_LENGTH / 2), WHITE_RGBA),
-        _Shape("sphere", (ARM_RADIUS * 0.7,), rgba=DARK_GREY_RGBA),
+        _Shape("sphere", (WRIST_RADIUS,), rgba=DARK_GREY_RGBA),
         _Shape("cylinder", (0.025, 0.02), (0, 0, -0.01), DARK_GREY_RGBA),
     )
     parent = "torso"
