@@ -257,7 +257,8 @@ def refine(points, rotations, positions, openings, model: GripperModel, wrist=No
         new_cost = _robust_cost(new_distance)
         better = new_cost < cost[active]
         moved = active[better]
-        rotations[moved], positions[moved], openings[moved] = new_rotations[better], new_positions[better], new_openings[better]
+        rotations[moved], positions[moved] = new_rotations[better], new_positions[better]
+        openings[moved] = new_openings[better]
         distance[moved], jacobian[moved], cost[moved] = new_distance[better], new_jacobian[better], new_cost[better]
         damping[active] = np.where(better, np.maximum(damping[active] / 3, 1e-6), damping[active] * 10)
         converged = better & (np.abs(step[:, :-1]).max(axis=1) < 1e-5)
@@ -393,9 +394,8 @@ def fit_gripper(
     best = int(np.argmin(total))
     rms = float(np.sqrt(cost[best]))
     status = "model" if rms <= MAX_RMS else "poor_fit"
-    return GripperFit(
-        positions[best], rotations[best], float(openings[best]), rms, float(contradicted[best]), wrist is not None, status
-    )
+    opening, contradiction = float(openings[best]), float(contradicted[best])
+    return GripperFit(positions[best], rotations[best], opening, rms, contradiction, wrist is not None, status)
 
 
 def posed_surface(rotations, positions, openings, model: GripperModel) -> tuple[np.ndarray, np.ndarray]:

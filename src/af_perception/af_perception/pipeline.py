@@ -65,8 +65,10 @@ class ViewpointPerception:
 def detection_targets(object_type: str, study: str, hand_model: bool = True) -> tuple[Target, Target]:
     """The gripper and object targets of the detector node's defaults for ``object_type`` of ``study``
     (``hand_model``: the gripper model fit, :mod:`af_perception.gripper`)."""
-    hand = Target("hand", GREEN_BANDS, gripper=GripperModel(), wrist_bands=WRIST_BANDS) if hand_model else Target(
-        "hand", GREEN_BANDS
+    hand = (
+        Target("hand", GREEN_BANDS, gripper=GripperModel(), wrist_bands=WRIST_BANDS)
+        if hand_model
+        else Target("hand", GREEN_BANDS)
     )
     return hand, Target("object", RED_BANDS, object_prior(object_type, study))
 
