@@ -1,10 +1,10 @@
-"""Benchmark: render + detect all twelve observer views of one simulated tick, against the bare pybullet render.
+"""Benchmark: render + detect all twelve observer views of five ticks of a trial, against the bare pybullet render.
 
 Prints milliseconds per view for both and their ratio (target: render+detect at most 1.3x the bare render at the
-default resolution), and the object error per down-sampling factor (the error-versus-cost table of
-docs/perception.md). No ROS involved.
+default resolution), the same ratio without the gripper model fit (colour blobs only), and the object and hand
+errors per down-sampling factor (the error-versus-cost table of docs/perception.md). No ROS involved.
 
-    .venv/bin/python bench/bench_perception.py [--repeats 5] [--downsample 1,2,4,8]
+    .venv/bin/python bench/bench_perception.py [--repeats 3] [--downsample 1,2,4,8]
 """
 
 from __future__ import annotations
@@ -16,54 +16,61 @@ import numpy as np
 
 from af_core.topics import VIEWPOINTS_DEG
 from af_perception import camera as camera_model
-from af_perception.detector import GREEN_BANDS, RED_BANDS, Target, detect
-from af_perception.gripper import GripperModel
+from af_perception.detector import detect
+from af_perception.pipeline import detection_targets
 from af_perception.render import Renderer
-from af_perception.scene import SimScene, object_prior
+from af_perception.scene import SimScene
 from af_sim.trial import TrialRunner, make_trial_spec
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--downsample", default="1,2,4,8")
     args = parser.parse_args()
     with TrialRunner() as runner:
         result = runner.run(make_trial_spec("bring_left", "sphere", study="multi", setting="fixed", seed=1))
-    tick = 6  # hand near the object, both in most views
+    ticks = (4, 6, 8, 12, 16)  # approach, grasp and carry: the hand near the object, both in most views
     with SimScene() as scene:
-        scene.apply(result.joint_names, result.joints[tick], "sphere",
-                    (result.object_positions[tick], result.object_orientations[tick]))  # fmt: skip
-        poses = [scene.geometry.camera_pose(vp) for vp in VIEWPOINTS_DEG]
         in_observer = scene.geometry.optical_in_observer()
-        truth = [scene.geometry.world_to_observer(result.object_positions[tick][None], vp)[0] for vp in VIEWPOINTS_DEG]
-        targets = (
-            Target("hand", GREEN_BANDS, gripper=GripperModel()),
-            Target("object", RED_BANDS, object_prior("sphere")),
-        )
-        print(f"12 views of one tick, {args.repeats} repeats; ms per view (median over repeats)")
-        print("| downsample | image | bare render ms | render+detect ms | ratio | object error cm (mean, max) |")
-        print("|---:|---:|---:|---:|---:|---:|")
+        poses = [scene.geometry.camera_pose(vp) for vp in VIEWPOINTS_DEG]
+        targets = {model: detection_targets("sphere", "multi", hand_model=model) for model in (True, False)}
+        print(f"12 views x {len(ticks)} ticks, {args.repeats} repeats; ms per view (median over repeats)")
+        print("| downsample | image | bare render ms | render+detect ms | ratio | ratio without gripper model | "
+              "object error cm (mean, max) | hand error cm (mean, max; visible) |")  # fmt: skip
+        print("|---:|---:|---:|---:|---:|---:|---:|---:|")
         for factor in (int(v) for v in args.downsample.split(",")):
             camera = camera_model.kinect(factor)
             renderer = Renderer(scene.client, camera)
-            bare, full, errors = [], [], []
-            for _ in range(args.repeats):
-                start = time.perf_counter()
-                for pose in poses:
-                    renderer.render_raw(pose)
-                bare.append((time.perf_counter() - start) / len(poses))
-                start = time.perf_counter()
-                found = []
-                for pose in poses:
-                    image = renderer.render(pose)
-                    found.append(detect(image.rgb, image.depth, camera, in_observer, targets)["object"])
-                full.append((time.perf_counter() - start) / len(poses))
-                errors = [np.linalg.norm(f.position - t) * 100 for f, t in zip(found, truth, strict=True)]
-            b, f = np.median(bare) * 1000, np.median(full) * 1000
+            times = {"bare": [], True: [], False: []}
+            errors = {"object": [], "hand": []}
+            for repeat in range(args.repeats):
+                spent = {"bare": 0.0, True: 0.0, False: 0.0}
+                for tick in ticks:
+                    scene.apply(result.joint_names, result.joints[tick], "sphere",
+                                (result.object_positions[tick], result.object_orientations[tick]))  # fmt: skip
+                    world = {"object": result.object_positions[tick], "hand": np.asarray(result.hand[tick])}
+                    for vp, pose in zip(VIEWPOINTS_DEG, poses, strict=True):
+                        start = time.perf_counter()
+                        renderer.render_raw(pose)
+                        spent["bare"] += time.perf_counter() - start
+                        for model in (True, False):
+                            start = time.perf_counter()
+                            image = renderer.render(pose)
+                            found = detect(image.rgb, image.depth, camera, in_observer, targets[model])
+                            spent[model] += time.perf_counter() - start
+                            if model and repeat == 0:
+                                for name in errors:
+                                    truth = scene.geometry.world_to_observer(world[name][None], vp)[0]
+                                    errors[name].append(np.linalg.norm(found[name].position - truth) * 100)
+                for key, value in spent.items():
+                    times[key].append(value / (len(ticks) * len(poses)))
+            bare, full, blob = (np.median(times[k]) * 1000 for k in ("bare", True, False))
+            obj, hand = np.array(errors["object"]), np.array(errors["hand"])
             mark = " (default)" if factor == camera_model.DEFAULT_DOWNSAMPLE else ""
-            print(f"| {factor}{mark} | {camera.width}x{camera.height} | {b:.2f} | {f:.2f} | {f / b:.2f} | "
-                  f"{np.nanmean(errors):.2f}, {np.nanmax(errors):.2f} |")  # fmt: skip
+            print(f"| {factor}{mark} | {camera.width}x{camera.height} | {bare:.2f} | {full:.2f} | {full / bare:.2f} | "
+                  f"{blob / bare:.2f} | {np.nanmean(obj):.2f}, {np.nanmax(obj):.2f} | {np.nanmean(hand):.2f}, "
+                  f"{np.nanmax(hand):.2f}; {np.mean(np.isfinite(hand)):.2f} |")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -75,7 +75,7 @@ NODE_KINDS: dict[str, NodeKind] = {
             frozenset(
                 "viewpoint_deg source color_topic depth_topic camera_info_topic detections_topic world_state_topic "
                 "frame_id camera_pose red_hsv green_hsv object_shape object_radius object_length hand_offset "
-                "hand_model depth_scale sync_tolerance study min_blob_pixels".split()
+                "hand_model hand_wrist wrist_hsv depth_scale sync_tolerance study min_blob_pixels".split()
             ),
             "af_perception/af_perception/detector_node.py",
         ),

@@ -65,7 +65,7 @@ class Detection:
     points: int
     centroid: tuple[float, float]
     status: str = "ok"
-    """Why not visible ("no_blob", "no_depth", and for the gripper model "ambiguous", "truncated",
+    """Why not visible ("no_blob", "no_depth", and for the gripper model "ambiguous", "no_wrist", "truncated",
     "too_few_points", "poor_fit"), or how
     the position was found ("ok"; "model" for a gripper model fit)."""
 
@@ -187,7 +187,10 @@ def _detect_gripper(hsv, mask, depth, camera, camera_pose, target, settings, pix
     wrist = None
     if target.wrist_bands:
         wrist = find_wrist(_back_project(hsv_mask(hsv, target.wrist_bands), depth, camera, rotation)[2], points, model)
-    if wrist is None and (green[0].any() or green[-1].any() or green[:, 0].any() or green[:, -1].any()):
+        if wrist is None:
+            # Without its pivot the green surface fits poses centimetres apart (docs/perception.md): not placed.
+            return Detection(False, np.full(3, np.nan), pixels, len(points), centroid, "no_wrist")
+    elif green[0].any() or green[-1].any() or green[:, 0].any() or green[:, -1].any():
         # Cut off by the image border, with no wrist to turn about: too little of the hand to place its centre.
         return Detection(False, np.full(3, np.nan), pixels, len(points), centroid, "truncated")
     fit = fit_gripper(points, model, FreeSpace(camera, rotation, depth, green), local, wrist)

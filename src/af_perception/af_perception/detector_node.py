@@ -21,7 +21,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from af_core import node as af_node
 from af_core import topics
 from af_msgs.msg import Detection, WorldState
-from af_perception.detector import GREEN_BANDS, RED_BANDS, DetectorSettings, Target, detect
+from af_perception.detector import GREEN_BANDS, RED_BANDS, WRIST_BANDS, DetectorSettings, Target, detect
 from af_perception.geometry import Pose
 from af_perception.gripper import GripperModel
 from af_perception.ground_truth import ground_truth
@@ -83,6 +83,11 @@ class DetectorNode(Node):
         length = declare(self, "object_length", 0.13, "Cylinder length, m (shapes other than auto).")
         hand_offset = declare(self, "hand_offset", 0.0, "Push the hand estimate back along the ray by this, m.")
         hand_model = declare(self, "hand_model", True, "Fit af_sim's palm-and-fingers model to the green points.")
+        wrist = parse_bands(
+            "wrist_hsv",
+            declare(self, "wrist_hsv", flatten_bands(WRIST_BANDS), "Wrist HSV bands (the hand model's pivot)."),
+        )
+        use_wrist = declare(self, "hand_wrist", True, "With hand_model: turn the hand about its wrist sphere if seen.")
         self.depth_scale = declare(self, "depth_scale", 0.001, "Metres per unit of 16UC1/mono16 depth.")
         self.tolerance_ns = int(declare(self, "sync_tolerance", 0.0, "Max colour/depth stamp difference, s.") * 1e9)
         self.study = declare(self, "study", "multi", "Simulated object set (auto shape): multi or single.")
@@ -92,7 +97,8 @@ class DetectorNode(Node):
         fixed_prior = ShapePrior(self.shape, radius, length) if self.shape not in ("auto", "none") else ShapePrior()
         self.settings = DetectorSettings(min_blob_pixels=settings_min)
         model = GripperModel() if hand_model else None
-        self.hand_target = Target("hand", green, ShapePrior(offset=hand_offset), gripper=model)
+        wrist_bands = wrist if hand_model and use_wrist else ()
+        self.hand_target = Target("hand", green, ShapePrior(offset=hand_offset), gripper=model, wrist_bands=wrist_bands)
         self.object_target = Target("object", red, fixed_prior)
         self.geometry = None
         if self.source == "sim" or not pose_text.strip():

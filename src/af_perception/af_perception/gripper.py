@@ -55,6 +55,8 @@ MAX_RMS = 0.006
 """A fit whose robust RMS point-to-model distance exceeds this (m) does not explain the points."""
 COARSE = 20
 """Start poses, the cheapest, that take ``COARSE_STEPS`` Levenberg-Marquardt steps."""
+COARSE_BY_SCORE = 12
+"""Start poses, the best by surface and free space, that take them too."""
 COARSE_STEPS = 3
 REFINED = 5
 """Of those, the best by surface and free space, refined for up to ``FINE_STEPS`` more."""
@@ -381,8 +383,12 @@ def fit_gripper(
         return tuple(c[chosen] for c in candidates), cost[chosen]
 
     cost = _robust_cost(_residuals(points, *candidates, model, None, jacobian=False)[0])
-    # Coarse to fine: the cheapest starts, a few steps each, then the best by surface and free space to the end.
-    candidates, cost = keep(candidates, cost, np.argsort(cost)[:COARSE])
+    # Coarse to fine: the cheapest starts and the best by surface and free space take a few steps each, then the
+    # best of those by both to the end. (A start near the truth can fit the few points worse than a wrong one
+    # that the image contradicts.)
+    by_score = np.argsort(score(candidates, cost)[0]) if free_space and COARSE_BY_SCORE else np.array([], int)
+    chosen = np.unique(np.concatenate([np.argsort(cost)[:COARSE], by_score[:COARSE_BY_SCORE]]))
+    candidates, cost = keep(candidates, cost, chosen)
     *candidates, cost = refine(points, *candidates, model, wrist, iterations=COARSE_STEPS)
     if wrist is None and toward is not None and np.linalg.norm(toward - points.mean(axis=0)) <= APPROACH_PRIOR_RANGE:
         facing = np.einsum("ci,ci->c", candidates[0][:, :, 2], np.asarray(toward) - candidates[1]) > 0

@@ -37,6 +37,8 @@ ACTOR = 0
 FRAMES = ("af", "ef")
 SOURCES = ("sim", "depth")
 TICKS_PER_TRIAL = 21
+HAND_MODEL_S = 0.005
+"""Graph time per tick and depth camera that the gripper model fit adds (about 9 ms per view over two cores)."""
 """Recorded samples of every trial: 20 equal intervals of the spline (thesis 4.3)."""
 
 
@@ -84,8 +86,9 @@ class Profile:
     actions: tuple[str, ...] = ()
     """Empty: all of each study's."""
     objects: tuple[str, ...] = ()
-    hand_model: bool = False
-    """The depth detectors' gripper model fit (af_perception.gripper): off by default, see docs/experiment.md."""
+    hand_model: bool = True
+    """The depth detectors' gripper model fit about the wrist (af_perception.gripper); off: the green points'
+    median, 6-8 cm from the hand's centre point (docs/perception.md)."""
     seed: int = 1
     """The trial with id t draws from seed + t - 1."""
 
@@ -235,7 +238,7 @@ def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES) -> floa
         ticks = stage.per_combination * profile.combinations(stage.study) * TICKS_PER_TRIAL
         cameras = len(stage.observers) if depth else 0
         # Measured with the quick profile: 0.049 s per tick with one camera, 0.20 s with twelve.
-        per_tick = 0.035 + 0.014 * cameras + (0.035 * cameras if profile.hand_model else 0.0)
+        per_tick = 0.035 + 0.014 * cameras + (HAND_MODEL_S * cameras if profile.hand_model else 0.0)
         graph_s += 8.0 + 1.0 * len(stage.observers) * (2 + depth) + ticks * per_tick
     train_s = 0.0
     for study in profile.studies:

@@ -49,7 +49,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--hand-model",
         action=argparse.BooleanOptionalAction,
         default=None,
-        help="the depth detectors' gripper model fit (default off; about 70 ms per frame and view)",
+        help="the depth detectors' gripper model fit about the wrist (default on; --no-hand-model: the green "
+        "points' median, 6-8 cm off)",
     )
     parser.add_argument("--seed", type=int, help="trial draws: the trial with id t uses seed + t - 1 (default 1)")
 
