@@ -15,8 +15,8 @@ geometry constants:
 From behind the hand (the actor's own head camera looks down its forearm) only slivers of the palm show: the
 surface alone admits many poses, several centimetres apart. The wrist settles it. Its sphere, fitted to the dark
 pixels next to the gripper (:func:`find_wrist`), fixes the point the hand turns about, leaving the orientation and
-the opening (4 parameters) to the green points. Without a wrist in view (seen from the front, the palm hides it)
-the pose is fitted whole (7 parameters).
+the opening (4 parameters) to the green points. Without a wrist the pose can be fitted whole (7 parameters), but
+measurably worse (docs/perception.md): the detector then reports the hand not visible unless told otherwise.
 
 The fit: the robust (Huber) sum of squared signed distances of the green points to the union of the three boxes,
 Levenberg-Marquardt with analytic Jacobians, run for many start poses at once (numpy over a leading candidate
@@ -45,7 +45,7 @@ HUBER = 0.005
 """Point-to-model distance (m) beyond which a point's weight falls off (stray points, mixed pixels)."""
 MIN_POINTS = 12
 """Fewer green points and the model is not fitted (the caller flags the hand not visible)."""
-MAX_POINTS = 80
+MAX_POINTS = 60
 """More green points than this are thinned evenly (cost; the fit needs far fewer)."""
 FREE_SPACE_WEIGHT = 4.0
 """Weight of the contradicted fraction of camera-facing model surface against the mean squared distance / HUBER^2."""
@@ -53,17 +53,17 @@ APPROACH_PRIOR_RANGE = 0.25
 """Without a wrist: an object this close to the green points' mean (m) tells which way the fingertips face."""
 MAX_RMS = 0.006
 """A fit whose robust RMS point-to-model distance exceeds this (m) does not explain the points."""
-COARSE = 20
+COARSE = 12
 """Start poses, the cheapest, that take ``COARSE_STEPS`` Levenberg-Marquardt steps."""
-COARSE_BY_SCORE = 12
+COARSE_BY_SCORE = 8
 """Start poses, the best by surface and free space, that take them too."""
-COARSE_STEPS = 3
-REFINED = 5
+COARSE_STEPS = 2
+REFINED = 3
 """Of those, the best by surface and free space, refined for up to ``FINE_STEPS`` more."""
-FINE_STEPS = 8
+FINE_STEPS = 6
 WRIST_GATE = 0.12
 """Dark points further than this (m) from the green points' median cannot be this gripper's wrist."""
-WRIST_MIN_POINTS = 6
+WRIST_MIN_POINTS = 4
 WRIST_MAX_RMS = 0.004
 """A wrist sphere fit with a larger RMS distance (m) of its inliers is not trusted."""
 _DIRECTIONS = 64
