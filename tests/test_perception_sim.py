@@ -80,3 +80,28 @@ def test_depth_gripper_within_1_cm_near_the_object_from_every_viewpoint(scene, t
         values = np.array(values)
         assert np.count_nonzero(np.isfinite(values)) >= 4, (vp, values)
         assert np.nanmean(values) < 0.01, (vp, values)
+
+
+def test_only_the_shown_object_is_in_view(scene, trials):
+    # af_sim parks the other objects behind the robot, in view of the far observers; the mirror scene hides them.
+    import cv2
+
+    from af_perception.camera import kinect
+    from af_perception.detector import RED_BANDS, hsv_mask
+    from af_perception.render import Renderer
+
+    result = trials["sphere"]
+    scene.apply(
+        result.joint_names, result.joints[0], "sphere", (result.object_positions[0], result.object_orientations[0])
+    )
+    camera = kinect()
+    renderer = Renderer(scene.client, camera)
+    for vp in VIEWPOINTS_DEG:
+        image = renderer.render(scene.geometry.camera_pose(vp))
+        red = hsv_mask(cv2.cvtColor(image.rgb, cv2.COLOR_RGB2HSV), RED_BANDS) > 0
+        sphere = scene.geometry.world_to_observer(result.object_positions[0][None], vp)[0]
+        optical = (
+            sphere - scene.geometry.optical_in_observer().position
+        ) @ scene.geometry.optical_in_observer().rotation
+        assert red.any(), vp
+        assert np.all(np.abs(image.depth[red] - optical[2]) < 0.1), vp

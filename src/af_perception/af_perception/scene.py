@@ -46,7 +46,13 @@ class SimScene:
         position, quaternion = self.world.link_pose(robot.HEAD_CAMERA_OPTICAL_LINK)
         self.geometry = ObserverGeometry(Pose(position, quaternion_to_matrix(quaternion)), fixed_pivot())
         self._shown: int | None = None
-        self._park = {body: self.world.body_pose(body) for body in self.world.objects.values()}
+        # Objects not shown wait under the floor: af_sim parks them on it behind the robot, where the far
+        # observers see them (a red speck that the detector would take for the object when the real one hides).
+        self._park = {
+            body: (np.array([0.0, 0.0, -1.0]), np.array([0.0, 0.0, 0.0, 1.0])) for body in self.world.objects.values()
+        }
+        for body, pose in self._park.items():
+            self._place(body, *pose)
 
     @property
     def client(self) -> int:
