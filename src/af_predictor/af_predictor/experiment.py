@@ -37,8 +37,8 @@ ACTOR = 0
 FRAMES = ("af", "ef")
 SOURCES = ("sim", "depth")
 TICKS_PER_TRIAL = 21
-HAND_MODEL_S = 0.005
-"""Graph time per tick and depth camera that the gripper model fit adds (about 9 ms per view over two cores)."""
+HAND_MODEL_S = 0.009
+"""Graph time per tick and depth camera that the gripper model fit adds (measured with the quick profile)."""
 """Recorded samples of every trial: 20 equal intervals of the spline (thesis 4.3)."""
 
 
@@ -126,11 +126,11 @@ PROFILES: dict[str, Profile] = {
             "quick",
             "the main job, small",
             (MULTI_FIXED,),
-            train_trials=16,
-            test_trials=4,
+            train_trials=14,
+            test_trials=3,
             seeds=THESIS_SEEDS[:3],
             epochs=2000,
-            chunk_trials=16,
+            chunk_trials=14,
         ),
         Profile(
             "single",
