@@ -126,11 +126,11 @@ PROFILES: dict[str, Profile] = {
             "quick",
             "the main job, small",
             (MULTI_FIXED,),
-            train_trials=14,
+            train_trials=16,
             test_trials=3,
             seeds=THESIS_SEEDS[:3],
             epochs=2000,
-            chunk_trials=14,
+            chunk_trials=16,
         ),
         Profile(
             "single",
