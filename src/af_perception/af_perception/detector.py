@@ -28,6 +28,8 @@ GREEN_BANDS: tuple[HsvBand, ...] = (((40, 120, 60), (85, 255, 255)),)
 WRIST_BANDS: tuple[HsvBand, ...] = (((100, 4, 40), (140, 40, 170)),)
 """af_sim's dark grey (0.45, 0.45, 0.47): a faint blue that the robot's white and light grey parts, the table and
 the floor (all exactly neutral, saturation 0) do not have."""
+HAND_REACH = 0.5
+"""A gripper further than this (m) from the object is not the acting one: every action starts within 45 cm."""
 DEPTH_GATE = 0.15
 """Blob points further than this (m) from the blob's median depth are background seen through or beside it."""
 _ERODE_KERNEL = np.ones((3, 3), np.uint8)
@@ -172,11 +174,16 @@ def _detect_gripper(hsv, mask, depth, camera, camera_pose, target, settings, pix
     local = (
         np.asarray(hint) - np.asarray(camera_pose.position) if hint is not None and np.isfinite(hint).all() else None
     )
-    if len(groups) > 1:
-        if local is None:
-            # Which of several grippers acts is told by the object; without it, guessing could pick the idle one.
+    if len(groups) > 1 and local is None:
+        # Which of several grippers acts is told by the object; without it, guessing could pick the idle one.
+        return Detection(False, np.full(3, np.nan), pixels, len(points), centroid, "ambiguous")
+    if local is not None:
+        reach = {i: min(np.linalg.norm(medians[k] - local) for k in g) for i, g in enumerate(groups)}
+        nearest = min(reach, key=reach.get)
+        if reach[nearest] > HAND_REACH:
+            # The only gripper in view is the idle one (the acting hand, with the object, is hidden).
             return Detection(False, np.full(3, np.nan), pixels, len(points), centroid, "ambiguous")
-        chosen = min(groups, key=lambda g: min(np.linalg.norm(medians[k] - local) for k in g))
+        chosen = groups[nearest]
         keep = np.isin(label, chosen)
         points = points[keep]
         green = np.isin(labels, chosen)
