@@ -73,9 +73,13 @@ class Detection:
 
     @classmethod
     def unseen(
-        cls, pixels: int = 0, centroid: tuple[float, float] = (math.nan, math.nan), status: str = "no_blob"
+        cls,
+        pixels: int = 0,
+        centroid: tuple[float, float] = (math.nan, math.nan),
+        status: str = "no_blob",
+        points: int = 0,
     ) -> Detection:
-        return cls(False, np.full(3, np.nan), pixels, 0, centroid, status)
+        return cls(False, np.full(3, np.nan), pixels, points, centroid, status)
 
 
 def hsv_mask(hsv: np.ndarray, bands: tuple[HsvBand, ...]) -> np.ndarray:
@@ -151,8 +155,8 @@ def _back_project(mask, depth, camera, rotation) -> tuple[np.ndarray, np.ndarray
 def _detect_gripper(hsv, mask, depth, camera, camera_pose, target, settings, pixels, centroid, hint) -> Detection:
     """The gripper: every green pixel with depth (the fingers are one or two pixels wide: no erosion; the
     renderer's pixels are not mixed), grouped into 3D clusters (both arms have green grippers); the cluster
-    nearest ``hint`` (else the largest) is fitted with the hand model about its wrist, if the wrist is seen,
-    checked against the image's free space."""
+    nearest the object ``hint`` (or the only one, if the object is not seen) is fitted with the hand model about
+    its wrist, checked against the image's free space (:mod:`af_perception.gripper`)."""
     model = target.gripper
     _, labels = cv2.connectedComponents(mask, connectivity=8)
     rotation = np.asarray(camera_pose.rotation)
@@ -176,13 +180,13 @@ def _detect_gripper(hsv, mask, depth, camera, camera_pose, target, settings, pix
     )
     if len(groups) > 1 and local is None:
         # Which of several grippers acts is told by the object; without it, guessing could pick the idle one.
-        return Detection(False, np.full(3, np.nan), pixels, len(points), centroid, "ambiguous")
+        return Detection.unseen(pixels, centroid, "ambiguous", len(points))
     if local is not None:
         reach = {i: min(np.linalg.norm(medians[k] - local) for k in g) for i, g in enumerate(groups)}
         nearest = min(reach, key=reach.get)
         if reach[nearest] > HAND_REACH:
             # The only gripper in view is the idle one (the acting hand, with the object, is hidden).
-            return Detection(False, np.full(3, np.nan), pixels, len(points), centroid, "ambiguous")
+            return Detection.unseen(pixels, centroid, "ambiguous", len(points))
         chosen = groups[nearest]
         keep = np.isin(label, chosen)
         points = points[keep]
@@ -196,13 +200,13 @@ def _detect_gripper(hsv, mask, depth, camera, camera_pose, target, settings, pix
         wrist = find_wrist(_back_project(hsv_mask(hsv, target.wrist_bands), depth, camera, rotation)[2], points, model)
         if wrist is None:
             # Without its pivot the green surface fits poses centimetres apart (docs/perception.md): not placed.
-            return Detection(False, np.full(3, np.nan), pixels, len(points), centroid, "no_wrist")
+            return Detection.unseen(pixels, centroid, "no_wrist", len(points))
     elif green[0].any() or green[-1].any() or green[:, 0].any() or green[:, -1].any():
         # Cut off by the image border, with no wrist to turn about: too little of the hand to place its centre.
-        return Detection(False, np.full(3, np.nan), pixels, len(points), centroid, "truncated")
+        return Detection.unseen(pixels, centroid, "truncated", len(points))
     fit = fit_gripper(points, model, FreeSpace(camera, rotation, depth, green), local, wrist)
     if fit.status != "model":
-        return Detection(False, np.full(3, np.nan), pixels, len(points), centroid, fit.status)
+        return Detection.unseen(pixels, centroid, fit.status, len(points))
     return Detection(True, fit.position + np.asarray(camera_pose.position), pixels, len(points), centroid, "model")
 
 
