@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from af_perception.gripper import GripperModel, find_wrist, fit_gripper, surface_samples
+from af_perception.gripper import GripperModel, find_wrist, fit_gripper, posed_surface
 
 
 def _rotation(rng) -> np.ndarray:
@@ -13,7 +13,7 @@ def _rotation(rng) -> np.ndarray:
 
 def _visible_surface(rotation, position, opening, model):
     """Model surface samples facing a camera at the origin, finely spaced (a dense depth image's points)."""
-    samples, normals = surface_samples(rotation, position, opening, model, step=0.004)
+    samples, normals = (a[0] for a in posed_surface(rotation[None], position[None], [opening], model, step=0.004))
     return samples[np.einsum("ij,ij->i", samples, normals) < 0]
 
 

@@ -98,19 +98,15 @@ class GripperModel:
         centres[..., 2, 1] = -(openings + self.finger[1] / 2)
         return centres, np.array([self.palm, self.finger, self.finger]) / 2
 
-    @property
-    def surface(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Samples (M, 3) 1 cm apart on the box faces at opening 0, their outward normals (M, 3), and per sample
-        the sign (M,) with which the opening moves it along y (0 palm, +1 left finger, -1 right finger)."""
-        return _model_surface(self)
-
 
 @lru_cache(maxsize=8)
-def _model_surface(model: GripperModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def model_surface(model: GripperModel, step: float = 0.01) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Samples (M, 3) ``step`` apart on the model's box faces at opening 0, their outward normals (M, 3), and per
+    sample the sign (M,) with which the opening moves it along y (0 palm, +1 left finger, -1 right finger)."""
     centres, halves = model.boxes(0.0)
     samples, normals, signs = [], [], []
     for centre, half, sign in zip(centres, halves, (0.0, 1.0, -1.0), strict=True):
-        face_samples, face_normals = _box_surface(centre, half, 0.01)
+        face_samples, face_normals = _box_surface(centre, half, step)
         samples.append(face_samples)
         normals.append(face_normals)
         signs.append(np.full(len(face_samples), sign))
@@ -303,7 +299,7 @@ def starts(points: np.ndarray, model: GripperModel) -> tuple[np.ndarray, np.ndar
     rotations = _rolled_frames(_directions())
     mean = points.mean(axis=0)
     behind = mean / max(np.linalg.norm(mean), 1e-9) * model.palm[0] / 2
-    surface, _, signs = model.surface
+    surface, _, signs = model_surface(model)
     centroid = (surface + model.travel / 2 * signs[:, None] * np.array([0.0, 1.0, 0.0])).mean(axis=0)
     return rotations, mean + behind - rotations @ centroid
 
@@ -404,21 +400,13 @@ def fit_gripper(
     return GripperFit(positions[best], rotations[best], opening, rms, contradiction, wrist is not None, status)
 
 
-def posed_surface(rotations, positions, openings, model: GripperModel) -> tuple[np.ndarray, np.ndarray]:
-    """The model's surface samples (C, M, 3) and outward normals (C, M, 3) for candidate poses ``rotations``
-    (C, 3, 3), ``positions`` (C, 3), ``openings`` (C,), in the points' frame."""
-    samples, normals, signs = model.surface
+def posed_surface(rotations, positions, openings, model: GripperModel, step: float = 0.01):
+    """The model's surface samples (C, M, 3) ``step`` apart and outward normals (C, M, 3) for candidate poses
+    ``rotations`` (C, 3, 3), ``positions`` (C, 3), ``openings`` (C,), in the points' frame."""
+    samples, normals, signs = model_surface(model, step)
     body = samples[None] + np.asarray(openings)[:, None, None] * signs[None, :, None] * np.array([0.0, 1.0, 0.0])
     transposed = rotations.transpose(0, 2, 1)
     return body @ transposed + np.asarray(positions)[:, None], normals @ transposed
-
-
-def surface_samples(rotation, position, opening, model: GripperModel, step: float = 0.01):
-    """Points (M, 3) on the model's box faces ``step`` apart and their outward normals (M, 3), one pose."""
-    centres, halves = model.boxes(opening)
-    faces = [_box_surface(centre, half, step) for centre, half in zip(centres, halves, strict=True)]
-    body, normal = np.concatenate([f[0] for f in faces]), np.concatenate([f[1] for f in faces])
-    return body @ np.asarray(rotation).T + position, normal @ np.asarray(rotation).T
 
 
 class FreeSpace:

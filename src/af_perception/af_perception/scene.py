@@ -22,6 +22,11 @@ FIXED_OBJECT_XY = FIXED_POSITION["multi"]
 """The multi-object study's fixed object position on the table (thesis 4.3.2), world x and y, m: the pivot."""
 
 
+HIDDEN_POSE = ((0.0, 0.0, -1.0), (0.0, 0.0, 0.0, 1.0))
+"""Where objects not shown wait: under the floor. af_sim parks them on it behind the robot, where the far
+observers see them (a red speck that the detector would take for the object when the real one hides)."""
+
+
 def fixed_pivot() -> np.ndarray:
     """The pivot of the viewpoints (3,): the fixed object position on af_sim's table top, world m."""
     return np.array([*FIXED_OBJECT_XY, TABLE_TOP_Z])
@@ -46,13 +51,8 @@ class SimScene:
         position, quaternion = self.world.link_pose(robot.HEAD_CAMERA_OPTICAL_LINK)
         self.geometry = ObserverGeometry(Pose(position, quaternion_to_matrix(quaternion)), fixed_pivot())
         self._shown: int | None = None
-        # Objects not shown wait under the floor: af_sim parks them on it behind the robot, where the far
-        # observers see them (a red speck that the detector would take for the object when the real one hides).
-        self._park = {
-            body: (np.array([0.0, 0.0, -1.0]), np.array([0.0, 0.0, 0.0, 1.0])) for body in self.world.objects.values()
-        }
-        for body, pose in self._park.items():
-            self._place(body, *pose)
+        for body in self.world.objects.values():
+            self._place(body, *HIDDEN_POSE)
 
     @property
     def client(self) -> int:
@@ -72,7 +72,7 @@ class SimScene:
         self.world.set_joints(dict(zip(joint_names, (float(v) for v in joint_positions), strict=True)))
         body = self.world.objects[key]
         if self._shown is not None and self._shown != body:
-            self._place(self._shown, *self._park[self._shown])
+            self._place(self._shown, *HIDDEN_POSE)
         position, quaternion = object_pose
         self._place(body, position, quaternion)
         self._shown = body
