@@ -87,7 +87,9 @@ class DetectorNode(Node):
             "wrist_hsv",
             declare(self, "wrist_hsv", flatten_bands(WRIST_BANDS), "Wrist HSV bands (the hand model's pivot)."),
         )
-        use_wrist = declare(self, "hand_wrist", True, "With hand_model: turn the hand about its wrist sphere if seen.")
+        use_wrist = declare(
+            self, "hand_wrist", True, "With hand_model: turn the hand about its wrist sphere (no wrist: not placed)."
+        )
         self.depth_scale = declare(self, "depth_scale", 0.001, "Metres per unit of 16UC1/mono16 depth.")
         self.tolerance_ns = int(declare(self, "sync_tolerance", 0.0, "Max colour/depth stamp difference, s.") * 1e9)
         self.study = declare(self, "study", "multi", "Simulated object set (auto shape): multi or single.")
