@@ -87,5 +87,7 @@ site="$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["pu
 cat ros2_ws/build/*/share/*/hook/pythonpath_develop.dsv 2>/dev/null | cut -d';' -f3 | sort -u >"$site/af_workspace.pth"
 
 "$venv/bin/python" -c 'import af_msgs.msg, af_core, af_bag, af_sim, af_perception, af_frame, af_predictor'
+say "compiling the detector's numba kernels (cached next to their source)"
+"$venv/bin/python" -c 'from af_perception import kernels; kernels.warm_up()'
 echo "$want" >"$stamp"
 say "done: $venv/bin/af --help lists the commands"

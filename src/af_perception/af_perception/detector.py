@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from af_perception import kernels
 from af_perception.camera import CameraModel
 from af_perception.geometry import Pose
 from af_perception.gripper import FreeSpace, GripperModel, find_wrist, fit_gripper
@@ -90,6 +91,15 @@ def hsv_mask(hsv: np.ndarray, bands: tuple[HsvBand, ...]) -> np.ndarray:
     return mask
 
 
+def mask_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns (N,) of the non-zero pixels of a uint8 ``mask`` (H, W), row by row (``numpy.nonzero``'s
+    order; OpenCV's scan is several times faster on these sparse masks)."""
+    found = cv2.findNonZero(mask)
+    if found is None:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+    return found[:, 0, 1].astype(np.intp), found[:, 0, 0].astype(np.intp)
+
+
 def blob_mask(mask: np.ndarray, min_blob_pixels: int) -> np.ndarray:
     """``mask`` (H, W) uint8 restricted to its connected regions of at least ``min_blob_pixels`` pixels.
 
@@ -128,13 +138,13 @@ def detect_target(
         return _detect_gripper(hsv, mask, depth, camera, camera_pose, target, settings, pixels, centroid, hint)
     inner = cv2.erode(mask, _ERODE_KERNEL)
     # Small or thin blobs (far, or mostly hidden) would vanish under erosion: use them whole.
-    rows, cols = np.nonzero(inner if cv2.countNonZero(inner) >= settings.min_points else mask)
+    rows, cols = mask_pixels(inner if cv2.countNonZero(inner) >= settings.min_points else mask)
     z = depth[rows, cols]
     valid = np.isfinite(z) & (z >= camera.near) & (z <= camera.far)
     if np.count_nonzero(valid) < settings.min_points:
         return Detection.unseen(pixels, centroid, "no_depth")
     rows, cols, z = rows[valid], cols[valid], z[valid]
-    near = np.abs(z - np.median(z)) <= DEPTH_GATE
+    near = np.abs(z - kernels.median(z)) <= DEPTH_GATE
     rows, cols, z = rows[near], cols[near], z[near]
     # The fits want the camera at the origin: rotate into the output frame here, translate after.
     points = camera.back_project(cols, rows, z) @ np.asarray(camera_pose.rotation).T
@@ -145,7 +155,7 @@ def detect_target(
 def _back_project(mask, depth, camera, rotation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rows, columns (N,) of the pixels of ``mask`` with valid depth and their points (N, 3) in the output
     frame's axes, camera at the origin."""
-    rows, cols = np.nonzero(mask)
+    rows, cols = mask_pixels(mask)
     z = depth[rows, cols]
     valid = np.isfinite(z) & (z >= camera.near) & (z <= camera.far)
     rows, cols, z = rows[valid], cols[valid], z[valid]
@@ -158,14 +168,14 @@ def _detect_gripper(hsv, mask, depth, camera, camera_pose, target, settings, pix
     nearest the object ``hint`` (or the only one, if the object is not seen) is fitted with the hand model about
     its wrist, checked against the image's free space (:mod:`af_perception.gripper`)."""
     model = target.gripper
-    _, labels = cv2.connectedComponents(mask, connectivity=8)
+    n_labels, labels = cv2.connectedComponents(mask, connectivity=8)
     rotation = np.asarray(camera_pose.rotation)
     rows, cols, points = _back_project(mask, depth, camera, rotation)
     if len(points) < settings.min_points:
         return Detection.unseen(pixels, centroid, "no_depth")
     label = labels[rows, cols]
     # Components whose medians lie within the depth gate of each other are one gripper (fingers split apart).
-    medians = {k: np.median(points[label == k], axis=0) for k in np.unique(label)}
+    medians = {k: kernels.median_point(points[label == k]) for k in np.unique(label)}
     groups: list[list[int]] = []
     for k in sorted(medians, key=lambda k: -np.count_nonzero(label == k)):
         for group in groups:
@@ -187,13 +197,14 @@ def _detect_gripper(hsv, mask, depth, camera, camera_pose, target, settings, pix
         if reach[nearest] > HAND_REACH:
             # The only gripper in view is the idle one (the acting hand, with the object, is hidden).
             return Detection.unseen(pixels, centroid, "ambiguous", len(points))
-        chosen = groups[nearest]
-        keep = np.isin(label, chosen)
-        points = points[keep]
-        green = np.isin(labels, chosen)
+        chosen = np.zeros(n_labels, dtype=bool)  # label -> in the chosen gripper
+        chosen[groups[nearest]] = True
+        points = points[chosen[label]]
+        green = chosen[labels]
     else:
         green = mask > 0
-    near = np.abs(points @ rotation[:, 2] - np.median(points @ rotation[:, 2])) <= DEPTH_GATE
+    depth_along = points @ rotation[:, 2]
+    near = np.abs(depth_along - kernels.median(depth_along)) <= DEPTH_GATE
     points = points[near]
     wrist = None
     if target.wrist_bands:

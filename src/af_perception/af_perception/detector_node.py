@@ -21,6 +21,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from af_core import node as af_node
 from af_core import topics
 from af_msgs.msg import Detection, WorldState
+from af_perception import kernels
 from af_perception.detector import GREEN_BANDS, RED_BANDS, WRIST_BANDS, DetectorSettings, Target, detect
 from af_perception.geometry import Pose
 from af_perception.gripper import GripperModel
@@ -112,6 +113,8 @@ class DetectorNode(Node):
                 self.camera_pose = Pose.from_xyz_quaternion([float(v) for v in pose_text.split()])
             except ValueError as error:
                 raise ValueError(f"camera_pose: {error}") from None
+        if self.source == "depth":
+            kernels.warm_up()  # compiled (or loaded) now, not on the first image of a lockstep tick
         self.drops: Counter[str] = Counter()
         self._last_log: dict[str, float] = {}
         self.published = 0

@@ -38,11 +38,11 @@ from functools import lru_cache
 
 import numpy as np
 
+from af_perception import kernels
+from af_perception.kernels import HUBER
 from af_perception.shapes import fit_sphere
 from af_sim import robot
 
-HUBER = 0.005
-"""Point-to-model distance (m) beyond which a point's weight falls off (stray points, mixed pixels)."""
 MIN_POINTS = 12
 """Fewer green points and the model is not fitted (the caller flags the hand not visible)."""
 MAX_POINTS = 60
@@ -150,119 +150,35 @@ class GripperFit:
     status: str
 
 
-def _residuals(points, rotations, positions, openings, model: GripperModel, wrist_offset: float | None, jacobian=True):
-    """Signed distances (C, N) of ``points`` (N, 3) to each candidate's union of boxes and, if ``jacobian``, their
-    Jacobians (C, N, P): P = 7 (translation, rotation increment in the body frame, opening) or, with the centre
-    point tied to the wrist at ``wrist_offset`` behind it, P = 4 (rotation increment, opening).
-
-    Coordinates are kept as separate (C, N) arrays: numpy reduces over a trailing axis of 3 slowly.
-    """
-    body = ((points[None] - positions[:, None]) @ rotations).transpose(2, 0, 1)  # (3, C, N)
-    centres, halves = model.boxes(openings)  # (C, 3 boxes, 3), (3 boxes, 3)
-    sdf, excess = [], []
-    for b in range(3):
-        box_excess = np.abs(body - centres[:, b].T[:, :, None]) - halves[b][:, None, None]
-        excess.append(box_excess)
-        outside = np.maximum(box_excess, 0.0)
-        inner = np.minimum(np.maximum(np.maximum(box_excess[0], box_excess[1]), box_excess[2]), 0.0)
-        sdf.append(np.sqrt(outside[0] ** 2 + outside[1] ** 2 + outside[2] ** 2) + inner)
-    sdf = np.stack(sdf)  # (3 boxes, C, N)
-    box = np.argmin(sdf, axis=0)
-    distance = _pick(box, sdf)
-    if not jacobian:
-        return distance, None
-    chosen_excess = _pick(box, excess)  # (3, C, N)
-    offsets = body - _pick(box, centres.transpose(1, 2, 0)[:, :, :, None])  # (3, C, N)
-    sign = np.where(offsets >= 0, 1.0, -1.0)
-    outside = np.maximum(chosen_excess, 0.0)
-    outer = np.sqrt(outside[0] ** 2 + outside[1] ** 2 + outside[2] ** 2)
-    largest = np.maximum(np.maximum(chosen_excess[0], chosen_excess[1]), chosen_excess[2])
-    gradient = np.where(outer > 0, sign * outside / np.maximum(outer, 1e-12), sign * (chosen_excess == largest))
-    side = np.where(box == 1, 1.0, np.where(box == 2, -1.0, 0.0))
-    lx, ly, lz = body[0], body[1], body[2] + (0.0 if wrist_offset is None else wrist_offset)
-    gx, gy, gz = gradient
-    # d(distance)/d(rotation increment) = gradient x lever (the lever from the point the body turns about).
-    columns = [gy * lz - gz * ly, gz * lx - gx * lz, gx * ly - gy * lx, -gy * side]
-    if wrist_offset is None:
-        translation = -(gradient.transpose(1, 2, 0) @ rotations.transpose(0, 2, 1))
-        columns = [translation[..., 0], translation[..., 1], translation[..., 2], *columns]
-    return distance, np.stack(columns, axis=2)
-
-
-def _pick(box: np.ndarray, per_box) -> np.ndarray:
-    """Per element the value of box ``box`` (C, N) from ``per_box`` (3 boxes, ...)."""
-    return np.where(box == 0, per_box[0], np.where(box == 1, per_box[1], per_box[2]))
-
-
-def _rotate(rotations: np.ndarray, omegas: np.ndarray) -> np.ndarray:
-    """``rotations`` (C, 3, 3) turned by the body-frame rotation vectors ``omegas`` (C, 3) (Rodrigues)."""
-    angles = np.linalg.norm(omegas, axis=1)
-    axes = omegas / np.maximum(angles, 1e-12)[:, None]
-    cross = np.zeros((len(omegas), 3, 3))
-    cross[:, 0, 1], cross[:, 0, 2], cross[:, 1, 2] = -axes[:, 2], axes[:, 1], -axes[:, 0]
-    cross = cross - cross.transpose(0, 2, 1)
-    sin, cos = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
-    steps = np.eye(3) + sin * cross + (1 - cos) * cross @ cross
-    return rotations @ steps
-
-
-def _huber_weights(distance: np.ndarray) -> np.ndarray:
-    magnitude = np.abs(distance)
-    return np.where(magnitude <= HUBER, 1.0, HUBER / np.maximum(magnitude, 1e-12))
-
-
-def _robust_cost(distance: np.ndarray) -> np.ndarray:
-    """Mean Huber cost (C,) of signed distances (C, N)."""
-    magnitude = np.abs(distance)
-    return np.mean(np.where(magnitude <= HUBER, magnitude**2, HUBER * (2 * magnitude - HUBER)), axis=-1)
-
-
 def _place(rotations: np.ndarray, wrist: np.ndarray, model: GripperModel) -> np.ndarray:
     """Centre points (C, 3) of gripper ``rotations`` (C, 3, 3) turning about ``wrist`` (3,)."""
     return wrist + model.wrist_offset * rotations[:, :, 2]
 
 
+@lru_cache(maxsize=8)
+def _boxes_at_rest(model: GripperModel) -> tuple[np.ndarray, np.ndarray]:
+    """``model.boxes(0.0)``, computed once per model."""
+    return model.boxes(0.0)
+
+
+def robust_costs(points, rotations, positions, openings, model: GripperModel) -> np.ndarray:
+    """Mean Huber cost (C,) of the signed distances of ``points`` (N, 3) to each candidate's union of boxes."""
+    centres, halves = _boxes_at_rest(model)
+    return kernels.robust_costs(points, rotations, positions, np.asarray(openings, dtype=float), centres, halves)
+
+
 def refine(points, rotations, positions, openings, model: GripperModel, wrist=None, iterations: int = 12):
-    """Levenberg-Marquardt of every candidate at once; returns (rotations, positions, openings, robust costs).
+    """Levenberg-Marquardt of every candidate; returns (rotations, positions, openings, robust costs), copies.
 
     ``wrist`` (3,): the centre point stays ``model.wrist_offset`` ahead of it along the approach axis.
     """
     rotations, positions = np.array(rotations, dtype=float), np.array(positions, dtype=float)
     openings = np.array(openings, dtype=float)
-    offset = None if wrist is None else model.wrist_offset
-    if wrist is not None:
-        positions = _place(rotations, wrist, model)
-    damping = np.full(len(rotations), 1e-3)
-    distance, jacobian = _residuals(points, rotations, positions, openings, model, offset)
-    cost = _robust_cost(distance)
-    active = np.arange(len(rotations))
-    for _ in range(iterations):
-        jac, dist = jacobian[active], distance[active]
-        weighted = (jac * _huber_weights(dist)[..., None]).transpose(0, 2, 1)
-        normal = weighted @ jac
-        gradient = (weighted @ dist[..., None])[..., 0]
-        parameters = np.arange(normal.shape[1])
-        normal[:, parameters, parameters] *= 1 + damping[active, None]
-        normal[:, parameters, parameters] += 1e-9 * damping[active, None]
-        step = -np.linalg.solve(normal, gradient[..., None])[..., 0]
-        new_rotations = _rotate(rotations[active], step[:, :3] if wrist is not None else step[:, 3:6])
-        new_openings = np.clip(openings[active] + step[:, -1], 0.0, model.travel)
-        if wrist is not None:
-            new_positions = _place(new_rotations, wrist, model)
-        else:
-            new_positions = positions[active] + step[:, :3]
-        new_distance, new_jacobian = _residuals(points, new_rotations, new_positions, new_openings, model, offset)
-        new_cost = _robust_cost(new_distance)
-        better = new_cost < cost[active]
-        moved = active[better]
-        rotations[moved], positions[moved] = new_rotations[better], new_positions[better]
-        openings[moved] = new_openings[better]
-        distance[moved], jacobian[moved], cost[moved] = new_distance[better], new_jacobian[better], new_cost[better]
-        damping[active] = np.where(better, np.maximum(damping[active] / 3, 1e-6), damping[active] * 10)
-        converged = better & (np.abs(step[:, :-1]).max(axis=1) < 1e-5)
-        active = active[~converged & (damping[active] <= 1e4)]
-        if len(active) == 0:
-            break
+    centres, halves = _boxes_at_rest(model)
+    pivot = np.full(3, np.nan) if wrist is None else np.asarray(wrist, dtype=float)
+    cost = kernels.refine(
+        points, rotations, positions, openings, centres, halves, model.travel, pivot, model.wrist_offset, iterations
+    )
     return rotations, positions, openings, cost
 
 
@@ -273,11 +189,14 @@ def _frames(approaches: np.ndarray, closings: np.ndarray) -> np.ndarray:
     return np.stack([np.cross(closings, approaches), closings, approaches], axis=2)
 
 
+@lru_cache(maxsize=1)
 def _directions() -> np.ndarray:
-    """Unit vectors (D, 3) spread evenly over the sphere (a Fibonacci lattice)."""
+    """Unit vectors (D, 3) spread evenly over the sphere (a Fibonacci lattice); read-only."""
     index = np.arange(_DIRECTIONS) + 0.5
     polar, azimuth = np.arccos(1 - 2 * index / _DIRECTIONS), np.pi * (1 + 5**0.5) * index
-    return np.column_stack([np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth), np.cos(polar)])
+    directions = np.column_stack([np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth), np.cos(polar)])
+    directions.setflags(write=False)
+    return directions
 
 
 def _rolled_frames(approaches: np.ndarray) -> np.ndarray:
@@ -292,11 +211,19 @@ def _rolled_frames(approaches: np.ndarray) -> np.ndarray:
     return _frames(np.repeat(approaches, _ROLLS, axis=0), closings.reshape(-1, 3))
 
 
+@lru_cache(maxsize=1)
+def _start_frames() -> np.ndarray:
+    """:func:`_rolled_frames` of every direction of :func:`_directions` (D * 4, 3, 3), in that order; read-only."""
+    frames = _rolled_frames(_directions())
+    frames.setflags(write=False)
+    return frames
+
+
 def starts(points: np.ndarray, model: GripperModel) -> tuple[np.ndarray, np.ndarray]:
     """Start poses without a wrist, rotations (C, 3, 3) and centre points (C, 3): every orientation of
     :func:`_rolled_frames` over the sphere's directions, placed so that the model's mean surface point lies half a
     palm depth behind the points' mean (the visible surface is the side facing the camera)."""
-    rotations = _rolled_frames(_directions())
+    rotations = _start_frames()
     mean = points.mean(axis=0)
     behind = mean / max(np.linalg.norm(mean), 1e-9) * model.palm[0] / 2
     surface, _, signs = model_surface(model)
@@ -307,9 +234,8 @@ def starts(points: np.ndarray, model: GripperModel) -> tuple[np.ndarray, np.ndar
 def wrist_starts(points: np.ndarray, wrist: np.ndarray) -> np.ndarray:
     """Start rotations (C, 3, 3) about a known ``wrist`` (3,): :func:`_rolled_frames` of the sphere's directions
     that put at least 90 % of the points ahead of the wrist."""
-    sphere = _directions()
-    ahead = np.mean((points - wrist) @ sphere.T > 0.0, axis=0) >= 0.9
-    return _rolled_frames(sphere[ahead] if ahead.any() else sphere)
+    ahead = np.mean((points - wrist) @ _directions().T > 0.0, axis=0) >= 0.9
+    return _start_frames()[np.repeat(ahead, _ROLLS)] if ahead.any() else _start_frames()
 
 
 def find_wrist(points: np.ndarray, green: np.ndarray, model: GripperModel | None = None) -> np.ndarray | None:
@@ -323,10 +249,10 @@ def find_wrist(points: np.ndarray, green: np.ndarray, model: GripperModel | None
     model = model or GripperModel()
     if len(points) < WRIST_MIN_POINTS or len(green) == 0:
         return None
-    points = points[np.linalg.norm(points - np.median(green, axis=0), axis=1) <= WRIST_GATE]
+    points = points[np.linalg.norm(points - kernels.median_point(green), axis=1) <= WRIST_GATE]
     if len(points) < WRIST_MIN_POINTS:
         return None
-    median = np.median(points, axis=0)
+    median = kernels.median_point(points)
     centre = median * (1 + model.wrist_radius / np.sqrt(2) / np.linalg.norm(median))
     centre = fit_sphere(points, model.wrist_radius, centre)
     for _ in range(2):
@@ -337,7 +263,7 @@ def find_wrist(points: np.ndarray, green: np.ndarray, model: GripperModel | None
     rms = np.sqrt(np.mean((np.linalg.norm(inliers - centre, axis=1) - model.wrist_radius) ** 2))
     # The green surface lies between 1.5 and 10.5 cm ahead of the wrist centre (palm back to fingertips).
     reach = np.linalg.norm(green - centre, axis=1)
-    plausible = np.median(reach) <= model.wrist_offset + model.inset + 0.01 and np.min(reach) >= 0.005
+    plausible = kernels.median(reach) <= model.wrist_offset + model.inset + 0.01 and np.min(reach) >= 0.005
     return centre if rms <= WRIST_MAX_RMS and plausible else None
 
 
@@ -349,7 +275,8 @@ def fit_gripper(
     wrist: np.ndarray | None = None,
 ) -> GripperFit:
     """Fit the gripper model to ``points`` (N, 3) (camera at the origin); ``free_space`` optionally a callable
-    (model-surface points (C, M, 3) with outward normals (C, M, 3)) -> fraction (C,) contradicted by the image.
+    (rotations (C, 3, 3), centre points (C, 3), openings (C,), model) -> fraction (C,) of each posed model's
+    surface contradicted by the image (:class:`FreeSpace`).
 
     ``wrist`` (3,), same frame: the wrist centre (:func:`find_wrist`); the hand then turns about it.
     ``toward`` (3,), same frame, used only without a wrist: the object, when it is within
@@ -372,13 +299,13 @@ def fit_gripper(
     candidates = (rotations, positions, openings)
 
     def score(candidates, cost):
-        contradicted = free_space(*posed_surface(*candidates, model)) if free_space else np.zeros_like(cost)
+        contradicted = free_space(*candidates, model) if free_space else np.zeros_like(cost)
         return cost / HUBER**2 + FREE_SPACE_WEIGHT * contradicted, contradicted
 
     def keep(candidates, cost, chosen):
         return tuple(c[chosen] for c in candidates), cost[chosen]
 
-    cost = _robust_cost(_residuals(points, *candidates, model, None, jacobian=False)[0])
+    cost = robust_costs(points, *candidates, model)
     # Coarse to fine: the cheapest starts and the best by surface and free space take a few steps each, then the
     # best of those by both to the end. (A start near the truth can fit the few points worse than a wrong one
     # that the image contradicts.)
@@ -422,21 +349,15 @@ class FreeSpace:
     TOLERANCE = 0.012
 
     def __init__(self, camera, rotation: np.ndarray, depth: np.ndarray, green: np.ndarray):
-        self.camera, self.rotation, self.depth, self.green = camera, np.asarray(rotation), depth, green
+        self.camera, self.rotation = camera, np.ascontiguousarray(rotation, dtype=float)
+        self.depth, self.green = np.ascontiguousarray(depth), np.ascontiguousarray(green, dtype=bool)
 
-    def __call__(self, samples: np.ndarray, normals: np.ndarray) -> np.ndarray:
-        """Fractions (C,) for ``samples`` and ``normals`` (C, M, 3)."""
-        optical = samples @ self.rotation
-        z = optical[..., 2]
-        counted = (np.einsum("cmi,cmi->cm", samples, normals) < 0) & (z > self.camera.near)
-        uv = np.rint(self.camera.project(np.where(counted[..., None], optical, [0.0, 0.0, 1.0]).reshape(-1, 3)))
-        u, v = uv[:, 0].astype(int).reshape(z.shape), uv[:, 1].astype(int).reshape(z.shape)
-        counted &= (u >= 0) & (u < self.camera.width) & (v >= 0) & (v < self.camera.height)
-        u, v = np.where(counted, u, 0), np.where(counted, v, 0)
-        seen = self.depth[v, u]
-        seen = np.where(np.isfinite(seen), seen, np.inf)
-        further = seen > z + self.TOLERANCE
-        wrong_colour = (np.abs(seen - z) <= self.TOLERANCE) & ~self.green[v, u]
-        bad = np.sum((further | wrong_colour) & counted, axis=1)
-        total = np.sum(counted, axis=1)
-        return np.where(total > 0, bad / np.maximum(total, 1), 1.0)
+    def __call__(self, rotations, positions, openings, model: GripperModel) -> np.ndarray:
+        """Fractions (C,) for candidate poses ``rotations`` (C, 3, 3), ``positions`` (C, 3), ``openings`` (C,)."""
+        samples, normals, signs = model_surface(model)
+        camera = self.camera
+        intrinsics = np.array([camera.fx, camera.fy, camera.cx, camera.cy, camera.near])
+        return kernels.free_space(
+            samples, normals, signs, rotations, positions, np.asarray(openings, dtype=float), self.rotation,
+            intrinsics, self.depth, self.green, self.TOLERANCE,
+        )  # fmt: skip

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import pybullet
 
@@ -49,4 +50,4 @@ class Renderer:
     def render(self, pose: Pose) -> RgbdImage:
         """RGB and metric depth seen from the optical-frame ``pose``."""
         rgba, buffer = self.render_raw(pose)
-        return RgbdImage(np.ascontiguousarray(rgba[:, :, :3], dtype=np.uint8), self.camera.metric_depth(buffer))
+        return RgbdImage(cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB), self.camera.metric_depth(buffer))

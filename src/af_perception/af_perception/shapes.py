@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from af_perception import kernels
+
 KINDS = ("none", "sphere", "vertical_cylinder", "horizontal_cylinder")
 SPHERE_PUSH = 1 / np.sqrt(2)
 CYLINDER_PUSH = np.sqrt(3) / 2
@@ -67,24 +69,16 @@ def fit_circle(points: np.ndarray, radius: float, start: np.ndarray, iterations:
 
 
 def _fit_round(points: np.ndarray, radius: float, start: np.ndarray, iterations: int) -> np.ndarray:
-    centre = np.asarray(start, dtype=float).copy()
-    for _ in range(iterations):
-        offsets = points - centre
-        distances = np.linalg.norm(offsets, axis=1)
-        distances[distances == 0] = 1e-12
-        jacobian = -offsets / distances[:, None]
-        residuals = distances - radius
-        step, *_ = np.linalg.lstsq(jacobian, -residuals, rcond=None)
-        centre += step
-        if np.linalg.norm(step) < 1e-6:
-            break
+    centre = kernels.fit_round(
+        np.ascontiguousarray(points, dtype=float), float(radius), np.array(start, dtype=float), iterations
+    )
     # A fit that wanders off (too few or degenerate points) is worse than its start.
     return centre if np.linalg.norm(centre - start) < 2 * radius else np.asarray(start, dtype=float)
 
 
 def centre_estimate(points: np.ndarray, prior: ShapePrior) -> np.ndarray:
     """The target's centre (3,) from its visible surface points (N >= 1, 3) (camera at the origin, z up)."""
-    median = np.median(points, axis=0)
+    median = kernels.median_point(points)
     if prior.kind == "none":
         return _push(median, prior.offset)
     if prior.kind == "sphere":
@@ -99,7 +93,7 @@ def centre_estimate(points: np.ndarray, prior: ShapePrior) -> np.ndarray:
     # Cross-section coordinates (across, normal) and the coordinate along the axis.
     section = np.column_stack([points @ across, points @ normal])
     along = points @ axis
-    start_section = _push(np.median(section, axis=0), CYLINDER_PUSH * prior.radius)
+    start_section = _push(kernels.median_point(section), CYLINDER_PUSH * prior.radius)
     if len(points) >= MIN_FIT_POINTS:
         centre_section = fit_circle(section, prior.radius, start_section)
     else:
