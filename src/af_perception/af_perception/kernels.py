@@ -127,6 +127,48 @@ def _turned(rotation: np.ndarray, omega: np.ndarray) -> np.ndarray:
 
 
 @_jit
+def _normal_equations(distance, jacobian, normal, gradient) -> None:
+    """Huber-weighted Gauss-Newton system ``J^T W J`` (P, P) and ``J^T W d`` (P,), written in place."""
+    n_parameters = jacobian.shape[1]
+    normal[:] = 0.0
+    gradient[:] = 0.0
+    for i in range(distance.shape[0]):
+        magnitude = abs(distance[i])
+        weight = 1.0 if magnitude <= HUBER else HUBER / max(magnitude, 1e-12)
+        for a in range(n_parameters):
+            weighted = weight * jacobian[i, a]
+            gradient[a] += weighted * distance[i]
+            for b in range(a + 1):
+                normal[a, b] += weighted * jacobian[i, b]
+    for a in range(n_parameters):
+        for b in range(a):
+            normal[b, a] = normal[a, b]
+
+
+@_jit
+def _solve_positive(matrix, rhs) -> np.ndarray:
+    """``matrix^-1 rhs`` for a symmetric positive definite ``matrix`` (P, P), by Cholesky (P is 4 or 7)."""
+    size = rhs.shape[0]
+    lower = np.zeros((size, size))
+    for a in range(size):
+        for b in range(a + 1):
+            total = matrix[a, b]
+            for k in range(b):
+                total -= lower[a, k] * lower[b, k]
+            lower[a, b] = np.sqrt(max(total, 1e-300)) if a == b else total / lower[b, b]
+    solution = rhs.copy()
+    for a in range(size):
+        for k in range(a):
+            solution[a] -= lower[a, k] * solution[k]
+        solution[a] /= lower[a, a]
+    for a in range(size - 1, -1, -1):
+        for k in range(a + 1, size):
+            solution[a] -= lower[k, a] * solution[k]
+        solution[a] /= lower[a, a]
+    return solution
+
+
+@_jit
 def refine(points, rotations, positions, openings, centres, halves, travel, wrist, wrist_offset, iterations):
     """Levenberg-Marquardt of each candidate pose, in place, openings kept in 0..``travel``; returns the robust
     costs (C,).
@@ -147,17 +189,12 @@ def refine(points, rotations, positions, openings, centres, halves, travel, wris
         residuals(points, rotation, position, opening, centres, halves, lever_z, distance, jacobian, True)
         cost = robust_cost(distance)
         damping = 1e-3
+        normal, gradient = np.empty((n_parameters, n_parameters)), np.empty(n_parameters)
         for _ in range(iterations):
-            weights = np.empty(n)
-            for i in range(n):
-                magnitude = abs(distance[i])
-                weights[i] = 1.0 if magnitude <= HUBER else HUBER / max(magnitude, 1e-12)
-            weighted = jacobian.T * weights
-            normal = weighted @ jacobian
-            gradient = weighted @ distance
+            _normal_equations(distance, jacobian, normal, gradient)
             for p in range(n_parameters):
                 normal[p, p] = normal[p, p] * (1 + damping) + 1e-9 * damping
-            step = -np.linalg.solve(normal, gradient)
+            step = _solve_positive(normal, -gradient)
             new_rotation = _turned(rotation, step[n_parameters - 4 : n_parameters - 1])
             new_opening = min(max(opening + step[n_parameters - 1], 0.0), travel)
             if tied:
