@@ -158,3 +158,17 @@ def test_image_conversions_round_trip():
         image_to_numpy(bad)
     camera = kinect(8)
     assert camera_from_info(camera_info(camera, stamp, "f")) == camera
+
+
+def test_object_memory_recalls_the_last_visible_position_for_its_age():
+    from af_perception.detector import Detection, ObjectMemory
+
+    memory = ObjectMemory(max_age_s=2.0)
+    assert memory.recall(0.0) is None
+    memory.update(1.0, Detection(True, np.array([0.5, 0.0, 1.0]), 40, 30, (80.0, 60.0)))
+    memory.update(1.5, Detection.unseen())  # not seen: the last sighting stays
+    assert np.allclose(memory.recall(2.9), [0.5, 0.0, 1.0])
+    assert memory.recall(3.1) is None  # too old
+    assert memory.recall(0.5) is None  # before it was seen (a clock that went back)
+    memory.forget()
+    assert memory.recall(1.5) is None

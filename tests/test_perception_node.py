@@ -96,3 +96,69 @@ def test_bad_input_is_logged_counted_and_survived(processes, rclpy_context):
     assert not message.hand_visible and np.isnan(message.hand.x) and message.hand_pixels == 0
     assert detector.running(), detector.log_tail()
     node.destroy_node()
+
+
+def test_a_moving_camera_s_pose_arrives_with_each_image(processes, rclpy_context):
+    # camera_pose_topic: the pose each image was taken from (viewpoint 0 rides on the actor's head); images wait
+    # for their pose, and each detection is placed with the pose of its own stamp.
+    import rclpy
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.qos import QoSProfile, qos_profile_sensor_data
+    from sensor_msgs.msg import CameraInfo, Image
+
+    from af_msgs.msg import Detection
+    from af_perception.geometry import Pose
+    from af_perception.messages import pose_message
+
+    detector = processes.start(
+        "detector",
+        [PYTHON, "-m", "af_perception.detector_node", "--ros-args", "-p", "viewpoint_deg:=0",
+         "-p", "object_shape:=none", "-p", "camera_pose_topic:=/af/observer_0/camera_pose"],
+    )  # fmt: skip
+    node = rclpy.create_node("moving_camera_test", context=rclpy_context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    pubs = {
+        leaf: node.create_publisher(kind, f"/af/observer_0/{leaf}", qos_profile_sensor_data)
+        for leaf, kind in (("color/image_raw", Image), ("depth/image_raw", Image), ("camera_info", CameraInfo),
+                           ("camera_pose", PoseStamped))
+    }  # fmt: skip
+    received = []
+    node.create_subscription(Detection, "/af/observer_0/detections", received.append, QoSProfile(depth=50))
+
+    def spin_until(predicate, timeout):
+        deadline = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        return predicate()
+
+    assert spin_until(lambda: all(p.get_subscription_count() for p in pubs.values()), 60), detector.log_tail()
+    camera = kinect(4)
+    rgb, depth_image = _frames(camera, 0)
+    level = Pose.from_xyz_quaternion([float(v) for v in LEVEL_CAMERA.split()])
+    poses = {1: level, 2: Pose(level.position + [0.0, 0.5, 0.0], level.rotation)}  # moved 0.5 m to the left
+
+    def send(second, pose_first):
+        stamp = Time(sec=second)
+        pose = pose_message(poses[second % 2 + 1], stamp, "observer_0")
+        if pose_first:
+            pubs["camera_pose"].publish(pose)
+        pubs["color/image_raw"].publish(numpy_to_image(rgb, "rgb8", stamp, "observer_0_optical"))
+        pubs["depth/image_raw"].publish(numpy_to_image(depth_image, "32FC1", stamp, "observer_0_optical"))
+        pubs["camera_info"].publish(camera_info(camera, stamp, "observer_0_optical"))
+        if not pose_first:  # images that came before their pose wait for it
+            spin_until(lambda: False, 0.2)
+            pubs["camera_pose"].publish(pose)
+        spin_until(lambda: any(m.header.stamp.sec == second for m in received), 1.0)
+
+    for second in range(1, 21):
+        send(second, pose_first=second % 4 != 0)
+        by_pose = {k: [m for m in received if m.header.stamp.sec % 2 + 1 == k] for k in poses}
+        if all(len(v) >= 2 for v in by_pose.values()) and any(m.header.stamp.sec % 4 == 0 for m in received):
+            break
+    assert all(len(v) >= 2 for v in by_pose.values()), (received, detector.log_tail())
+    assert all(m.object_visible and abs(m.object.x - 0.8) < 0.01 for m in received), received
+    ys = {k: {round(m.object.y, 6) for m in messages} for k, messages in by_pose.items()}
+    assert len(ys[1]) == len(ys[2]) == 1, ys  # every image placed with its own pose, late poses included
+    assert abs(ys[2].pop() - ys[1].pop() - 0.5) < 1e-6
+    node.destroy_node()

@@ -105,3 +105,36 @@ def test_only_the_shown_object_is_in_view(scene, trials):
         ) @ scene.geometry.optical_in_observer().rotation
         assert red.any(), vp
         assert np.all(np.abs(image.depth[red] - optical[2]) < 0.1), vp
+
+
+def test_a_hidden_objects_last_position_keeps_the_idle_hand_from_being_taken(scene):
+    # The end of a bring-to-mouth seen from -120 deg: the acting hand and the object have gone out of view and
+    # the only green in the image is the idle hand, 80 cm from either.
+    from af_perception.camera import kinect
+    from af_perception.detector import detect
+    from af_perception.pipeline import detection_targets
+    from af_perception.render import Renderer
+    from af_sim.trial import TrialRunner, make_trial_spec
+
+    spec = make_trial_spec("bring_to_mouth", "horizontal_cylinder", study="multi", setting="fixed", seed=1)
+    with TrialRunner() as runner:
+        result = runner.run(spec)
+    camera, vp = kinect(), -120
+    renderer, in_observer = Renderer(scene.client, camera), scene.geometry.optical_in_observer()
+    targets = detection_targets("horizontal_cylinder", "multi")
+    found = {}
+    for tick in (18, 19):
+        scene.apply(
+            result.joint_names, result.joints[tick], spec.object_type,
+            (result.object_positions[tick], result.object_orientations[tick]),
+        )  # fmt: skip
+        image = renderer.render(scene.geometry.camera_pose(vp))
+        found[tick] = detect(image.rgb, image.depth, camera, in_observer, targets)
+        if tick == 19:
+            remembered = found[18]["object"].position
+            found["memory"] = detect(image.rgb, image.depth, camera, in_observer, targets, last_object=remembered)
+    assert found[18]["object"].visible and not found[19]["object"].visible
+    hand_truth = scene.geometry.world_to_observer(np.asarray(result.hand)[19][None], vp)[0]
+    assert found[19]["hand"].visible, "without the memory the idle hand is the only gripper in view"
+    assert np.linalg.norm(found[19]["hand"].position - hand_truth) > 0.5
+    assert not found["memory"]["hand"].visible and found["memory"]["hand"].status == "ambiguous"

@@ -65,7 +65,7 @@ NODE_KINDS: dict[str, NodeKind] = {
             "camera",
             "af_perception",
             "camera_node",
-            frozenset("viewpoint_deg downsample study world_state_topic".split()),
+            frozenset("viewpoint_deg downsample study world_state_topic follow_head".split()),
             "af_perception/af_perception/camera_node.py",
         ),
         NodeKind(
@@ -74,8 +74,9 @@ NODE_KINDS: dict[str, NodeKind] = {
             "detector_node",
             frozenset(
                 "viewpoint_deg source color_topic depth_topic camera_info_topic detections_topic world_state_topic "
-                "frame_id camera_pose red_hsv green_hsv object_shape object_radius object_length hand_offset "
-                "hand_model hand_wrist wrist_hsv depth_scale sync_tolerance study min_blob_pixels".split()
+                "frame_id camera_pose camera_pose_topic red_hsv green_hsv object_shape object_radius object_length "
+                "hand_offset hand_model hand_wrist wrist_hsv object_memory depth_scale sync_tolerance study "
+                "min_blob_pixels".split()
             ),
             "af_perception/af_perception/detector_node.py",
         ),
@@ -169,6 +170,7 @@ def topic_table(kind: str, viewpoint: int | None, params: dict, viewpoints: list
         return pubs, [(ot(k, "camera_info"), "sensor_msgs/msg/CameraInfo") for k in cameras]
     if kind == "camera":
         pubs = [(ot(viewpoint, "color/image_raw"), IMAGE), (ot(viewpoint, "depth/image_raw"), IMAGE)]
+        pubs.append((ot(viewpoint, "camera_pose"), "geometry_msgs/msg/PoseStamped"))
         pubs.append((ot(viewpoint, "camera_info"), "sensor_msgs/msg/CameraInfo"))
         return pubs, [(params.get("world_state_topic", topics.WORLD_STATE), "af_msgs/msg/WorldState")]
     if kind == "detector":
@@ -182,6 +184,8 @@ def topic_table(kind: str, viewpoint: int | None, params: dict, viewpoints: list
                 (params.get("depth_topic", ot(viewpoint, "depth/image_raw")), IMAGE),
                 (params.get("camera_info_topic", ot(viewpoint, "camera_info")), "sensor_msgs/msg/CameraInfo"),
             ]
+            if params.get("camera_pose_topic"):
+                subs.append((params["camera_pose_topic"], "geometry_msgs/msg/PoseStamped"))
         return [(params.get("detections_topic", ot(viewpoint, "detections")), "af_msgs/msg/Detection")], subs
     if kind == "transformer":
         views = params.get("viewpoints", viewpoints)
@@ -383,7 +387,16 @@ def build_graph(config_path: Path | None, cli: dict[str, Any]) -> Graph:
         if settings["source"] == "both":
             # Both detectors publish on the observer's detections topic; the messages say their source.
             nodes.append(NodeSpec(f"sim_{name}", "detector", k, {"viewpoint_deg": k, "source": "sim"}))
-        nodes.append(NodeSpec(name, "detector", k, {"viewpoint_deg": k, "source": "depth" if depth else "sim"}))
+        if depth:
+            # The camera publishes the pose it rendered from with every image (viewpoint 0 rides on the head).
+            overrides = {
+                "viewpoint_deg": k,
+                "source": "depth",
+                "camera_pose_topic": topics.observer_topic(k, "camera_pose"),
+            }
+        else:
+            overrides = {"viewpoint_deg": k, "source": "sim"}
+        nodes.append(NodeSpec(name, "detector", k, overrides))
     nodes.append(NodeSpec(FIXED_NAMES["transformer"], "transformer", None, {"viewpoints": viewpoints}))
     if settings["model"]:
         model = Path(settings["model"])

@@ -18,6 +18,9 @@ JOINT_STATES = f"{NAMESPACE}/joint_states"
 VIEWPOINTS_DEG: tuple[int, ...] = (0, 30, 60, 90, 120, 150, 180, -150, -120, -90, -60, -30)
 """The twelve canonical viewpoints, the actor first."""
 
+ACTOR_VIEWPOINT = 0
+"""The actor's own viewpoint: its head camera, where the predictor learns from self-observation."""
+
 REPORT_AXIS_DEG: tuple[int, ...] = tuple(range(-180, 181, 30))
 """The thirteen points of the report axis; -180 and 180 are the same observer."""
 

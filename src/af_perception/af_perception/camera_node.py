@@ -1,13 +1,16 @@
 """One observer's simulated RGB-D camera: mirrors each ``/af/world_state`` into its own pybullet client, renders
 it and publishes ``/af/observer_<k>/color/image_raw`` (rgb8), ``depth/image_raw`` (32FC1, m) and
-``camera_info``, all stamped with the world state's stamp.
+``camera_info``, and ``camera_pose`` (the optical frame in the observer frame, ``geometry_msgs/PoseStamped``), all
+stamped with the world state's stamp. Viewpoint 0 is the actor's own head camera and moves with its torso
+(``follow_head``); the other observers stand still.
 
-Lockstep contract with the sim node: ``camera_info`` is published last, after both images of a tick, with exactly
-the world state's stamp; a sim node in lockstep mode waits for it before the next tick.
+Lockstep contract with the sim node: ``camera_info`` is published last, after both images and the pose of a
+tick, with exactly the world state's stamp; a sim node in lockstep mode waits for it before the next tick.
 """
 
 from __future__ import annotations
 
+from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
@@ -16,7 +19,7 @@ from af_core import node as af_node
 from af_core import topics
 from af_msgs.msg import WorldState
 from af_perception import camera as camera_model
-from af_perception.messages import camera_info, numpy_to_image, pose_tuple
+from af_perception.messages import camera_info, numpy_to_image, pose_message, pose_tuple
 from af_perception.render import Renderer
 from af_perception.scene import SimScene
 
@@ -30,24 +33,29 @@ class CameraNode(Node):
         )
         study = af_node.declare(self, "study", "multi", "Object set: multi (2.89 cm cylinder) or single (3 cm).")
         world_topic = af_node.declare(self, "world_state_topic", topics.WORLD_STATE, "WorldState input topic.")
+        self.follow_head = af_node.declare(
+            self, "follow_head", True, "Viewpoint 0 only: render from the actor's head as it moves (false: fixed)."
+        )
         if topics.canonical_viewpoint(viewpoint) != viewpoint or viewpoint % 30:
             raise ValueError(f"viewpoint_deg must be one of {sorted(topics.VIEWPOINTS_DEG)}, got {viewpoint}")
         self.viewpoint = viewpoint
         self.camera = camera_model.kinect(downsample)
         self.scene = SimScene(study)
         self.renderer = Renderer(self.scene.client, self.camera)
-        self.pose = self.scene.geometry.camera_pose(viewpoint)
         self.frame_id = f"{topics.observer_name(viewpoint)}_optical"
         self.dropped = 0
         self.color_pub = self.create_publisher(Image, topics.observer_topic(viewpoint, "color/image_raw"),
                                                qos_profile_sensor_data)  # fmt: skip
         self.depth_pub = self.create_publisher(Image, topics.observer_topic(viewpoint, "depth/image_raw"),
                                                qos_profile_sensor_data)  # fmt: skip
+        self.pose_pub = self.create_publisher(PoseStamped, topics.observer_topic(viewpoint, "camera_pose"),
+                                              qos_profile_sensor_data)  # fmt: skip
         self.info_pub = self.create_publisher(CameraInfo, topics.observer_topic(viewpoint, "camera_info"),
                                               qos_profile_sensor_data)  # fmt: skip
         self.create_subscription(WorldState, world_topic, self.on_world_state, QoSProfile(depth=10))
+        moving = " (on the actor's head)" if self.follow_head and viewpoint == topics.ACTOR_VIEWPOINT else ""
         self.get_logger().info(
-            f"viewpoint {viewpoint} deg, {self.camera.width}x{self.camera.height}, listening on {world_topic}"
+            f"viewpoint {viewpoint} deg{moving}, {self.camera.width}x{self.camera.height}, listening on {world_topic}"
         )
 
     def on_world_state(self, msg: WorldState) -> None:
@@ -59,10 +67,12 @@ class CameraNode(Node):
                 f"dropped world state ({self.dropped} so far): {error}", throttle_duration_sec=5.0
             )
             return
-        image = self.renderer.render(self.pose)
+        in_world, in_observer = self.scene.camera_poses(self.viewpoint, self.follow_head)
+        image = self.renderer.render(in_world)
         stamp = msg.header.stamp
         self.color_pub.publish(numpy_to_image(image.rgb, "rgb8", stamp, self.frame_id))
         self.depth_pub.publish(numpy_to_image(image.depth, "32FC1", stamp, self.frame_id))
+        self.pose_pub.publish(pose_message(in_observer, stamp, topics.observer_name(self.viewpoint)))
         self.info_pub.publish(camera_info(self.camera, stamp, self.frame_id))
 
     def destroy_node(self):

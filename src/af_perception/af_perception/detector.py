@@ -83,6 +83,31 @@ class Detection:
         return cls(False, np.full(3, np.nan), pixels, points, centroid, status)
 
 
+class ObjectMemory:
+    """Where the object was last seen, for up to ``max_age_s`` seconds.
+
+    The acting gripper is told from the idle one by its nearness to the object. In bring-to-mouth the hand
+    carries the object out of some observers' view, who then see only the idle hand: the object's last seen
+    position still tells that this gripper is not the acting one (:data:`HAND_REACH`).
+    """
+
+    def __init__(self, max_age_s: float = 2.0) -> None:
+        self.max_age_s = max_age_s
+        self.forget()
+
+    def forget(self) -> None:
+        self._position: np.ndarray | None = None
+        self._seen_s = -math.inf
+
+    def recall(self, now_s: float) -> np.ndarray | None:
+        """The last seen position (3,), or None when there is none from the last ``max_age_s`` seconds."""
+        return self._position if 0.0 <= now_s - self._seen_s <= self.max_age_s else None
+
+    def update(self, now_s: float, detection: Detection) -> None:
+        if detection.visible:
+            self._position, self._seen_s = detection.position, now_s
+
+
 def hsv_mask(hsv: np.ndarray, bands: tuple[HsvBand, ...]) -> np.ndarray:
     """uint8 mask (H, W) of the pixels of ``hsv`` (H, W, 3) inside any of ``bands``."""
     mask = cv2.inRange(hsv, np.array(bands[0][0], np.uint8), np.array(bands[0][1], np.uint8))
@@ -228,9 +253,13 @@ def detect(
     camera_pose: Pose,
     targets: tuple[Target, ...],
     settings: DetectorSettings | None = None,
+    last_object: np.ndarray | None = None,
 ) -> dict[str, Detection]:
     """Detect every target in ``rgb`` (H, W, 3) uint8 and ``depth`` (H, W) float m; results by target name,
     positions in the frame in which ``camera_pose`` is the optical frame's pose (z up).
+
+    ``last_object`` (3,), same frame: where the object was seen last (:class:`ObjectMemory`); it picks the acting
+    gripper when the object is not in this image.
 
     Raises ``ValueError`` naming the problem when the images do not match each other or the camera.
     """
@@ -245,7 +274,7 @@ def detect(
     found = {t.name: detect_target(hsv, depth, camera, camera_pose, t, settings) for t in targets if t.gripper is None}
     # The gripper last: the object found first tells which of several green grippers is the acting one.
     objects = [d.position for d in found.values() if d.visible]
-    hint = objects[0] if objects else None
+    hint = objects[0] if objects else last_object
     for t in targets:
         if t.gripper is not None:
             found[t.name] = detect_target(hsv, depth, camera, camera_pose, t, settings, hint)

@@ -14,6 +14,7 @@ import time
 from collections import Counter, OrderedDict
 
 import numpy as np
+from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
@@ -22,11 +23,25 @@ from af_core import node as af_node
 from af_core import topics
 from af_msgs.msg import Detection, WorldState
 from af_perception import kernels
-from af_perception.detector import GREEN_BANDS, RED_BANDS, WRIST_BANDS, DetectorSettings, Target, detect
+from af_perception.detector import (
+    GREEN_BANDS,
+    RED_BANDS,
+    WRIST_BANDS,
+    DetectorSettings,
+    ObjectMemory,
+    Target,
+    detect,
+)
 from af_perception.geometry import Pose
 from af_perception.gripper import GripperModel
 from af_perception.ground_truth import ground_truth
-from af_perception.messages import camera_from_info, detection_message, image_to_numpy, pose_tuple
+from af_perception.messages import (
+    camera_from_info,
+    detection_message,
+    image_to_numpy,
+    pose_from_message,
+    pose_tuple,
+)
 from af_perception.scene import SimScene, object_prior
 from af_perception.shapes import KINDS, ShapePrior
 
@@ -77,6 +92,13 @@ class DetectorNode(Node):
             "",
             "Optical frame in the output frame (z up), 'x y z qx qy qz qw'; empty: the simulated viewpoint.",
         )
+        self.pose_topic = declare(
+            self,
+            "camera_pose_topic",
+            "",
+            "PoseStamped of the optical frame in the output frame per image stamp (a moving camera); "
+            "empty: the fixed camera_pose.",
+        )
         red = parse_bands("red_hsv", declare(self, "red_hsv", flatten_bands(RED_BANDS), "Object HSV bands."))
         green = parse_bands("green_hsv", declare(self, "green_hsv", flatten_bands(GREEN_BANDS), "Hand HSV bands."))
         self.shape = declare(self, "object_shape", "auto", f"auto (from world state) or one of {', '.join(KINDS)}.")
@@ -113,6 +135,10 @@ class DetectorNode(Node):
                 self.camera_pose = Pose.from_xyz_quaternion([float(v) for v in pose_text.split()])
             except ValueError as error:
                 raise ValueError(f"camera_pose: {error}") from None
+        memory_s = declare(self, "object_memory", 2.0, "Seconds the object's last position picks the acting hand.")
+        if not memory_s >= 0.0:
+            raise ValueError(f"object_memory must be >= 0 s, got {memory_s}")
+        self.memory, self.memory_trial = ObjectMemory(memory_s), 0
         if self.source == "depth":
             kernels.warm_up()  # compiled (or loaded) now, not on the first image of a lockstep tick
         self.drops: Counter[str] = Counter()
@@ -122,6 +148,7 @@ class DetectorNode(Node):
         self.colors: OrderedDict[int, Image] = OrderedDict()
         self.depths: OrderedDict[int, Image] = OrderedDict()
         self.world: OrderedDict[int, WorldState] = OrderedDict()
+        self.poses: OrderedDict[int, Pose] = OrderedDict()
         self.pub = self.create_publisher(Detection, out_topic, QoSProfile(depth=10))
         if self.source == "sim" or self.shape == "auto":
             self.create_subscription(WorldState, world_topic, self.on_world_state, QoSProfile(depth=10))
@@ -129,7 +156,11 @@ class DetectorNode(Node):
             self.create_subscription(Image, color_topic, self.on_color, qos_profile_sensor_data)
             self.create_subscription(Image, depth_topic, self.on_depth, qos_profile_sensor_data)
             self.create_subscription(CameraInfo, info_topic, self.on_info, qos_profile_sensor_data)
+            if self.pose_topic:
+                self.create_subscription(PoseStamped, self.pose_topic, self.on_pose, qos_profile_sensor_data)
         inputs = world_topic if self.source == "sim" else f"{color_topic}, {depth_topic}, {info_topic}"
+        if self.source == "depth" and self.pose_topic:
+            inputs += f", {self.pose_topic}"
         self.get_logger().info(f"source {self.source}, viewpoint {vp}: {inputs} -> {out_topic} ({self.frame_id})")
 
     # -- bookkeeping ----------------------------------------------------------------------------------------
@@ -169,6 +200,16 @@ class DetectorNode(Node):
             self.drop("unmatched", "depth image without a colour image of the same stamp")
         self.process()
 
+    def on_pose(self, msg: PoseStamped) -> None:
+        try:
+            pose = pose_from_message(msg)
+        except ValueError as error:
+            self.drop("bad_camera_pose", str(error))
+            return
+        if self._remember(self.poses, stamp_ns(msg.header.stamp), pose):
+            self.drop("unmatched", "camera pose without images of the same stamp")
+        self.process()
+
     def on_info(self, msg: CameraInfo) -> None:
         try:
             self.camera = camera_from_info(msg)
@@ -178,22 +219,28 @@ class DetectorNode(Node):
         self.process()
 
     # -- work -----------------------------------------------------------------------------------------------
-    def _match(self) -> tuple[int, int] | None:
+    def _partner(self, buffer: OrderedDict, key: int) -> int | None:
+        """The key in ``buffer`` of the same stamp as ``key``, or the nearest within ``sync_tolerance``."""
+        if key in buffer:
+            return key
+        nearest = min(buffer, key=lambda k: abs(k - key), default=None) if self.tolerance_ns else None
+        return nearest if nearest is not None and abs(nearest - key) <= self.tolerance_ns else None
+
+    def _match(self) -> tuple[int, int, int | None] | None:
         for color_key in self.colors:
-            if color_key in self.depths:
-                return color_key, color_key
-            if self.tolerance_ns:
-                nearest = min(self.depths, key=lambda k: abs(k - color_key), default=None)
-                if nearest is not None and abs(nearest - color_key) <= self.tolerance_ns:
-                    return color_key, nearest
+            depth_key = self._partner(self.depths, color_key)
+            pose_key = self._partner(self.poses, color_key) if self.pose_topic else None
+            if depth_key is not None and (pose_key is not None or not self.pose_topic):
+                return color_key, depth_key, pose_key
         return None
 
     def process(self) -> None:
-        while self.camera is not None and (pair := self._match()) is not None:
-            color_msg, depth_msg = self.colors.pop(pair[0]), self.depths.pop(pair[1])
-            self.detect_pair(color_msg, depth_msg)
+        while self.camera is not None and (keys := self._match()) is not None:
+            color_msg, depth_msg = self.colors.pop(keys[0]), self.depths.pop(keys[1])
+            camera_pose = self.poses.pop(keys[2]) if keys[2] is not None else self.camera_pose
+            self.detect_pair(color_msg, depth_msg, camera_pose)
 
-    def detect_pair(self, color_msg: Image, depth_msg: Image) -> None:
+    def detect_pair(self, color_msg: Image, depth_msg: Image, camera_pose: Pose) -> None:
         if color_msg.encoding not in ("rgb8", "bgr8"):
             return self.drop("wrong_encoding", f"colour image is {color_msg.encoding!r}, expected rgb8 or bgr8")
         if depth_msg.encoding not in ("32FC1", "16UC1", "mono16"):
@@ -225,8 +272,14 @@ class DetectorNode(Node):
                 target = Target("object", target.bands, object_prior(world.object_type, self.study))
             except ValueError as error:
                 self.drop("unknown_object", str(error))
-        found = detect(rgb, depth, self.camera, self.camera_pose, (self.hand_target, target), self.settings)
         tick, trial = (world.tick, world.trial_id) if world is not None else (0, 0)
+        if trial != self.memory_trial:
+            self.memory.forget()
+            self.memory_trial = trial
+        now_s = stamp_ns(color_msg.header.stamp) * 1e-9
+        targets = (self.hand_target, target)
+        found = detect(rgb, depth, self.camera, camera_pose, targets, self.settings, self.memory.recall(now_s))
+        self.memory.update(now_s, found["object"])
         self.publish(color_msg.header.stamp, found["hand"], found["object"], tick, trial)
 
     def publish_ground_truth(self, msg: WorldState) -> None:

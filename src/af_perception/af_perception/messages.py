@@ -6,10 +6,13 @@ Imports only message types, never rclpy, so the offline tools can use them too.
 from __future__ import annotations
 
 import numpy as np
+from geometry_msgs.msg import PoseStamped
+from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import CameraInfo, Image
 
 from af_msgs.msg import Detection
 from af_perception.camera import CameraModel
+from af_perception.geometry import Pose, quaternion_to_matrix
 
 ENCODINGS: dict[str, tuple[np.dtype, int]] = {
     "rgb8": (np.dtype(np.uint8), 3),
@@ -107,3 +110,22 @@ def pose_tuple(pose) -> tuple[np.ndarray, np.ndarray]:
     """``geometry_msgs/Pose`` -> (position (3,), quaternion (4,) x, y, z, w)."""
     p, q = pose.position, pose.orientation
     return np.array([p.x, p.y, p.z]), np.array([q.x, q.y, q.z, q.w])
+
+
+def pose_message(pose: Pose, stamp, frame_id: str) -> PoseStamped:
+    """A :class:`Pose` (a frame's pose in ``frame_id``) as ``geometry_msgs/PoseStamped``."""
+    msg = PoseStamped()
+    msg.header.stamp, msg.header.frame_id = stamp, frame_id
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in pose.position)
+    q = msg.pose.orientation
+    q.x, q.y, q.z, q.w = (float(v) for v in Rotation.from_matrix(np.asarray(pose.rotation)).as_quat())
+    return msg
+
+
+def pose_from_message(msg: PoseStamped) -> Pose:
+    """``geometry_msgs/PoseStamped`` -> :class:`Pose`; raises ``ValueError`` naming a non-finite position or a
+    quaternion that is not a rotation."""
+    position, quaternion = pose_tuple(msg.pose)
+    if not np.isfinite(position).all():
+        raise ValueError(f"pose position must be finite, got {position.tolist()}")
+    return Pose(position, quaternion_to_matrix(quaternion))

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from af_perception import camera as camera_model
-from af_perception.detector import GREEN_BANDS, RED_BANDS, WRIST_BANDS, Target, detect
+from af_perception.detector import GREEN_BANDS, RED_BANDS, WRIST_BANDS, ObjectMemory, Target, detect
 from af_perception.gripper import GripperModel
 from af_perception.render import Renderer
 from af_perception.scene import SimScene, object_prior
@@ -79,10 +79,12 @@ def perceive_trial(
     viewpoints: Iterable[int],
     source: str = "depth",
     downsample: int = camera_model.DEFAULT_DOWNSAMPLE,
+    follow_head: bool = True,
 ) -> dict[int, ViewpointPerception]:
     """Every viewpoint's perception of ``result`` (an :class:`af_sim.trial.TrialResult`), keyed by viewpoint.
 
     ``source`` "depth" renders and detects; "sim" transforms the simulator positions (always visible).
+    ``follow_head``: viewpoint 0's camera rides on the actor's head (:meth:`SimScene.camera_poses`).
     """
     if source not in SOURCES:
         raise ValueError(f"source must be one of {', '.join(SOURCES)}, got {source!r}")
@@ -104,14 +106,18 @@ def perceive_trial(
         camera = camera_model.kinect(downsample)
         renderer = Renderer(scene.client, camera)
         targets = detection_targets(result.spec.object_type, scene.study)
-        poses = [scene.geometry.camera_pose(vp) for vp in viewpoints]
-        in_observer = scene.geometry.optical_in_observer()
+        memories = [ObjectMemory() for _ in viewpoints]
         for t in range(steps):
             orientation = result.object_orientations[t]
             scene.apply(result.joint_names, result.joints[t], result.spec.object_type, (object_world[t], orientation))
-            for i, pose in enumerate(poses):
-                image = renderer.render(pose)
-                for name, detection in detect(image.rgb, image.depth, camera, in_observer, targets).items():
+            now_s = t * result.spec.sample_period
+            for i, vp in enumerate(viewpoints):
+                in_world, in_observer = scene.camera_poses(vp, follow_head)
+                image = renderer.render(in_world)
+                last_object = memories[i].recall(now_s)
+                detections = detect(image.rgb, image.depth, camera, in_observer, targets, last_object=last_object)
+                memories[i].update(now_s, detections["object"])
+                for name, detection in detections.items():
                     found[name][i, t] = detection.position
                     visible[name][i, t] = detection.visible
                     pixels[name][i, t] = detection.pixels

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 import numpy as np
 import pybullet
 
+from af_core.topics import ACTOR_VIEWPOINT
 from af_perception.geometry import ObserverGeometry, Pose, quaternion_to_matrix
 from af_perception.shapes import ShapePrior
 from af_sim import robot
@@ -48,8 +49,7 @@ class SimScene:
         self.world = World(START_JOINTS)
         self.study = study
         object_spec("sphere", study)  # validates ``study`` with af_sim's own message
-        position, quaternion = self.world.link_pose(robot.HEAD_CAMERA_OPTICAL_LINK)
-        self.geometry = ObserverGeometry(Pose(position, quaternion_to_matrix(quaternion)), fixed_pivot())
+        self.geometry = ObserverGeometry(self.head_camera_pose(), fixed_pivot())
         self._shown: int | None = None
         for body in self.world.objects.values():
             self._place(body, *HIDDEN_POSE)
@@ -76,6 +76,24 @@ class SimScene:
         position, quaternion = object_pose
         self._place(body, position, quaternion)
         self._shown = body
+
+    def head_camera_pose(self) -> Pose:
+        """The head camera's optical frame as the robot stands now (see :meth:`apply`), in the world frame."""
+        position, quaternion = self.world.link_pose(robot.HEAD_CAMERA_OPTICAL_LINK)
+        return Pose(np.asarray(position, dtype=float), quaternion_to_matrix(quaternion))
+
+    def camera_poses(self, viewpoint_deg: int, follow_head: bool = True) -> tuple[Pose, Pose]:
+        """Viewpoint ``viewpoint_deg``'s optical frame now: (in the world frame, to render from; in the observer's
+        frame, for the detector).
+
+        Viewpoint 0 with ``follow_head`` is the actor's own head camera, which moves with the torso in every action
+        (the observer frame of viewpoint 0 is the world frame). Every other viewpoint, and 0 without
+        ``follow_head``, is fixed: the head camera's start pose turned about the pivot.
+        """
+        if follow_head and viewpoint_deg == ACTOR_VIEWPOINT:
+            pose = self.head_camera_pose()
+            return pose, pose
+        return self.geometry.camera_pose(viewpoint_deg), self.geometry.optical_in_observer()
 
     def _place(self, body: int, position, quaternion) -> None:
         pybullet.resetBasePositionAndOrientation(

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from af_core.topics import ACTOR_VIEWPOINT
 from af_frame import observers
 from af_predictor.layout import Layout
 
@@ -24,7 +25,6 @@ TRAIN, TEST = "train", "test"
 STUDY_SPLIT = "study"
 SPLITS = (STUDY_SPLIT, TRAIN, TEST)
 """How a data set's trials are split: as the study prescribes, or every trial in the training or the test split."""
-ACTOR_VIEWPOINT = 0
 FRAME_KINDS = ("af", "ef")
 TEST_FRACTION = 0.2
 
