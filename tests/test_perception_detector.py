@@ -64,6 +64,18 @@ def test_rendered_sphere_found_within_5_mm(scene):
     assert found["hand"].visible
 
 
+@pytest.mark.parametrize("downsample", [1, 4, 8])
+def test_rendered_surfaces_land_on_the_pixels_the_camera_model_projects(scene, downsample):
+    # The renderer's pixel sampling convention and the camera model must agree to a fraction of a pixel: half a
+    # pixel is 2.3 mm at 0.7 m in the default image, on every detection.
+    camera = kinect(downsample)
+    image = Renderer(scene, camera).render(CAMERA)
+    found = detect(image.rgb, image.depth, camera, CAMERA, TARGETS)
+    centre_optical = (SPHERE - CAMERA.position) @ CAMERA.rotation
+    offset = np.asarray(found["object"].centroid) - camera.project(centre_optical)[0]
+    assert np.all(np.abs(offset) < 0.15), offset  # a disc's centroid: quantisation of its edge pixels only
+
+
 def test_metric_depth_matches_geometry(scene):
     camera = kinect(4)
     image = Renderer(scene, camera).render(CAMERA)

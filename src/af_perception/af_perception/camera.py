@@ -59,13 +59,16 @@ class CameraModel:
         """The OpenGL projection matrix of these intrinsics, 16 floats column-major (pybullet's layout).
 
         Built from fx, fy, cx, cy rather than a field of view, so non-square pixels and an off-centre principal
-        point render exactly; pixel centres sit at ``index + 0.5`` in the GL viewport, image row 0 at the top.
+        point render exactly. pybullet's TinyRenderer samples pixel (u, v) at the viewport point (u, H - 1 - v),
+        not at a pixel centre (u + 0.5, H - 0.5 - v): so the principal point enters as (cx, cy + 1), and a point
+        at (x, y, z) lands on pixel ``project`` says. (With the pixel-centre convention every rendered surface sat
+        half a pixel right of and above its model position: 2.3 mm at 0.7 m in the default image.)
         """
         w, h, n, f = self.width, self.height, self.near, self.far
         matrix = np.array(
             [
-                [2 * self.fx / w, 0.0, 1 - 2 * (self.cx + 0.5) / w, 0.0],
-                [0.0, 2 * self.fy / h, 2 * (self.cy + 0.5) / h - 1, 0.0],
+                [2 * self.fx / w, 0.0, 1 - 2 * self.cx / w, 0.0],
+                [0.0, 2 * self.fy / h, 2 * (self.cy + 1) / h - 1, 0.0],
                 [0.0, 0.0, -(f + n) / (f - n), -2 * f * n / (f - n)],
                 [0.0, 0.0, -1.0, 0.0],
             ]
