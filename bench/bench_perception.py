@@ -32,8 +32,6 @@ def main() -> None:
         result = runner.run(make_trial_spec("bring_left", "sphere", study="multi", setting="fixed", seed=1))
     ticks = (4, 6, 8, 12, 16)  # approach, grasp and carry: the hand near the object, both in most views
     with SimScene() as scene:
-        in_observer = scene.geometry.optical_in_observer()
-        poses = [scene.geometry.camera_pose(vp) for vp in VIEWPOINTS_DEG]
         targets = {model: detection_targets("sphere", "multi", hand_model=model) for model in (True, False)}
         print(f"12 views x {len(ticks)} ticks, {args.repeats} repeats; ms per view (median over repeats)")
         print("| downsample | image | bare render ms | render+detect ms | ratio | ratio without gripper model | "
@@ -50,7 +48,8 @@ def main() -> None:
                     scene.apply(result.joint_names, result.joints[tick], "sphere",
                                 (result.object_positions[tick], result.object_orientations[tick]))  # fmt: skip
                     world = {"object": result.object_positions[tick], "hand": np.asarray(result.hand[tick])}
-                    for vp, pose in zip(VIEWPOINTS_DEG, poses, strict=True):
+                    for vp in VIEWPOINTS_DEG:
+                        pose, in_observer = scene.camera_poses(vp)  # viewpoint 0 rides on the actor's head
                         start = time.perf_counter()
                         renderer.render_raw(pose)
                         spent["bare"] += time.perf_counter() - start
@@ -64,7 +63,7 @@ def main() -> None:
                                     truth = scene.geometry.world_to_observer(world[name][None], vp)[0]
                                     errors[name].append(np.linalg.norm(found[name].position - truth) * 100)
                 for key, value in spent.items():
-                    times[key].append(value / (len(ticks) * len(poses)))
+                    times[key].append(value / (len(ticks) * len(VIEWPOINTS_DEG)))
             bare, full, blob = (np.median(times[k]) * 1000 for k in ("bare", True, False))
             obj, hand = np.array(errors["object"]), np.array(errors["hand"])
             mark = " (default)" if factor == camera_model.DEFAULT_DOWNSAMPLE else ""

@@ -184,3 +184,54 @@ def test_object_memory_recalls_the_last_visible_position_for_its_age():
     assert memory.recall(0.5) is None  # before it was seen (a clock that went back)
     memory.forget()
     assert memory.recall(1.5) is None
+
+
+LYING = np.array([0.55, 0.0, 1.0289])  # a cylinder lying across the view (axis along y) on the plane at z = 1
+LENGTH = 0.13
+PARKED = (5.0, 5.0, -5.0)
+
+
+@pytest.fixture(scope="module")
+def lying_scene():
+    """A grey plane, a red cylinder lying at LYING with its axis along y, and two green boxes (parked)."""
+    client = pybullet.connect(pybullet.DIRECT)
+
+    def body(shape, position, rgba, orientation=(0, 0, 0, 1), **size):
+        visual = pybullet.createVisualShape(shape, rgbaColor=rgba, physicsClientId=client, **size)
+        return pybullet.createMultiBody(0, -1, visual, list(position), orientation, physicsClientId=client)
+
+    body(pybullet.GEOM_BOX, (0.5, 0, 0.99), (0.6, 0.6, 0.6, 1), halfExtents=(1, 1, 0.01))
+    across = pybullet.getQuaternionFromEuler((math.pi / 2, 0, 0))
+    body(pybullet.GEOM_CYLINDER, LYING, (0.85, 0, 0, 1), across, radius=RADIUS, length=LENGTH)
+    boxes = [body(pybullet.GEOM_BOX, PARKED, (0, 0.8, 0, 1), halfExtents=(0.02, 0.03, 0.05)) for _ in range(2)]
+    yield client, boxes
+    pybullet.disconnect(client)
+
+
+def _lying_cylinder(lying_scene, box_positions, camera_pose=CAMERA):
+    client, boxes = lying_scene
+    for box, position in zip(boxes, [*box_positions, PARKED, PARKED], strict=False):
+        pybullet.resetBasePositionAndOrientation(box, position, (0, 0, 0, 1), physicsClientId=client)
+    camera = kinect(4)
+    image = Renderer(client, camera).render(camera_pose)
+    target = Target("object", RED_BANDS, ShapePrior("horizontal_cylinder", RADIUS, LENGTH))
+    return detect(image.rgb, image.depth, camera, camera_pose, (target,))["object"]
+
+
+def test_a_cylinder_cut_off_at_one_end_is_placed_from_the_end_that_is_seen(lying_scene):
+    whole = _lying_cylinder(lying_scene, [])
+    assert whole.visible and np.linalg.norm(whole.position - LYING) < 0.005
+    # A green block stands in front of the cylinder's +y half: the middle of what is seen is 3-4 cm off.
+    cut = _lying_cylinder(lying_scene, [LYING + [-0.08, 0.05, 0.03]])
+    assert cut.visible and np.linalg.norm(cut.position - LYING) < 0.01, cut.position - LYING
+    # The image border cuts it instead: the camera turned so that the +y end leaves the view.
+    turned = Pose(CAMERA.position, rotation_z(28.0) @ CAMERA.rotation)
+    bordered = _lying_cylinder(lying_scene, [], turned)
+    assert bordered.visible and np.linalg.norm(bordered.position - LYING) < 0.01, bordered.position - LYING
+
+
+def test_a_cylinder_cut_off_at_both_ends_is_not_placed(lying_scene):
+    # Two blocks hide both ends: the red middle could belong to the cylinder anywhere along its axis.
+    both = _lying_cylinder(lying_scene, [LYING + [-0.06, 0.055, 0.03], LYING + [-0.06, -0.055, 0.03]])
+    assert both.pixels > 0 and not both.visible and both.status == "occluded"
+    assert np.isnan(both.position).all()

@@ -68,8 +68,8 @@ class Detection:
     points: int
     centroid: tuple[float, float]
     status: str = "ok"
-    """Why not visible ("no_blob", "no_depth", and for the gripper model "ambiguous", "no_wrist", "truncated",
-    "too_few_points", "poor_fit"), or how
+    """Why not visible ("no_blob", "no_depth", "occluded" for a cylinder cut off at both ends, and for the gripper
+    model "ambiguous", "no_wrist", "truncated", "too_few_points", "poor_fit"), or how
     the position was found ("ok"; "model" for a gripper model fit)."""
 
     @classmethod
@@ -114,6 +114,33 @@ def hsv_mask(hsv: np.ndarray, bands: tuple[HsvBand, ...]) -> np.ndarray:
     for low, high in bands[1:]:
         mask |= cv2.inRange(hsv, np.array(low, np.uint8), np.array(high, np.uint8))
     return mask
+
+
+class EndOcclusion:
+    """Whether a blob is cut off beyond given surface points (one end of a cylinder): within ``RING`` pixels of
+    where they project lies a pixel outside the blob (``mask``) whose depth is nearer by more than ``MARGIN`` (the
+    gripper holding it, the arm in front of it), or the image border. Then that end is not the object's own end.
+
+    ``rotation`` (3, 3): the optical frame's axes in the points' frame (camera at the origin).
+    """
+
+    RING = 2
+    MARGIN = 0.01
+
+    def __init__(self, mask: np.ndarray, depth: np.ndarray, camera: CameraModel, rotation: np.ndarray) -> None:
+        self.mask, self.depth, self.camera, self.rotation = mask, depth, camera, rotation
+
+    def __call__(self, points: np.ndarray) -> bool:
+        optical = points @ self.rotation
+        uv = np.rint(self.camera.project(optical)).astype(int)
+        steps = np.arange(-self.RING, self.RING + 1)
+        du, dv = (a.ravel() for a in np.meshgrid(steps, steps))
+        u, v = uv[:, 0, None] + du, uv[:, 1, None] + dv
+        inside = (u >= 0) & (u < self.camera.width) & (v >= 0) & (v < self.camera.height)
+        if not inside.all():
+            return True
+        nearer = self.depth[v, u] < optical[:, 2, None] - self.MARGIN
+        return bool(np.any(nearer & (self.mask[v, u] == 0)))
 
 
 def mask_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -161,20 +188,29 @@ def detect_target(
     centroid = (moments["m10"] / moments["m00"], moments["m01"] / moments["m00"])
     if target.gripper is not None:
         return _detect_gripper(hsv, mask, depth, camera, camera_pose, target, settings, pixels, centroid, hint)
+    rotation = np.asarray(camera_pose.rotation)
     inner = cv2.erode(mask, _ERODE_KERNEL)
     # Small or thin blobs (far, or mostly hidden) would vanish under erosion: use them whole.
-    rows, cols = mask_pixels(inner if cv2.countNonZero(inner) >= settings.min_points else mask)
-    z = depth[rows, cols]
-    valid = np.isfinite(z) & (z >= camera.near) & (z <= camera.far)
-    if np.count_nonzero(valid) < settings.min_points:
+    surface = inner if cv2.countNonZero(inner) >= settings.min_points else mask
+    # The fits want the camera at the origin: points in the output frame's axes here, translated after.
+    points = _back_project(surface, depth, camera, rotation)[2]
+    if len(points) < settings.min_points:
         return Detection.unseen(pixels, centroid, "no_depth")
-    rows, cols, z = rows[valid], cols[valid], z[valid]
-    near = np.abs(z - kernels.median(z)) <= DEPTH_GATE
-    rows, cols, z = rows[near], cols[near], z[near]
-    # The fits want the camera at the origin: rotate into the output frame here, translate after.
-    points = camera.back_project(cols, rows, z) @ np.asarray(camera_pose.rotation).T
-    position = centre_estimate(points, target.prior) + np.asarray(camera_pose.position)
-    return Detection(True, position, pixels, len(points), centroid)
+    points = _depth_gated(points, rotation)
+    # Erosion would cut a pixel off each end of a cylinder (up to 7 mm here): its extent comes from the whole blob.
+    outline = _depth_gated(_back_project(mask, depth, camera, rotation)[2], rotation)
+    centre = centre_estimate(points, target.prior, EndOcclusion(mask, depth, camera, rotation), outline)
+    if centre is None:
+        # Both ends of a cylinder cut off (something nearer, the border): its visible middle could be anywhere.
+        return Detection.unseen(pixels, centroid, "occluded", len(points))
+    return Detection(True, centre + np.asarray(camera_pose.position), pixels, len(points), centroid)
+
+
+def _depth_gated(points: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """The blob's points (N, 3) within ``DEPTH_GATE`` of their median depth along the optical axis (the third
+    column of ``rotation``): background seen through or beside the blob is further."""
+    depth_along = points @ rotation[:, 2]
+    return points[np.abs(depth_along - kernels.median(depth_along)) <= DEPTH_GATE]
 
 
 def _back_project(mask, depth, camera, rotation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -228,9 +264,7 @@ def _detect_gripper(hsv, mask, depth, camera, camera_pose, target, settings, pix
         green = chosen[labels]
     else:
         green = mask > 0
-    depth_along = points @ rotation[:, 2]
-    near = np.abs(depth_along - kernels.median(depth_along)) <= DEPTH_GATE
-    points = points[near]
+    points = _depth_gated(points, rotation)
     wrist = None
     if target.wrist_bands:
         wrist = find_wrist(_back_project(hsv_mask(hsv, target.wrist_bands), depth, camera, rotation)[2], points, model)

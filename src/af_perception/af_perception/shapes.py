@@ -21,6 +21,7 @@ Points are in a levelled frame with the camera at the origin and z up (the obser
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,8 +77,29 @@ def _fit_round(points: np.ndarray, radius: float, start: np.ndarray, iterations:
     return centre if np.linalg.norm(centre - start) < 2 * radius else np.asarray(start, dtype=float)
 
 
-def centre_estimate(points: np.ndarray, prior: ShapePrior) -> np.ndarray:
-    """The target's centre (3,) from its visible surface points (N >= 1, 3) (camera at the origin, z up)."""
+EXTENT_PERCENTILES = (0.5, 99.5)
+"""A cylinder's visible extent along its axis: these percentiles of its points (a stray pixel does not stretch it;
+an end seen edge-on, a thin line of pixels, is not cut off as the 2nd-98th were)."""
+END_SLAB = 0.01
+"""Points within this distance (m) of a cylinder's visible extremity along its axis make up that end."""
+
+
+def centre_estimate(
+    points: np.ndarray,
+    prior: ShapePrior,
+    hidden: Callable[[np.ndarray], bool] | None = None,
+    outline: np.ndarray | None = None,
+) -> np.ndarray | None:
+    """The target's centre (3,) from its visible surface points (N >= 1, 3) (camera at the origin, z up), or None
+    when what is visible does not fix it.
+
+    ``hidden(end_points (K, 3)) -> bool``: whether the blob is cut off right beyond those points, by something
+    nearer (the gripper holding a cylinder, the arm in front of it) or the image border. A cylinder whose visible
+    extent along its axis is shorter than its length is placed half a length from an end that is seen when the
+    other is hidden; with both ends hidden the visible part could be anywhere along it (None). Otherwise as described in
+    the module docstring. ``outline`` (M, 3): the points of the whole blob, for a cylinder's extent along its axis
+    (``points`` may be eroded for the surface fits); default ``points``.
+    """
     median = kernels.median_point(points)
     if prior.kind == "none":
         return _push(median, prior.offset)
@@ -92,14 +114,24 @@ def centre_estimate(points: np.ndarray, prior: ShapePrior) -> np.ndarray:
     normal = np.cross(axis, across)
     # Cross-section coordinates (across, normal) and the coordinate along the axis.
     section = np.column_stack([points @ across, points @ normal])
-    along = points @ axis
     start_section = _push(kernels.median_point(section), CYLINDER_PUSH * prior.radius)
     if len(points) >= MIN_FIT_POINTS:
         centre_section = fit_circle(section, prior.radius, start_section)
     else:
         centre_section = start_section
-    low, high = np.percentile(along, [2.0, 98.0])
-    if prior.kind == "vertical_cylinder" and high < 0:
+    outline = points if outline is None or len(outline) == 0 else outline
+    along = outline @ axis
+    low, high = np.percentile(along, EXTENT_PERCENTILES)
+    cut = (False, False)
+    if hidden is not None and high - low < prior.length - END_SLAB:
+        cut = (hidden(outline[along <= low + END_SLAB]), hidden(outline[along >= high - END_SLAB]))
+    if cut == (True, True):
+        return None
+    if cut == (True, False):
+        centre_along = high - prior.length / 2
+    elif cut == (False, True):
+        centre_along = low + prior.length / 2
+    elif prior.kind == "vertical_cylinder" and high < 0:
         # Seen from above, the top cap is visible while the bottom may hide behind the table edge or the hand.
         centre_along = high - prior.length / 2
     else:
