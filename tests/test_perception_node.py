@@ -23,6 +23,18 @@ def _frames(camera, stamp):
     return rgb, depth
 
 
+def _spinner(executor):
+    """``spin_until(predicate, timeout)``: spin ``executor`` until ``predicate()`` holds or ``timeout`` s pass."""
+
+    def spin_until(predicate, timeout):
+        deadline = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        return predicate()
+
+    return spin_until
+
+
 def test_bad_input_is_logged_counted_and_survived(processes, rclpy_context):
     import rclpy
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
@@ -44,11 +56,7 @@ def test_bad_input_is_logged_counted_and_survived(processes, rclpy_context):
     received = []
     node.create_subscription(Detection, "/af/observer_m90/detections", received.append, QoSProfile(depth=50))
 
-    def spin_until(predicate, timeout):
-        deadline = time.monotonic() + timeout
-        while not predicate() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        return predicate()
+    spin_until = _spinner(executor)
 
     matched = [color, depth, info]
     assert spin_until(lambda: all(p.get_subscription_count() for p in matched), 60), detector.log_tail()
@@ -126,11 +134,7 @@ def test_a_moving_camera_s_pose_arrives_with_each_image(processes, rclpy_context
     received = []
     node.create_subscription(Detection, "/af/observer_0/detections", received.append, QoSProfile(depth=50))
 
-    def spin_until(predicate, timeout):
-        deadline = time.monotonic() + timeout
-        while not predicate() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        return predicate()
+    spin_until = _spinner(executor)
 
     assert spin_until(lambda: all(p.get_subscription_count() for p in pubs.values()), 60), detector.log_tail()
     camera = kinect(4)
