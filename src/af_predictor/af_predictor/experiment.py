@@ -18,6 +18,7 @@ skips the stages whose marker matches and redoes the others, so an interrupted r
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -33,13 +34,13 @@ from typing import Any
 
 from af_core import ros_env, topics
 
-ACTOR = 0
+ACTOR = topics.ACTOR_VIEWPOINT
 FRAMES = ("af", "ef")
 SOURCES = ("sim", "depth")
 TICKS_PER_TRIAL = 21
+"""Recorded samples of every trial: 20 equal intervals of the spline (thesis 4.3)."""
 HAND_MODEL_S = 0.009
 """Graph time per tick and depth camera that the gripper model fit adds (measured with the quick profile)."""
-"""Recorded samples of every trial: 20 equal intervals of the spline (thesis 4.3)."""
 
 
 class ExperimentError(RuntimeError):
@@ -129,7 +130,7 @@ PROFILES: dict[str, Profile] = {
             train_trials=16,
             test_trials=3,
             seeds=THESIS_SEEDS[:3],
-            epochs=2000,
+            epochs=4000,
             chunk_trials=16,
         ),
         Profile(
@@ -245,8 +246,8 @@ def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES) -> floa
         epochs = profile.epochs or (4000 if study.study == "single" else 5000)
         samples = profile.train_trials * profile.combinations(study)
         batches = math.ceil(samples / 64)
-        # One vectorised ensemble: about 0.25 ms per batch and seed here, plus a start-up of a few seconds.
-        train_s += len(sources) * len(FRAMES) * (6.0 + epochs * batches * len(profile.seeds) * 2.5e-4)
+        # One vectorised ensemble: about 0.25 ms per batch and seed here, plus reading the bags (in process).
+        train_s += len(sources) * len(FRAMES) * (3.0 + epochs * batches * len(profile.seeds) * 2.5e-4)
     return graph_s + train_s + 30.0
 
 
@@ -330,11 +331,52 @@ def run_command(argv: list[str], log: Path) -> int:
     return code
 
 
+class _Tee:
+    """A text stream that writes to the console stream and a log file."""
+
+    def __init__(self, console, log) -> None:
+        self.console, self.log = console, log
+
+    def write(self, text: str) -> int:
+        self.log.write(text)
+        return self.console.write(text)
+
+    def flush(self) -> None:
+        self.log.flush()
+        self.console.flush()
+
+    def isatty(self) -> bool:
+        return self.console.isatty()
+
+
+def run_in_process(argv: list[str], log: Path) -> int:
+    """Run an ``af`` command in this process, its output teed to the console and ``log``: the model stages,
+    which would otherwise start an interpreter and import torch twice each (3.5 s a command here).
+    SIGINT ends the run with :class:`Interrupted`."""
+    from af_core import cli
+
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with log.open("a") as sink, contextlib.redirect_stdout(_Tee(sys.stdout, sink)):
+        with contextlib.redirect_stderr(_Tee(sys.stderr, sink)):
+            code = cli.main(argv)
+    if code == 130:  # the command's own report of a KeyboardInterrupt
+        raise Interrupted(f"SIGINT during 'af {argv[0]}'")
+    return code
+
+
 class Experiment:
     """One experiment directory: runs the stages of ``profile`` that have no matching marker."""
 
-    def __init__(self, profile: Profile, out: Path, sources: Sequence[str] = SOURCES, runner: Runner = run_command):
-        self.profile, self.out, self.sources, self.runner = profile, Path(out), tuple(sources), runner
+    def __init__(
+        self,
+        profile: Profile,
+        out: Path,
+        sources: Sequence[str] = SOURCES,
+        runner: Runner = run_command,
+        model_runner: Runner = run_in_process,
+    ):
+        self.profile, self.out, self.sources = profile, Path(out), tuple(sources)
+        self.runner, self.model_runner = runner, model_runner
         self.plan = plan(profile, self.sources)
 
     def bag(self, name: str) -> Path:
@@ -368,8 +410,8 @@ class Experiment:
         markers = [self._marker(s.name) for s in [*self.plan.graphs, *self.plan.models]]
         return sum(json.loads(m.read_text()).get("seconds", 0.0) for m in markers if m.is_file())
 
-    def _af(self, argv: list[str], log: Path, what: str) -> None:
-        code = self.runner(argv, log)
+    def _af(self, argv: list[str], log: Path, what: str, runner: Runner | None = None) -> None:
+        code = (runner or self.runner)(argv, log)
         if code != 0:
             raise ExperimentError(f"{what}: 'af {' '.join(argv)}' failed with exit code {code}; log: {log}")
 
@@ -434,9 +476,9 @@ class Experiment:
             train += ["--seeds", ",".join(map(str, self.profile.seeds))]
             if self.profile.epochs is not None:
                 train += ["--epochs", str(self.profile.epochs)]
-            self._af(train, log, head)
+            self._af(train, log, head, self.model_runner)
             evaluate = ["eval", "--model", str(model), "--bags", *map(str, map(self.bag, stage.test_bags))]
-            self._af([*evaluate, "--split", "test", "--out", str(self.evaluation(stage))], log, head)
+            self._af([*evaluate, "--split", "test", "--out", str(self.evaluation(stage))], log, head, self.model_runner)
             self._finish(stage.name, settings, time.monotonic() - began)
 
     def _check_trials(self, stage: GraphStage, bag: Path) -> None:
