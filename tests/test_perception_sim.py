@@ -138,3 +138,22 @@ def test_a_hidden_objects_last_position_keeps_the_idle_hand_from_being_taken(sce
     assert found[19]["hand"].visible, "without the memory the idle hand is the only gripper in view"
     assert np.linalg.norm(found[19]["hand"].position - hand_truth) > 0.5
     assert not found["memory"]["hand"].visible and found["memory"]["hand"].status == "ambiguous"
+
+
+def test_the_actors_camera_rides_on_its_head_and_sees_its_hand_through_the_grasp(scene):
+    # A move-away of the sphere approached from the robot's side (-74 deg): the torso pitches and turns, and a
+    # camera left at the head's start pose looks at the back of the robot's head from mid-reach on.
+    from af_sim.trial import TrialRunner, make_trial_spec
+
+    with TrialRunner() as runner:
+        result = runner.run(make_trial_spec("move_away", "sphere", study="multi", setting="fixed", seed=68))
+    riding = perceive_trial(scene, result, [0])[0]
+    fixed = perceive_trial(scene, result, [0], follow_head=False)[0]
+    grasp = slice(9, 14)  # the hand within 12 cm of the sphere, closing on it
+    assert riding.hand_visible[grasp].all(), riding.hand_visible
+    assert fixed.hand_visible[grasp].sum() <= 1, fixed.hand_visible
+    assert np.nanmax(riding.errors("hand")[grasp]) < 0.01
+    # The head moved: the poses differ from the fixed one, and the detections stay in the world frame.
+    in_world, in_observer = scene.camera_poses(0)
+    assert np.linalg.norm(in_world.position - scene.geometry.camera_pose(0).position) > 0.05
+    assert in_world is in_observer
