@@ -36,11 +36,10 @@ def test_af_window_error_is_proportional_to_position_noise(heading_deg):
         # EF: hand and object noise add, sqrt(3 + 3) sigma per sample.
         assert ef_rms / sigma == pytest.approx(np.sqrt(6.0), rel=0.1)
     entry = clean.af.entry_index
-    step = np.hypot(*(hand[entry] - hand[entry - 2])[:2])
+    step = np.hypot(*(hand[entry] - hand[entry - 1])[:2])
     radius = np.sqrt(np.mean(np.sum(clean.af.points[:, :2] ** 2, axis=1)))
     # AF: the same translation noise, plus the x axis turning by about sqrt(2) sigma / step (the noise across the
-    # chord of the velocity estimate, two samples long), which moves a sample at horizontal distance r from the
-    # object by r times that angle.
+    # entry step), which moves a sample at horizontal distance r from the object by r times that angle.
     predicted_gain = np.sqrt(6.0 + 2.0 * (radius / step) ** 2)
     print(f"heading {heading_deg}: AF error / noise {np.round(gains, 2)}, predicted {predicted_gain:.2f}")
     assert max(gains) / min(gains) < 1.1

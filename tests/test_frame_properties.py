@@ -35,17 +35,15 @@ def points_around(draw, obj, r_min, r_max):
 @st.composite
 def reaches(draw):
     """(hand (T, 3), obj (3,), dt): samples outside the 20 cm vicinity, then an entry at least 1 cm inside it (so
-    rounding cannot move the entry), then at least four more samples anywhere; the chord of the entry velocity
-    (from two samples before the entry, or one) moves at least 1 mm horizontally and faster than the AF's minimum
-    speed."""
+    rounding cannot move the entry), then at least four more samples anywhere; the entry step moves at least
+    1 mm horizontally and faster than the AF's minimum speed."""
     obj = draw(arrays(float, 3, elements=st.floats(-2.0, 2.0)))
     before = [draw(points_around(obj, 0.21, 0.8)) for _ in range(draw(st.integers(1, 6)))]
     entry = draw(points_around(obj, 0.0, 0.19))
     after = [draw(points_around(obj, 0.0, 0.8)) for _ in range(draw(st.integers(4, 8)))]
     dt = draw(st.floats(0.01, 0.2))
-    intervals = min(2, len(before))
-    step = entry - before[-intervals]
-    assume(np.hypot(step[0], step[1]) > max(1e-3, 2 * intervals * MIN_SPEED * dt))
+    step = entry - before[-1]
+    assume(np.hypot(step[0], step[1]) > max(1e-3, 2 * MIN_SPEED * dt))
     return np.array([*before, entry, *after]), obj, dt
 
 
@@ -98,9 +96,7 @@ def test_action_frame_is_orthonormal_right_handed_with_x_along_the_horizontal_en
     np.testing.assert_allclose(np.cross(frame.x_axis, frame.y_axis), frame.z_axis, atol=1e-12)
     np.testing.assert_array_equal(frame.z_axis, [0.0, 0.0, 1.0])
     entry = frame.entry_index
-    # The least-squares velocity of the entry and the two samples before it (one, at sample 1): the chord.
-    first = max(entry - 2, 0)
-    velocity = (hand[entry] - hand[first]) / ((entry - first) * dt)
+    velocity = (hand[entry] - hand[entry - 1]) / dt
     horizontal = velocity * [1.0, 1.0, 0.0]
     np.testing.assert_allclose(frame.x_axis, horizontal / np.linalg.norm(horizontal), atol=1e-12)
     np.testing.assert_array_equal(frame.origin, obj)

@@ -113,13 +113,12 @@ def action_frame(
     any right-handed frame whose z points against gravity. ``obj``: (3,) object position in the same frame.
     ``vicinity``: metres; the entry is the first valid sample within it (:func:`vicinity_entry`).
 
-    Velocity: the least-squares velocity of the entry sample ``e`` and the two before it, which for equally
-    spaced samples is the chord ``(hand[e] - hand[e - 2]) / (2 dt)``. It uses no sample after the entry, so an
-    online observer has it the moment the hand enters, and it spans two sample intervals: perception noise on the
-    hand turns it half as much as the two-sample difference ``hand[e] - hand[e - 1]`` (docs/frames.md has the
-    measurement). With ``hand[e - 2]`` missing, or the entry at sample 1, it is that two-sample difference. A
-    missing ``hand[e - 1]`` (or ``hand[e - 2]``) is taken from the short-gap interpolation of
-    :func:`af_frame.samples.fill_short_gaps`; a longer gap before the entry raises :class:`MissingSamplesError`.
+    Velocity: the backward difference ``(hand[e] - hand[e - 1]) / dt`` at the entry sample ``e``. It uses only
+    the entry and the sample before it, so an online observer has it the moment the hand enters (a central
+    difference would wait one sample for the future), and it is the velocity with which the hand crossed into
+    the vicinity. A missing ``hand[e - 1]`` is taken from the short-gap interpolation of
+    :func:`af_frame.samples.fill_short_gaps` (which makes the estimate the chord to the last valid sample);
+    a longer gap raises :class:`MissingSamplesError`.
 
     Axes: ``x = v_h / |v_h|`` with ``v_h`` the velocity's horizontal projection, ``z = [0, 0, 1]`` and
     ``y = z × x``, so that ``x × y = z`` (right-handed, y to the left of the motion). The thesis writes
@@ -145,8 +144,7 @@ def action_frame(
             f"the sample before the vicinity entry (index {entry - 1}) is missing in a gap longer than "
             f"max_gap={max_gap} or at the start, so the entry velocity cannot be estimated"
         )
-    first = entry - 2 if entry >= 2 and np.isfinite(filled[entry - 2]).all() else entry - 1
-    velocity = (hand[entry] - filled[first]) / ((entry - first) * dt)
+    velocity = (hand[entry] - filled[entry - 1]) / dt
     horizontal = velocity - velocity[2] * UP
     speed = float(np.linalg.norm(horizontal))
     if speed < min_speed:
