@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
@@ -12,7 +13,8 @@ from sensor_msgs.msg import CameraInfo
 
 from af_core import topics
 from af_msgs.msg import Detection, TrialEvent, WorldState
-from af_sim.sim_node import EVENT_QOS, STATE_QOS
+from af_sim import trial as trials
+from af_sim.sim_node import EVENT_QOS, STATE_QOS, schedule
 from conftest import PYTHON
 
 
@@ -90,12 +92,20 @@ def test_one_trial_schedule_publishes_clock_states_and_events(processes, rclpy_c
 
 
 def test_lockstep_advances_with_a_camera_that_echoes_camera_info(processes, rclpy_context):
-    sim = start_sim(processes, lockstep_cameras="0", camera_timeout=5.0)
+    sim = start_sim(processes, lockstep_cameras="0", camera_timeout=5.0, seed=3)
     probe = Probe(rclpy_context, echo_viewpoint=0)
     assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
     # In lockstep no tick is lost: every world state of the trial arrived, in order.
     assert [s.tick for s in probe.states] == list(range(1, 22))
     assert probe.spin_until(lambda: "0 missing frames" in sim.log_tail(), timeout=10), sim.log_tail()
+    # The node steps the physics ahead while it waits for the camera: the numbers are the trial runner's.
+    (spec,) = schedule("single", "", ["push"], ["vertical_cylinder"], 1, 3)
+    with trials.TrialRunner() as runner:
+        expected = runner.run(spec)
+    published = np.array([[getattr(s.gripper_pose.position, a) for a in "xyz"] for s in probe.states])
+    assert np.array_equal(published, expected.hand)
+    end = next(e for e in probe.events if e.event == TrialEvent.END)
+    assert np.array_equal([end.effect.x, end.effect.y, end.effect.z], expected.effect)
 
 
 def test_lockstep_on_detections_counts_depth_detections_only(processes, rclpy_context):

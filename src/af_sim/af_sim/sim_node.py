@@ -19,8 +19,10 @@ frame it rendered for a tick, after its images). With ``detections`` it is an ``
 from a depth detector on ``/af/observer_<k>/detections`` (simulator-source detections acknowledge nothing): the
 whole perception pipeline then runs in step, so a detector slower than its camera loses no frame.
 If a viewpoint has not answered within ``camera_timeout`` seconds (wall time), its frame counts as missing
-(logged, counted in ``missing_frames``) and the node goes on. In free run the node publishes in real time
-scaled by ``realtime_factor`` (0: as fast as possible).
+(logged, counted in ``missing_frames``) and the node goes on. The physics of the next tick (or, after a trial's
+last tick, its settling) is computed right after a tick is published, so it runs while the cameras render
+that tick; the results are the same as stepping after the acknowledgement. In free run the node publishes in
+real time scaled by ``realtime_factor`` (0: as fast as possible).
 
 Start: a message published before a subscription has matched is lost to it, so with ``wait_for_subscribers``
 (``"/af/world_state=2,/af/trial_events=3"``) the first trial waits until those publishers have matched that many
@@ -46,7 +48,6 @@ from sensor_msgs.msg import CameraInfo, JointState
 from af_core import node as af_node
 from af_core import topics
 from af_msgs.msg import Detection, TrialEvent, WorldState
-from af_sim import actions
 from af_sim import trial as trials
 
 GRIPPER_POSE = f"{topics.NAMESPACE}/gripper_pose"
@@ -236,6 +237,7 @@ class SimNode(Node):
         self.runner = trials.TrialRunner()
         self.trial_index = 0
         self.execution: trials.TrialExecution | None = None
+        self.prepared: trials.Sample | trials.TrialResult | None = None  # the next thing to publish
         self.trial_start = 0.0  # sim time of the current trial's first tick, s
         self.tick = 0
         self.missing_frames = 0
@@ -306,10 +308,15 @@ class SimNode(Node):
         """Simulation time of the next thing to publish: a tick, a trial's END (after settling) or a START."""
         if self.execution is None:
             return self.sim_time
-        period = self.execution.spec.sample_period
-        if not self.execution.done:
-            return self.trial_start + len(self.execution.samples) * period
-        return self.trial_start + actions.SAMPLE_INTERVALS * period + trials.SETTLE_TIME
+        if isinstance(self.prepared, trials.TrialResult):
+            return self.trial_start + self.prepared.duration
+        return self.trial_start + self.prepared.time
+
+    def _prepare(self) -> None:
+        """Compute what comes after the tick just published: the next sample, or the settled result after the
+        last one. In lockstep this physics runs while the cameras render the published tick."""
+        sample = self.execution.step()
+        self.prepared = sample if sample is not None else self.execution.finish()
 
     def _advance(self) -> None:
         if self.execution is None:
@@ -320,20 +327,21 @@ class SimNode(Node):
             self.execution = self.runner.start(spec)
             self.trial_start = self.sim_time
             self.event_pub.publish(self._event(TrialEvent.START, spec))
-        sample = self.execution.step()
-        if sample is None:
-            result = self.execution.finish()
-            self.sim_time = self.trial_start + result.duration
+            self._prepare()
+        item = self.prepared
+        if isinstance(item, trials.TrialResult):
+            self.sim_time = self.trial_start + item.duration
             self.clock_pub.publish(Clock(clock=stamp(self.sim_time)))
-            self.event_pub.publish(self._event(TrialEvent.END, result.spec, result))
-            self.execution = None
+            self.event_pub.publish(self._event(TrialEvent.END, item.spec, item))
+            self.execution = self.prepared = None
             self.trial_index += 1
             return
-        self.sim_time = self.trial_start + sample.time
+        self.sim_time = self.trial_start + item.time
         self.tick += 1
-        self._publish_sample(sample)
+        self._publish_sample(item)
         if self.cameras:
             self.pending = _Tick(stamp_ns(stamp(self.sim_time)), time.monotonic())
+        self._prepare()
 
     def _publish_sample(self, sample: trials.Sample) -> None:
         now = stamp(self.sim_time)
