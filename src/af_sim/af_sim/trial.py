@@ -10,8 +10,8 @@ whole trial at once.
 Timing: the 21 spline samples (20 intervals) are commanded at the action's rate (16 Hz push and poke, 10 Hz
 otherwise); between two commands the joint controller tracks the straight line between them (like a joint
 trajectory controller) while physics steps at 240 Hz. A sample is recorded at every command tick, the first
-at the start configuration. After the last one the robot holds its pose for :data:`SETTLE_TIME` and the final
-object pose is read.
+at the start configuration. After the last one the robot holds its pose until the object has come to rest
+(:func:`at_rest` over :data:`REST_WINDOW`), at most :data:`SETTLE_TIME`, and the final object pose is read.
 
 Grasp assistance: from the tick before P2 on (:data:`af_sim.actions.GRASP_CLOSE_LEAD`), the fingers are
 commanded closed, so that they close as the hand comes to rest at P2. Once both fingers touch the
@@ -47,7 +47,14 @@ WORKSPACE_RADIUS = 0.10
 HEIGHT_TOLERANCE = 0.01
 """An explicit z may differ from the object's resting height by at most this, m."""
 SETTLE_TIME = 1.0
-"""Seconds of holding still after the last sample before the final object pose is read."""
+"""Most seconds of holding still after the last sample before the final object pose is read."""
+REST_WINDOW = 0.1
+"""The object is at rest when it moved less than :data:`REST_DISTANCE` and turned less than :data:`REST_ANGLE`
+over this many seconds, s."""
+REST_DISTANCE = 2e-4
+"""m (a mean speed of 2 mm/s; a held object jitters by well under that in the grasp)."""
+REST_ANGLE = 0.01
+"""rad."""
 GRASP_FORCE = 40.0
 """Largest force the grasp constraint applies, N."""
 
@@ -226,6 +233,14 @@ def tilt_deg(orientation) -> float:
     return math.degrees(math.acos(float(np.clip(axis[2], -1.0, 1.0))))
 
 
+def at_rest(before: tuple, after: tuple) -> bool:
+    """Whether an object went from pose ``before`` to ``after`` (each ``(position (3,), quaternion (4,))``,
+    :data:`REST_WINDOW` apart) by less than :data:`REST_DISTANCE` and :data:`REST_ANGLE`."""
+    moved = float(np.linalg.norm(np.subtract(after[0], before[0])))
+    turned = (Rotation.from_quat(after[1]) * Rotation.from_quat(before[1]).inv()).magnitude()
+    return moved < REST_DISTANCE and turned < REST_ANGLE
+
+
 def object_yaw(spec: TrialSpec) -> float:
     """Initial object yaw, rad: the horizontal cylinder lies along world x (round end towards the robot),
     except in grasp actions, where it turns with the action angle so that its axis is along the approach
@@ -317,13 +332,20 @@ class TrialExecution:
             yield sample
 
     def finish(self) -> TrialResult:
-        """Run any remaining samples, hold still for :data:`SETTLE_TIME`, and report."""
+        """Run any remaining samples, hold still until the object is at rest (at most :data:`SETTLE_TIME`),
+        and report."""
         for _ in self:
             pass
         targets = self._targets(actions.SAMPLE_INTERVALS)
-        for _ in range(round(SETTLE_TIME * PHYSICS_RATE)):
-            self._physics_step(targets, {})
-        final_position, final_orientation = self.world.body_pose(self.body)
+        window = round(REST_WINDOW * PHYSICS_RATE)
+        pose = self.world.body_pose(self.body)
+        for _ in range(round(SETTLE_TIME / REST_WINDOW)):
+            for _ in range(window):
+                self._physics_step(targets, {})
+            pose, before = self.world.body_pose(self.body), pose
+            if at_rest(before, pose):
+                break
+        final_position, final_orientation = pose
         stack = np.stack
         return TrialResult(
             spec=self.spec,
