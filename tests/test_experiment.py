@@ -24,7 +24,16 @@ from rosbags.typesys import Stores, get_typestore
 from af_core import launcher
 from af_core.topics import REPORT_AXIS_DEG, VIEWPOINTS_DEG, canonical_viewpoint
 from af_predictor.dataset import encode
-from af_predictor.experiment import PROFILES, SOURCES, GraphStage, graph_config, plan, with_overrides
+from af_predictor.experiment import (
+    PROFILES,
+    SOURCES,
+    Experiment,
+    ExperimentError,
+    GraphStage,
+    graph_config,
+    plan,
+    with_overrides,
+)
 from af_predictor.modelfile import load_model
 from af_predictor.predict import member_outputs
 from af_predictor.report import headline, shortfalls
@@ -71,6 +80,34 @@ def test_bad_overrides_name_the_problem():
         with_overrides(PROFILES["quick"], actions=("poke",))  # the multi-object study has no poke
     with pytest.raises(ValueError, match="at least 1"):
         with_overrides(PROFILES["quick"], test_trials=0)
+
+
+def test_a_graph_that_did_not_come_up_is_started_once_more(tmp_path, monkeypatch):
+    # The launcher's exit code for a graph whose subscriptions never all came up (a node hung at start-up): the
+    # experiment discards the partial bag and starts that graph again, once; a second failure stops it.
+    profile = with_overrides(PROFILES["quick"], train_trials=1, test_trials=1, seeds=(7,), observers=(0,))
+    calls: list[Path] = []
+
+    def flaky(codes):
+        def runner(argv: list[str], log: Path) -> int:
+            bag = Path(argv[argv.index("--record") + 1])
+            assert not bag.exists(), "the partial bag of the failed start was kept"
+            bag.mkdir(parents=True)  # what a recorder leaves behind
+            calls.append(bag)
+            return codes.pop(0) if codes else 0
+
+        return runner
+
+    monkeypatch.setattr(Experiment, "_check_trials", lambda self, stage, bag: None)
+    lines: list[str] = []
+    Experiment(profile, tmp_path / "ok", runner=flaky([launcher.EXIT_STARTUP])).run_graphs(lines.append)
+    graphs = len(plan(profile).graphs)
+    assert len(calls) == graphs + 1 and calls[0] == calls[1]
+    assert any("did not come up" in line and "starting it again" in line for line in lines), lines
+    with pytest.raises(ExperimentError, match="did not come up"):
+        Experiment(profile, tmp_path / "bad", runner=flaky([launcher.EXIT_STARTUP] * 2)).run_graphs(lines.append)
+    with pytest.raises(ExperimentError, match="exit code 1"):
+        Experiment(profile, tmp_path / "other", runner=flaky([1])).run_graphs(lines.append)
 
 
 def _run(accuracy_at: dict[int, float], frame: str = "af", source: str = "sim") -> dict:

@@ -225,6 +225,19 @@ def test_stop_on_node_exit_stops_the_graph_and_names_the_node(tmp_path, processe
     assert_all_gone({p.pid: p for p in nodes.values()})
 
 
+def test_a_graph_that_does_not_come_up_stops_with_its_own_exit_code(tmp_path, processes):
+    from af_core.launcher import EXIT_STARTUP
+
+    config = write_config(tmp_path / "graph.yaml", (0,), "stop")
+    # No node is ready within 0.2 s: the sim is never started and the graph is stopped.
+    config.write_text(config.read_text().replace("    grace_s: 3.0\n", "    grace_s: 3.0\n    ready_timeout_s: 0.2\n"))
+    launcher = processes.start("launcher", [AF, "up", str(config), "--log-dir", str(tmp_path)])
+    code = launcher.popen.wait(timeout=60)
+    text = output(launcher)
+    assert code == EXIT_STARTUP, text[-3000:]
+    assert "the graph did not come up" in text and "started sim_node" not in text, text[-3000:]
+
+
 def test_a_finished_schedule_stops_the_graph_with_exit_code_zero(tmp_path, processes):
     config = write_config(tmp_path / "graph.yaml", (0,), "stop", realtime=0.0)
     launcher = processes.start("launcher", [AF, "up", str(config), "--trials", "1", "--log-dir", str(tmp_path)])

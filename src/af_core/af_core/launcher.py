@@ -142,6 +142,9 @@ LAUNCHER_DEFAULTS: dict[str, Any] = {
 IMAGE = "sensor_msgs/msg/Image"
 SOURCES = ("sim", "depth", "both")
 """Detector sources of a graph: ground truth, depth cameras, or both side by side (one detector of each)."""
+EXIT_STARTUP = 3
+"""Exit code of a graph whose subscriptions were not all up within ``ready_timeout_s`` (the sim never started):
+a node hung or died at start-up. Starting the same graph again is safe (``af experiment`` does, once)."""
 DRAIN_S = 2.5
 """Seconds the launcher keeps listening after the sim's schedule is done, before it stops the graph."""
 
@@ -770,4 +773,6 @@ def run_graph(graph: Graph, console: Console) -> int:
     for name, code in bad.items():
         console.say(f"[launcher] {name} did not end cleanly: {_exit_reason(code)}")
     console.say(f"[launcher] stopped {len(codes)} nodes in {time.monotonic() - stopped_at:.1f} s")
+    if "startup" in unclean:
+        return EXIT_STARTUP
     return 1 if bad or unclean else 0

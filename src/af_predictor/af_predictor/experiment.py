@@ -32,7 +32,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from af_core import ros_env, topics
+from af_core import launcher, ros_env, topics
 
 ACTOR = topics.ACTOR_VIEWPOINT
 FRAMES = ("af", "ef")
@@ -127,11 +127,11 @@ PROFILES: dict[str, Profile] = {
             "quick",
             "the main job, small",
             (MULTI_FIXED,),
-            train_trials=16,
+            train_trials=24,
             test_trials=3,
             seeds=THESIS_SEEDS[:3],
             epochs=4000,
-            chunk_trials=16,
+            chunk_trials=24,
         ),
         Profile(
             "single",
@@ -238,8 +238,8 @@ def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES) -> floa
     for stage in plan(profile, sources).graphs:
         ticks = stage.per_combination * profile.combinations(stage.study) * TICKS_PER_TRIAL
         cameras = len(stage.observers) if depth else 0
-        # Measured with the quick profile: 0.049 s per tick with one camera, 0.20 s with twelve.
-        per_tick = 0.035 + 0.014 * cameras + (HAND_MODEL_S * cameras if profile.hand_model else 0.0)
+        # Measured with the quick profile: 0.031 s per tick with one camera, 0.26 s with twelve.
+        per_tick = 0.010 + 0.0115 * cameras + (HAND_MODEL_S * cameras if profile.hand_model else 0.0)
         graph_s += 8.0 + 1.0 * len(stage.observers) * (2 + depth) + ticks * per_tick
     train_s = 0.0
     for study in profile.studies:
@@ -447,10 +447,20 @@ class Experiment:
             config.write_text(graph_config(self.profile, stage, logs))
             bag.parent.mkdir(parents=True, exist_ok=True)
             began = time.monotonic()
-            # A domain of its own per graph: the last graph's participants may linger in discovery for a while.
-            with ros_env.reserve_domain() as domain:
-                os.environ["ROS_DOMAIN_ID"] = str(domain)
-                self._af(["up", str(config), "--record", str(bag)], logs / "af_up.log", head)
+            argv, log = ["up", str(config), "--record", str(bag)], logs / "af_up.log"
+            for attempt in (1, 2):
+                # A domain of its own per graph: the last graph's participants may linger in discovery for a while.
+                with ros_env.reserve_domain() as domain:
+                    os.environ["ROS_DOMAIN_ID"] = str(domain)
+                    code = self.runner(argv, log)
+                if code != launcher.EXIT_STARTUP or attempt == 2:
+                    break
+                progress(f"{head}: the graph did not come up (a node hung at start-up, see {log}): starting it again")
+                if bag.exists():
+                    shutil.rmtree(bag)
+            if code != 0:
+                why = " (the graph did not come up, twice)" if code == launcher.EXIT_STARTUP else ""
+                raise ExperimentError(f"{head}: 'af {' '.join(argv)}' failed with exit code {code}{why}; log: {log}")
             self._check_trials(stage, bag)
             self._finish(stage.name, settings, time.monotonic() - began)
 
