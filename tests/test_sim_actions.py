@@ -164,3 +164,22 @@ def test_spec_draws_follow_the_studies():
     assert fixed.object_position == (0.516, 0.0, pytest.approx(world.TABLE_TOP_Z + 0.0289))
     # The thesis's height for the 13 cm cylinder.
     assert trial.make_trial_spec("push", "vertical_cylinder").object_position[2] == pytest.approx(1.08)
+
+
+def test_at_rest_needs_both_little_motion_and_little_turning():
+    still = (np.array([0.5, 0.0, 1.08]), np.array([0.0, 0.0, 0.0, 1.0]))
+    assert trial.at_rest(still, still)
+    assert not trial.at_rest(still, (still[0] + [0.0, 0.001, 0.0], still[1]))  # 1 mm in 0.1 s
+    turned = Rotation.from_rotvec([0.02, 0.0, 0.0]).as_quat()
+    assert not trial.at_rest(still, (still[0], turned))
+
+
+def test_settling_ends_once_the_object_is_at_rest(runner, monkeypatch):
+    early = run(runner, "push", "vertical_cylinder", -90.0, seed=0)
+    monkeypatch.setattr(trial, "REST_DISTANCE", 0.0)  # never at rest: the whole second
+    full = run(runner, "push", "vertical_cylinder", -90.0, seed=0)
+    assert math.isclose(full.duration, actions.SAMPLE_INTERVALS * full.spec.sample_period + trial.SETTLE_TIME)
+    assert early.duration < full.duration - 0.3
+    # What the rest of the second would have moved the pushed cylinder is below a millimetre and a degree.
+    assert np.linalg.norm(early.object_final - full.object_final) < 1e-3
+    assert abs(early.object_tilt_deg - full.object_tilt_deg) < 1.0
