@@ -14,6 +14,7 @@ import sys
 import time
 from collections import Counter
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -36,7 +37,7 @@ from af_predictor.experiment import (
 )
 from af_predictor.modelfile import load_model
 from af_predictor.predict import member_outputs
-from af_predictor.report import headline, shortfalls
+from af_predictor.report import headline, shortfalls, window_deviations
 
 AF = str(Path(sys.prefix) / "bin" / "af")
 
@@ -134,6 +135,35 @@ def test_headline_counts_the_180_degree_observer_once_and_shortfalls_name_the_pe
     lines = shortfalls(run, {"sphere": {"gripper": {"push": cell}}})
     assert len(lines) == 2 and "at 90 deg: 0.50" in lines[0] and "gripper error 4.2 cm, unseen 25%" in lines[0]
     assert shortfalls(_run({0: 1.0, 90: 0.5}, frame="ef"), None) == []
+
+
+def test_shortfalls_say_how_far_the_depth_windows_lie_from_the_simulators():
+    def point(x, y, z=0.0):
+        return SimpleNamespace(x=x, y=y, z=z)
+
+    def window(trial_id, source, hand, entry, heading_deg):
+        a = math.radians(heading_deg)
+        return SimpleNamespace(
+            trial_id=trial_id, viewpoint_deg=90, frame_kind="af", source=source, object_type="sphere",
+            hand=[point(*p) for p in hand], entry_index=entry, x_axis=point(math.cos(a), math.sin(a)),
+        )  # fmt: skip
+
+    sim = [(-0.2, 0.0), (-0.15, 0.0)]
+    windows = [
+        window(1, "sim", sim, 5, 30.0),
+        window(1, "depth", [(-0.17, 0.0), (-0.15, 0.01)], 4, 41.0),  # entered a sample early, 3 cm off
+        window(2, "sim", sim, 6, -10.0),
+        window(2, "depth", [(-0.2, 0.005), (-0.15, 0.0)], 6, -12.0),
+        window(3, "depth", sim, 6, 0.0),  # no simulator window: not compared
+        SimpleNamespace(**{**vars(window(2, "depth", sim, 6, 0.0)), "frame_kind": "ef"}),
+    ]
+    events = [SimpleNamespace(event=1, trial_id=t, action="push") for t in (1, 2, 3)]
+    found = window_deviations(windows, events)
+    assert set(found) == {("sphere", "push", 90)}
+    cell = found[("sphere", "push", 90)]
+    assert np.allclose(cell["error_cm"], [3.0, 0.5]) and cell["shifted"] == 1 and math.isclose(cell["turn_deg"], 11.0)
+    (line,) = shortfalls(_run({0: 1.0, 90: 0.5}, source="depth"), None, found)
+    assert "2 depth windows lie 1.8 cm (median; largest 3.0)" in line and "1 entering" in line and "11 deg" in line
 
 
 MINI = [

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 from collections import defaultdict
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -69,9 +70,36 @@ def headline(run: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def shortfalls(run: dict[str, Any], perception: dict[str, Any] | None) -> list[str]:
+def window_deviations(windows: Iterable[Any], trial_events: Iterable[Any]) -> dict[tuple[str, str, int], dict]:
+    """How far each depth AF window lies from the simulator's AF window of the same trial and observer, by
+    (object, action, report-axis viewpoint): ``error_cm`` the largest coordinate difference per window,
+    ``shifted`` the windows whose vicinity entry is another sample than the simulator's, ``turn_deg`` the largest
+    angle between the two windows' x axes. ``windows`` are af_msgs FrameWindow messages, ``trial_events``
+    TrialEvent messages (the END events name the action)."""
+    actions = {int(e.trial_id): e.action for e in trial_events if e.event == 1}
+    af = {(int(w.trial_id), int(w.viewpoint_deg), w.source): w for w in windows if w.frame_kind == "af"}
+    found: dict[tuple[str, str, int], dict] = {}
+    for (trial_id, viewpoint, source), depth in af.items():
+        sim = af.get((trial_id, viewpoint, "sim"))
+        if source != "depth" or sim is None or trial_id not in actions:
+            continue
+        points = [np.array([[p.x, p.y, p.z] for p in w.hand]) for w in (depth, sim)]
+        headings = [np.arctan2(w.x_axis.y, w.x_axis.x) for w in (depth, sim)]
+        turn = abs((np.degrees(headings[0] - headings[1]) + 180.0) % 360.0 - 180.0)
+        key = (depth.object_type, actions[trial_id], topics.canonical_viewpoint(viewpoint))
+        cell = found.setdefault(key, {"error_cm": [], "shifted": 0, "turn_deg": 0.0})
+        cell["error_cm"].append(100.0 * float(np.abs(points[0] - points[1]).max()))
+        cell["shifted"] += int(depth.entry_index != sim.entry_index)
+        cell["turn_deg"] = max(cell["turn_deg"], float(turn))
+    return found
+
+
+def shortfalls(
+    run: dict[str, Any], perception: dict[str, Any] | None, deviations: dict[tuple[str, str, int], dict] | None = None
+) -> list[str]:
     """One line per AF cell below its target, with the depth-perception figures of that object, action and
-    viewpoint (the usual reason); empty for EF runs and when every cell reaches the target."""
+    viewpoint (the usual reason) and, from :func:`window_deviations`, how far its depth windows lie from the
+    simulator's; empty for EF runs and when every cell reaches the target."""
     if run["frame"] != "af":
         return []
     target = TARGETS[run["source"]]
@@ -93,6 +121,14 @@ def shortfalls(run: dict[str, Any], perception: dict[str, Any] | None) -> list[s
                         why.append(f"{name} error {error}, unseen {cell['unseen'][i]:.0%}")
                 if run["source"] == "depth" and why:
                     line += "; depth perception there: " + "; ".join(why)
+                window = (deviations or {}).get((obj, action, topics.canonical_viewpoint(viewpoint)))
+                if run["source"] == "depth" and window:
+                    errors = window["error_cm"]
+                    line += (
+                        f"; its {len(errors)} depth windows lie {np.median(errors):.1f} cm (median; largest "
+                        f"{max(errors):.1f}) from the simulator's, {window['shifted']} entering the 20 cm vicinity a "
+                        f"sample off, x axis turned by up to {window['turn_deg']:.0f} deg"
+                    )
                 lines.append(line)
     return lines
 
@@ -180,6 +216,18 @@ def perception_table(bags: list[Path], study: str):
         return table_from_messages(states, detections, events, scene.geometry)
 
 
+def bag_window_deviations(bags: list[Path]) -> dict[tuple[str, str, int], dict]:
+    """:func:`window_deviations` of the windows recorded in ``bags``."""
+    from af_bag.reader import read_messages
+    from af_predictor.sources import WINDOW_TOPICS
+
+    windows, events = [], []
+    for bag in bags:
+        for topic, msg, _ in read_messages(bag, [WINDOW_TOPICS, topics.TRIAL_EVENTS]):
+            (events if topic == topics.TRIAL_EVENTS else windows).append(msg)
+    return window_deviations(windows, events)
+
+
 def camera_frames(bag: Path, study: str, viewpoints: list[int], hand_model: bool, path: Path) -> Path | None:
     """Render one recorded world state of ``bag`` (its first trial, 40 % of the way through) from every viewpoint
     with the camera node's renderer and draw the detector's blobs and estimates on it (thesis figure 25)."""
@@ -246,7 +294,7 @@ def write_report(experiment: Experiment, minutes: float) -> dict[str, Any]:
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     runs = collect_runs(experiment)
-    perception, sections = {}, []
+    perception, deviations, sections = {}, {}, []
     for study in profile.studies:
         bags = _test_bags(experiment, study)
         if not all((bag / "metadata.yaml").is_file() for bag in bags):
@@ -259,6 +307,7 @@ def write_report(experiment: Experiment, minutes: float) -> dict[str, Any]:
             table = perception_table(bags, study.study)
             table.write(out / "perception" / study.name)
             perception[study.name] = table.to_dict()
+            deviations[study.name] = bag_window_deviations(bags)
             lines += [
                 "### Depth-perception error (test trials, every observer; like thesis tables 1-6)",
                 "",
@@ -288,7 +337,8 @@ def write_report(experiment: Experiment, minutes: float) -> dict[str, Any]:
     (out / "results.json").write_text(json.dumps(results, indent=1, allow_nan=False) + "\n")
     short = []
     for run in runs:
-        found = shortfalls(run, perception.get(f"{run['study']}-{run['setting']}"))
+        name = f"{run['study']}-{run['setting']}"
+        found = shortfalls(run, perception.get(name), deviations.get(name))
         if found:
             short += [f"- {run['frame'].upper()}, {run['source']} data, {run['study']}-{run['setting']}:"]
             short += [f"  - {line}" for line in found]
