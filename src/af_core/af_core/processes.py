@@ -1,4 +1,4 @@
-"""Child processes of a graph: start them with their own logs, stop them newest first, by PID.
+"""Child processes of a graph: start them with their own logs, stop them in reverse order, by PID.
 
 Shared by ``af`` commands that start nodes, by the launcher and by the tests, so that every place that
 starts a node also stops it, even on failure: use :class:`ProcessGroup` as a context manager.
@@ -45,9 +45,9 @@ class ManagedProcess:
 class ProcessGroup:
     """Processes started together and stopped together, newest first.
 
-    ``stop()`` sends SIGINT to each process that still runs, newest first, waits up to ``grace`` seconds for
-    all of them together, then sends SIGTERM and finally SIGKILL to those left, always to the PID it started
-    (each child leads its own session, so a terminal's Ctrl-C reaches the children only through this group).
+    ``stop()`` sends SIGINT to each process that still runs, waits up to ``grace`` seconds, then sends
+    SIGTERM and finally SIGKILL, always to the PID it started (each child leads its own session, so a
+    terminal's Ctrl-C reaches the children only through this group, in order).
     """
 
     def __init__(self, log_dir: str | os.PathLike, env: Mapping[str, str] | None = None, grace: float = 5.0):
@@ -106,13 +106,13 @@ class ProcessGroup:
         return ManagedProcess(name, argv, log_path, popen, reader, env, echo)
 
     def stop(self) -> dict[str, int]:
-        """Stop every process, newest first (:func:`stop_processes`); returns the exit code of each by name."""
-        newest_first = list(reversed(self.processes))
-        codes = stop_processes([process.popen for process in newest_first], self.grace)
-        for process in newest_first:
+        """Stop every process, newest first; returns the exit code of each by name."""
+        codes = {}
+        for process in reversed(self.processes):
+            codes[process.name] = stop_process(process.popen, self.grace)
             if process.reader is not None:
                 process.reader.join(timeout=self.grace)
-        return {process.name: code for process, code in zip(newest_first, codes, strict=True)}
+        return codes
 
     def __enter__(self) -> ProcessGroup:
         return self
@@ -133,31 +133,20 @@ def _tee(stream, handle, name: str, echo: Callable[[str, str], None]) -> None:
                 pass
 
 
-def stop_processes(popens: Sequence[subprocess.Popen], grace: float) -> list[int]:
-    """SIGINT, then SIGTERM, then SIGKILL to each PID still running, in the given order; each signal goes to all
-    of them before waiting up to ``grace`` seconds for them together (one by one, the nodes of a twelve-observer
-    graph took 22 s to stop). Returns the exit codes in the same order."""
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-        running = [popen for popen in popens if popen.poll() is None]
-        if not running:
-            break
-        for popen in running:
-            try:
-                popen.send_signal(sig)
-            except ProcessLookupError:
-                pass
-        deadline = time.monotonic() + grace
-        for popen in running:
-            try:
-                popen.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                continue
-    return [popen.wait() for popen in popens]
-
-
 def stop_process(popen: subprocess.Popen, grace: float) -> int:
-    """:func:`stop_processes` of one process; returns its exit code."""
-    return stop_processes([popen], grace)[0]
+    """SIGINT, then SIGTERM, then SIGKILL to ``popen.pid``, each after ``grace`` seconds; returns the exit code."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        if popen.poll() is not None:
+            break
+        try:
+            popen.send_signal(sig)
+        except ProcessLookupError:
+            break
+        try:
+            popen.wait(timeout=grace)
+        except subprocess.TimeoutExpired:
+            continue
+    return popen.wait()
 
 
 def wait_until(predicate, timeout: float, interval: float = 0.05) -> bool:
