@@ -218,14 +218,9 @@ def perception_table(bags: list[Path], study: str):
 
 def bag_window_deviations(bags: list[Path]) -> dict[tuple[str, str, int], dict]:
     """:func:`window_deviations` of the windows recorded in ``bags``."""
-    from af_bag.reader import read_messages
-    from af_predictor.sources import WINDOW_TOPICS
+    from af_predictor.sources import windows_and_events
 
-    windows, events = [], []
-    for bag in bags:
-        for topic, msg, _ in read_messages(bag, [WINDOW_TOPICS, topics.TRIAL_EVENTS]):
-            (events if topic == topics.TRIAL_EVENTS else windows).append(msg)
-    return window_deviations(windows, events)
+    return window_deviations(*windows_and_events(bags))
 
 
 def camera_frames(bag: Path, study: str, viewpoints: list[int], hand_model: bool, path: Path) -> Path | None:

@@ -36,15 +36,21 @@ class Source:
     settings: set[str]
 
 
+def windows_and_events(bag_dirs: Sequence[str | Path]) -> tuple[list[Any], list[Any]]:
+    """Every af_msgs FrameWindow and TrialEvent message recorded in ``bag_dirs``."""
+    from af_bag.reader import read_messages
+
+    windows, events = [], []
+    for bag_dir in bag_dirs:
+        for topic, message, _ in read_messages(bag_dir, [WINDOW_TOPICS, topics.TRIAL_EVENTS]):
+            (events if topic == topics.TRIAL_EVENTS else windows).append(message)
+    return windows, events
+
+
 def records_from_bags(bag_dirs: Sequence[str | Path], frame: str, source: str) -> Source:
     """Records of frame kind ``frame`` from perception source ``source`` (sim|depth), from bags recorded with the
     transformer node's windows and trial events (a graph with both sources records both)."""
-    from af_bag.reader import read_messages
-
-    windows_seen, events = [], []
-    for bag_dir in bag_dirs:
-        for topic, message, _ in read_messages(bag_dir, [WINDOW_TOPICS, topics.TRIAL_EVENTS]):
-            (events if topic == topics.TRIAL_EVENTS else windows_seen).append(message)
+    windows_seen, events = windows_and_events(bag_dirs)
     wanted = [w for w in windows_seen if w.frame_kind == frame and w.source == source]
     records, dropped = records_from_messages(wanted, events)
     ends = [e for e in events if e.event == 1]
