@@ -364,6 +364,12 @@ def run_in_process(argv: list[str], log: Path) -> int:
     return code
 
 
+def _check_exit(code: int, argv: list[str], log: Path, what: str, why: str = "") -> None:
+    """Raise :class:`ExperimentError` naming the command, its exit code and its log unless ``code`` is 0."""
+    if code != 0:
+        raise ExperimentError(f"{what}: 'af {' '.join(argv)}' failed with exit code {code}{why}; log: {log}")
+
+
 class Experiment:
     """One experiment directory: runs the stages of ``profile`` that have no matching marker."""
 
@@ -411,9 +417,7 @@ class Experiment:
         return sum(json.loads(m.read_text()).get("seconds", 0.0) for m in markers if m.is_file())
 
     def _af(self, argv: list[str], log: Path, what: str, runner: Runner | None = None) -> None:
-        code = (runner or self.runner)(argv, log)
-        if code != 0:
-            raise ExperimentError(f"{what}: 'af {' '.join(argv)}' failed with exit code {code}; log: {log}")
+        _check_exit((runner or self.runner)(argv, log), argv, log, what)
 
     def check_profile(self) -> None:
         """Refuse a directory written by another profile: resuming it would mix two experiments."""
@@ -458,9 +462,8 @@ class Experiment:
                 progress(f"{head}: the graph did not come up (a node hung at start-up, see {log}): starting it again")
                 if bag.exists():
                     shutil.rmtree(bag)
-            if code != 0:
-                why = " (the graph did not come up, twice)" if code == launcher.EXIT_STARTUP else ""
-                raise ExperimentError(f"{head}: 'af {' '.join(argv)}' failed with exit code {code}{why}; log: {log}")
+            why = " (the graph did not come up, twice)" if code == launcher.EXIT_STARTUP else ""
+            _check_exit(code, argv, log, head, why)
             self._check_trials(stage, bag)
             self._finish(stage.name, settings, time.monotonic() - began)
 

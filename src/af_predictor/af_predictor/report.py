@@ -335,7 +335,7 @@ def write_report(experiment: Experiment, minutes: float) -> dict[str, Any]:
         name = f"{run['study']}-{run['setting']}"
         found = shortfalls(run, perception.get(name), deviations.get(name))
         if found:
-            short += [f"- {run['frame'].upper()}, {run['source']} data, {run['study']}-{run['setting']}:"]
+            short += [f"- {run['frame'].upper()}, {run['source']} data, {name}:"]
             short += [f"  - {line}" for line in found]
     if not short:
         short = ["Every AF cell reaches its target (0.98 with simulator data, 0.95 with depth data)."]
