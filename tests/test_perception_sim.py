@@ -51,6 +51,30 @@ def test_viewpoints_rotate_the_head_camera_about_the_pivot(scene):
         assert np.allclose(geometry.world_to_observer(pose.position[None], vp)[0], geometry.head_camera.position)
 
 
+def test_each_study_turns_its_observers_about_its_own_object_position():
+    from af_sim.trial import FIXED_POSITION
+
+    for study in ("single", "multi"):
+        with SimScene(study) as own:
+            assert np.allclose(own.geometry.pivot[:2], FIXED_POSITION[study]), study
+
+
+def test_single_study_observers_see_the_hand_before_a_push_enters_the_vicinity():
+    # The entry velocity needs the sample before the entry. About the multi study's pivot, 4.6 cm behind the
+    # single study's object, that sample of a push lay off the top of six of the twelve images.
+    from af_frame import vicinity_entry
+    from af_sim.trial import TrialRunner, make_trial_spec
+
+    with TrialRunner() as runner:
+        result = runner.run(make_trial_spec("push", "vertical_cylinder", study="single", angle_deg=-90, seed=0))
+    before = vicinity_entry(np.asarray(result.hand), np.asarray(result.spec.object_position)) - 1
+    with SimScene("single") as single:
+        views = perceive_trial(single, _Slice(result, before), VIEWPOINTS_DEG, source="depth")
+    assert [vp for vp, view in views.items() if not view.hand_visible[0]] == []
+    # Cut by the image border there, the hand is placed within 4 cm (0.2-0.5 cm once wholly in view).
+    assert max(view.errors("hand")[0] for view in views.values()) < 0.05
+
+
 def test_sim_source_is_af_frame_observer_transform(scene, trials):
     result = trials["sphere"]
     views = perceive_trial(scene, result, VIEWPOINTS, source="sim")

@@ -31,7 +31,12 @@ class CameraNode(Node):
         downsample = af_node.declare(
             self, "downsample", camera_model.DEFAULT_DOWNSAMPLE, "Kinect image (640x480) down-sampling factor."
         )
-        study = af_node.declare(self, "study", "multi", "Object set: multi (2.89 cm cylinder) or single (3 cm).")
+        study = af_node.declare(
+            self,
+            "study",
+            "multi",
+            "Study: its object set (multi: 2.89 cm cylinder; single: 3 cm) and the pivot of the viewpoints.",
+        )
         world_topic = af_node.declare(self, "world_state_topic", topics.WORLD_STATE, "WorldState input topic.")
         self.follow_head = af_node.declare(
             self, "follow_head", True, "Viewpoint 0 only: render from the actor's head as it moves (false: fixed)."

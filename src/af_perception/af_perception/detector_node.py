@@ -115,7 +115,9 @@ class DetectorNode(Node):
         )
         self.depth_scale = declare(self, "depth_scale", 0.001, "Metres per unit of 16UC1/mono16 depth.")
         self.tolerance_ns = int(declare(self, "sync_tolerance", 0.0, "Max colour/depth stamp difference, s.") * 1e9)
-        self.study = declare(self, "study", "multi", "Simulated object set (auto shape): multi or single.")
+        self.study = declare(
+            self, "study", "multi", "Study: simulated object set (auto shape) and viewpoint pivot, multi or single."
+        )
         settings_min = declare(self, "min_blob_pixels", DetectorSettings.min_blob_pixels, "Smallest blob, pixels.")
         if self.shape != "auto" and self.shape not in KINDS:
             raise ValueError(f"object_shape must be auto or one of {', '.join(KINDS)}, got {self.shape!r}")

@@ -17,20 +17,21 @@ from af_perception.shapes import ShapePrior
 from af_sim import robot
 from af_sim.actions import START_JOINTS
 from af_sim.trial import FIXED_POSITION
-from af_sim.world import TABLE_TOP_Z, World, object_spec, resting_height
-
-FIXED_OBJECT_XY = FIXED_POSITION["multi"]
-"""The multi-object study's fixed object position on the table (thesis 4.3.2), world x and y, m: the pivot."""
-
+from af_sim.world import TABLE_TOP_Z, World, object_spec
 
 HIDDEN_POSE = ((0.0, 0.0, -1.0), (0.0, 0.0, 0.0, 1.0))
 """Where objects not shown wait: under the floor. af_sim parks them on it behind the robot, where the far
 observers see them (a red speck that the detector would take for the object when the real one hides)."""
 
 
-def fixed_pivot() -> np.ndarray:
-    """The pivot of the viewpoints (3,): the fixed object position on af_sim's table top, world m."""
-    return np.array([*FIXED_OBJECT_XY, TABLE_TOP_Z])
+def fixed_pivot(study: str = "multi") -> np.ndarray:
+    """The pivot of ``study``'s viewpoints (3,): its fixed object position on af_sim's table top, world m.
+
+    The observers stand around the place where the study sets its objects (single: (0.47, 0), also the centre
+    of the variable positions; multi: (0.516, 0)), so each sees the object where the actor's head camera does.
+    Turned about another point, the scene of the single study came 9 cm nearer the observer at 180 degrees,
+    and the hand's first samples left the top of several observers' images."""
+    return np.array([*FIXED_POSITION[study], TABLE_TOP_Z])
 
 
 def object_prior(object_type: str, study: str = "multi") -> ShapePrior:
@@ -42,14 +43,15 @@ def object_prior(object_type: str, study: str = "multi") -> ShapePrior:
 class SimScene:
     """af_sim's world in its own DIRECT pybullet client, posed by :meth:`apply`; use as a context manager.
 
-    ``study`` picks the object bodies ("multi": the 2.89 cm vertical cylinder; "single": the 3 cm one).
+    ``study`` picks the object bodies ("multi": the 2.89 cm vertical cylinder; "single": the 3 cm one) and the
+    pivot of the viewpoints (:func:`fixed_pivot`).
     """
 
     def __init__(self, study: str = "multi"):
         self.world = World(START_JOINTS)
         self.study = study
         object_spec("sphere", study)  # validates ``study`` with af_sim's own message
-        self.geometry = ObserverGeometry(self.head_camera_pose(), fixed_pivot())
+        self.geometry = ObserverGeometry(self.head_camera_pose(), fixed_pivot(study))
         self._shown: int | None = None
         for body in self.world.objects.values():
             self._place(body, *HIDDEN_POSE)
@@ -108,9 +110,3 @@ class SimScene:
 
     def __exit__(self, *exc_info) -> None:
         self.close()
-
-
-def resting_object_pose(object_type: str, study: str = "multi") -> tuple[np.ndarray, np.ndarray]:
-    """Position (3,) and quaternion (4,) of ``object_type`` resting at the fixed position (tests, benchmarks)."""
-    spec = object_spec(object_type, study)
-    return np.array([*FIXED_OBJECT_XY, resting_height(spec)]), np.array([0.0, 0.0, 0.0, 1.0])
