@@ -71,7 +71,9 @@ def test_a_graph_stage_config_is_one_the_launcher_accepts(tmp_path):
     assert names[:2] == ["camera_0", "camera_90"] and "sim_detector_90" in names and "detector_90" in names
     sim = graph.nodes[-1].parameters
     assert sim["first_trial_id"] == 301 and sim["trials_per_combination"] == 4 and sim["lockstep_ack"] == "detections"
-    assert yaml.safe_load(path.read_text())["/**"]["ros__parameters"]["hand_model"] is True
+    everyone = yaml.safe_load(path.read_text())["/**"]["ros__parameters"]
+    assert everyone["hand_model"] is True and (everyone["study"], everyone["setting"]) == ("multi", "fixed")
+    assert graph.nodes[0].parameters["setting"] == "fixed"  # the cameras' pivot (single study: "")
 
 
 def test_bad_overrides_name_the_problem():

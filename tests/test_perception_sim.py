@@ -6,7 +6,7 @@ import pytest
 from af_core.topics import VIEWPOINTS_DEG
 from af_frame.observers import to_observer_frame
 from af_perception.pipeline import perceive_trial
-from af_perception.scene import SimScene, fixed_pivot
+from af_perception.scene import SimScene, viewpoint_pivot
 
 VIEWPOINTS = (0, 90, 180, -120)
 
@@ -43,7 +43,7 @@ def test_viewpoints_rotate_the_head_camera_about_the_pivot(scene):
         pose = geometry.camera_pose(vp)
         # Same height and distance from the pivot's vertical line, heading turned by vp.
         assert np.isclose(pose.position[2], geometry.head_camera.position[2])
-        offset, head = (pose.position - fixed_pivot())[:2], (geometry.head_camera.position - fixed_pivot())[:2]
+        offset, head = (pose.position - viewpoint_pivot())[:2], (geometry.head_camera.position - viewpoint_pivot())[:2]
         assert np.isclose(np.linalg.norm(offset), np.linalg.norm(head))
         heading = np.degrees(np.arctan2(pose.rotation[1, 2], pose.rotation[0, 2]))
         assert abs((heading - vp + 180) % 360 - 180) < 0.01  # the URDF stores angles to 6 digits
@@ -51,25 +51,29 @@ def test_viewpoints_rotate_the_head_camera_about_the_pivot(scene):
         assert np.allclose(geometry.world_to_observer(pose.position[None], vp)[0], geometry.head_camera.position)
 
 
-def test_each_study_turns_its_observers_about_its_own_object_position():
-    from af_sim.trial import FIXED_POSITION
+@pytest.mark.parametrize(
+    "study, setting, pivot", [("single", None, 0.47), ("multi", "fixed", 0.516), ("multi", "variable", 0.47)]
+)
+def test_observers_turn_about_where_the_study_sets_its_objects(study, setting, pivot):
+    with SimScene(study, setting) as own:
+        assert np.allclose(own.geometry.pivot, [pivot, 0.0, own.geometry.pivot[2]]), (study, setting)
+    with pytest.raises(ValueError, match="unknown setting 'mixed'"):
+        SimScene("multi", "mixed")
 
-    for study in ("single", "multi"):
-        with SimScene(study) as own:
-            assert np.allclose(own.geometry.pivot[:2], FIXED_POSITION[study]), study
 
-
-def test_single_study_observers_see_the_hand_before_a_push_enters_the_vicinity():
-    # The entry velocity needs the sample before the entry. About the multi study's pivot, 4.6 cm behind the
-    # single study's object, that sample of a push lay off the top of six of the twelve images.
+@pytest.mark.parametrize("study, setting", [("single", None), ("multi", "variable")])
+def test_every_observer_sees_the_hand_before_a_push_enters_the_vicinity(study, setting):
+    # The entry velocity needs the sample before the entry. About the multi study's fixed position, 4.6 cm
+    # behind these objects, that sample of a push lay off the top of six of the twelve images.
     from af_frame import vicinity_entry
     from af_sim.trial import TrialRunner, make_trial_spec
 
+    spec = make_trial_spec("push", "vertical_cylinder", study=study, setting=setting, angle_deg=-90, position=(0.47, 0))
     with TrialRunner() as runner:
-        result = runner.run(make_trial_spec("push", "vertical_cylinder", study="single", angle_deg=-90, seed=0))
-    before = vicinity_entry(np.asarray(result.hand), np.asarray(result.spec.object_position)) - 1
-    with SimScene("single") as single:
-        views = perceive_trial(single, _Slice(result, before), VIEWPOINTS_DEG, source="depth")
+        result = runner.run(spec)
+    before = vicinity_entry(np.asarray(result.hand), np.asarray(spec.object_position)) - 1
+    with SimScene(study, setting) as own:
+        views = perceive_trial(own, _Slice(result, before), VIEWPOINTS_DEG, source="depth")
     assert [vp for vp, view in views.items() if not view.hand_visible[0]] == []
     # Cut by the image border there, the hand is placed within 4 cm (0.2-0.5 cm once wholly in view).
     assert max(view.errors("hand")[0] for view in views.values()) < 0.05
@@ -79,7 +83,7 @@ def test_sim_source_is_af_frame_observer_transform(scene, trials):
     result = trials["sphere"]
     views = perceive_trial(scene, result, VIEWPOINTS, source="sim")
     for vp, view in views.items():
-        assert np.allclose(view.hand, to_observer_frame(result.hand, vp, fixed_pivot()))
+        assert np.allclose(view.hand, to_observer_frame(result.hand, vp, viewpoint_pivot()))
         assert view.hand_visible.all() and (view.hand_pixels == 0).all()
 
 

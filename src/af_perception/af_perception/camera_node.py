@@ -37,6 +37,9 @@ class CameraNode(Node):
             "multi",
             "Study: its object set (multi: 2.89 cm cylinder; single: 3 cm) and the pivot of the viewpoints.",
         )
+        setting = af_node.declare(
+            self, "setting", "", "fixed or variable: with study, the pivot of the viewpoints ('': fixed)."
+        )
         world_topic = af_node.declare(self, "world_state_topic", topics.WORLD_STATE, "WorldState input topic.")
         self.follow_head = af_node.declare(
             self, "follow_head", True, "Viewpoint 0 only: render from the actor's head as it moves (false: fixed)."
@@ -45,7 +48,7 @@ class CameraNode(Node):
             raise ValueError(f"viewpoint_deg must be one of {sorted(topics.VIEWPOINTS_DEG)}, got {viewpoint}")
         self.viewpoint = viewpoint
         self.camera = camera_model.kinect(downsample)
-        self.scene = SimScene(study)
+        self.scene = SimScene(study, setting)
         self.renderer = Renderer(self.scene.client, self.camera)
         self.frame_id = f"{topics.observer_name(viewpoint)}_optical"
         self.dropped = 0

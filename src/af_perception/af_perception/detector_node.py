@@ -118,6 +118,7 @@ class DetectorNode(Node):
         self.study = declare(
             self, "study", "multi", "Study: simulated object set (auto shape) and viewpoint pivot, multi or single."
         )
+        setting = declare(self, "setting", "", "fixed or variable: with study, the viewpoint pivot ('': fixed).")
         settings_min = declare(self, "min_blob_pixels", DetectorSettings.min_blob_pixels, "Smallest blob, pixels.")
         if self.shape != "auto" and self.shape not in KINDS:
             raise ValueError(f"object_shape must be auto or one of {', '.join(KINDS)}, got {self.shape!r}")
@@ -129,7 +130,7 @@ class DetectorNode(Node):
         self.object_target = Target("object", red, fixed_prior)
         self.geometry = None
         if self.source == "sim" or not pose_text.strip():
-            with SimScene(self.study) as scene:
+            with SimScene(self.study, setting) as scene:
                 self.geometry = scene.geometry
             self.camera_pose = self.geometry.optical_in_observer()
         if pose_text.strip():

@@ -16,7 +16,7 @@ from af_perception.geometry import ObserverGeometry, Pose, quaternion_to_matrix
 from af_perception.shapes import ShapePrior
 from af_sim import robot
 from af_sim.actions import START_JOINTS
-from af_sim.trial import FIXED_POSITION
+from af_sim.trial import placement_centre
 from af_sim.world import TABLE_TOP_Z, World, object_spec
 
 HIDDEN_POSE = ((0.0, 0.0, -1.0), (0.0, 0.0, 0.0, 1.0))
@@ -24,14 +24,15 @@ HIDDEN_POSE = ((0.0, 0.0, -1.0), (0.0, 0.0, 0.0, 1.0))
 observers see them (a red speck that the detector would take for the object when the real one hides)."""
 
 
-def fixed_pivot(study: str = "multi") -> np.ndarray:
-    """The pivot of ``study``'s viewpoints (3,): its fixed object position on af_sim's table top, world m.
+def viewpoint_pivot(study: str = "multi", setting: str | None = None) -> np.ndarray:
+    """The pivot of the viewpoints (3,), world m: on af_sim's table top where ``study`` sets its objects in
+    ``setting`` (:func:`af_sim.trial.placement_centre`: multi fixed (0.516, 0), multi variable and single
+    (0.47, 0)).
 
-    The observers stand around the place where the study sets its objects (single: (0.47, 0), also the centre
-    of the variable positions; multi: (0.516, 0)), so each sees the object where the actor's head camera does.
-    Turned about another point, the scene of the single study came 9 cm nearer the observer at 180 degrees,
-    and the hand's first samples left the top of several observers' images."""
-    return np.array([*FIXED_POSITION[study], TABLE_TOP_Z])
+    The observers thus stand around the objects, and each sees them where the actor's head camera does. Turned
+    about a point 4.6 cm behind them, the scene came 9 cm nearer the observer at 180 degrees, and the hand's
+    first samples of a push left the top of six of the twelve images (no sample before the vicinity entry)."""
+    return np.array([*placement_centre(study, setting), TABLE_TOP_Z])
 
 
 def object_prior(object_type: str, study: str = "multi") -> ShapePrior:
@@ -43,15 +44,16 @@ def object_prior(object_type: str, study: str = "multi") -> ShapePrior:
 class SimScene:
     """af_sim's world in its own DIRECT pybullet client, posed by :meth:`apply`; use as a context manager.
 
-    ``study`` picks the object bodies ("multi": the 2.89 cm vertical cylinder; "single": the 3 cm one) and the
-    pivot of the viewpoints (:func:`fixed_pivot`).
+    ``study`` picks the object bodies ("multi": the 2.89 cm vertical cylinder; "single": the 3 cm one); with
+    ``setting`` (fixed|variable, None: the study's fixed position) it places the viewpoints
+    (:func:`viewpoint_pivot`).
     """
 
-    def __init__(self, study: str = "multi"):
+    def __init__(self, study: str = "multi", setting: str | None = None):
         self.world = World(START_JOINTS)
         self.study = study
         object_spec("sphere", study)  # validates ``study`` with af_sim's own message
-        self.geometry = ObserverGeometry(self.head_camera_pose(), fixed_pivot(study))
+        self.geometry = ObserverGeometry(self.head_camera_pose(), viewpoint_pivot(study, setting))
         self._shown: int | None = None
         for body in self.world.objects.values():
             self._place(body, *HIDDEN_POSE)

@@ -70,6 +70,11 @@ class Study:
     def name(self) -> str:
         return f"{self.study}-{self.setting}"
 
+    @property
+    def node_setting(self) -> str:
+        """The setting as the sim, camera and detector nodes take it ("" for mixed: each action its own)."""
+        return "" if self.setting == "mixed" else self.setting
+
 
 @dataclass(frozen=True)
 class Profile:
@@ -257,7 +262,6 @@ def graph_config(profile: Profile, stage: GraphStage, log_dir: Path) -> str:
     depth = "depth" in stage.sources
     source = "both" if depth and "sim" in stage.sources else ("depth" if depth else "sim")
     observers = ", ".join(str(v) for v in stage.observers)
-    setting = "" if stage.study.setting == "mixed" else stage.study.setting
     lines = [
         f"# af experiment {profile.name}: {stage.name}",
         "launcher:",
@@ -272,7 +276,6 @@ def graph_config(profile: Profile, stage: GraphStage, log_dir: Path) -> str:
         "sim_node:",
         "  ros__parameters:",
         f"    study: {stage.study.study}",
-        f"    setting: '{setting}'",
         f"    actions: '{','.join(profile.study_actions(stage.study))}'",
         f"    objects: '{','.join(profile.study_objects(stage.study))}'",
         f"    seed: {profile.seed}",
@@ -283,6 +286,7 @@ def graph_config(profile: Profile, stage: GraphStage, log_dir: Path) -> str:
         "/**:",
         "  ros__parameters:",
         f"    study: {stage.study.study}",
+        f"    setting: '{stage.study.node_setting}'",
     ]
     if depth:
         lines.append(f"    hand_model: {'true' if profile.hand_model else 'false'}")

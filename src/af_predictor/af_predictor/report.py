@@ -201,7 +201,7 @@ def trials_from_bag(bag: Path) -> list[dict[str, Any]]:
     return trials
 
 
-def perception_table(bags: list[Path], study: str):
+def perception_table(bags: list[Path], study: Study):
     """The depth-perception error table of the test bags (:func:`af_perception.errors.table_from_messages`)."""
     from af_bag.reader import read_messages
     from af_perception.errors import table_from_messages
@@ -212,7 +212,7 @@ def perception_table(bags: list[Path], study: str):
     for bag in bags:
         for topic, msg, _ in read_messages(bag, wanted):
             {topics.WORLD_STATE: states, topics.TRIAL_EVENTS: events}.get(topic, detections).append(msg)
-    with SimScene(study) as scene:
+    with SimScene(study.study, study.node_setting) as scene:  # the graph's observer frames
         return table_from_messages(states, detections, events, scene.geometry)
 
 
@@ -223,7 +223,7 @@ def bag_window_deviations(bags: list[Path]) -> dict[tuple[str, str, int], dict]:
     return window_deviations(*windows_and_events(bags))
 
 
-def camera_frames(bag: Path, study: str, viewpoints: list[int], hand_model: bool, path: Path) -> Path | None:
+def camera_frames(bag: Path, study: Study, viewpoints: list[int], hand_model: bool, path: Path) -> Path | None:
     """Render one recorded world state of ``bag`` (its first trial, 40 % of the way through) from every viewpoint
     with the camera node's renderer and draw the detector's blobs and estimates on it (thesis figure 25)."""
     from af_bag.reader import read_messages
@@ -238,7 +238,7 @@ def camera_frames(bag: Path, study: str, viewpoints: list[int], hand_model: bool
     state = first[int(0.4 * (len(first) - 1))]
     p, q = state.object_pose.position, state.object_pose.orientation
     g = state.gripper_pose.position
-    with SimScene(study) as scene:
+    with SimScene(study.study, study.node_setting) as scene:
         views = annotated_views(
             scene,
             list(state.joint_names),
@@ -299,7 +299,7 @@ def write_report(experiment: Experiment, minutes: float) -> dict[str, Any]:
             if (run["study"], run["setting"]) == (study.study, study.setting):
                 lines += [f"![{run['frame']} {run['source']}]({run['figure']})", ""]
         if "depth" in experiment.sources:
-            table = perception_table(bags, study.study)
+            table = perception_table(bags, study)
             table.write(out / "perception" / study.name)
             perception[study.name] = table.to_dict()
             deviations[study.name] = bag_window_deviations(bags)
@@ -313,7 +313,7 @@ def write_report(experiment: Experiment, minutes: float) -> dict[str, Any]:
                 table.markdown().replace("### ", "#### "),
             ]
             frames = camera_frames(
-                bags[0], study.study, list(profile.observers), profile.hand_model, figures / f"{study.name}-frames.png"
+                bags[0], study, list(profile.observers), profile.hand_model, figures / f"{study.name}-frames.png"
             )
             if frames is not None:
                 lines += ["### One camera frame per viewpoint (like thesis figure 25)", ""]

@@ -93,6 +93,16 @@ def _choice(kind: str, value: str, accepted: tuple[str, ...], context: str = "")
         raise TrialInputError(f"unknown {kind} {value!r}{context}: expected one of {', '.join(accepted)}")
 
 
+def placement_centre(study: str, setting: str | None = None) -> tuple[float, float]:
+    """Where ``study`` sets its objects in ``setting`` (x, y), m: the fixed position, or the centre of the
+    variable disc. ``setting`` None or "": the study's fixed position (the single study fixes push and poke and
+    varies the grasps about the same point)."""
+    _choice("study", study, tuple(STUDY_ACTIONS))
+    if setting:
+        _choice("setting", setting, SETTINGS)
+    return DISC_CENTRE if setting == "variable" else FIXED_POSITION[study]
+
+
 def make_trial_spec(
     action: str,
     object_type: str,

@@ -28,13 +28,13 @@ def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print JSON (the only output format)")
 
 
-def perceive_json(trial_json: dict, result, viewpoints, source: str, downsample: int | None, study: str) -> dict:
+def perceive_json(trial_json: dict, result, viewpoints, source: str, downsample: int | None) -> dict:
     """``trial_json`` plus a ``viewpoints`` block: the function ``af trial --viewpoints/--source`` can call."""
     from af_perception import camera
     from af_perception.pipeline import perceive_trial
     from af_perception.scene import SimScene
 
-    with SimScene(study) as scene:
+    with SimScene(result.spec.study, result.spec.setting) as scene:
         views = perceive_trial(scene, result, viewpoints, source, downsample or camera.DEFAULT_DOWNSAMPLE)
     return {**trial_json, "viewpoints": {str(vp): view.to_json() for vp, view in views.items()}}
 
@@ -52,5 +52,5 @@ def run(args) -> int:
         raise UsageError(str(error)) from None
     with TrialRunner() as runner:
         result = runner.run(spec)
-    print(json.dumps(perceive_json(result.to_json(), result, viewpoints, args.source, args.downsample, args.study)))
+    print(json.dumps(perceive_json(result.to_json(), result, viewpoints, args.source, args.downsample)))
     return 0
