@@ -18,7 +18,6 @@ launcher:  # the launcher's own settings (no node has this name; ROS ignores it)
 sim_node:
   ros__parameters:
     study: multi            # all five actions of the multi-object study, with each of its three objects
-    setting: fixed
     actions: ""             # empty: all of the study's
     objects: ""
     trials_per_combination: 1000
@@ -30,3 +29,4 @@ sim_node:
 /**:
   ros__parameters:
     study: multi            # the object set of the cameras and detectors (sim_node has its own above)
+    setting: fixed          # the sim's object positions and, with study, the observers' pivot
