@@ -37,7 +37,7 @@ from af_predictor.experiment import (
 )
 from af_predictor.modelfile import load_model
 from af_predictor.predict import member_outputs
-from af_predictor.report import headline, shortfalls, window_deviations
+from af_predictor.report import headline, headline_table, shortfalls, window_deviations
 
 AF = str(Path(sys.prefix) / "bin" / "af")
 
@@ -130,6 +130,13 @@ def test_headline_counts_the_180_degree_observer_once_and_shortfalls_name_the_pe
     run = _run({0: 1.0, 90: 0.5, 180: 0.9}, source="depth")
     top = headline(run)
     assert top["min"] == 0.5 and math.isclose(top["mean"], 0.8) and top["worst"] == (0.5, "sphere", "push", 90)
+    assert top["windows"] is None
+    sim = _run({0: 1.0, 90: 1.0, 180: 1.0})
+    for each, made in ((run, {0: 3, 90: 1, 180: 2}), (sim, {0: 3, 90: 3, 180: 3})):
+        each["n_samples"] = {"sphere": {"push": [made.get(canonical_viewpoint(v), 0) for v in REPORT_AXIS_DEG]}}
+    assert headline(run)["windows"] == 6  # -180 is 180's observer: counted once
+    table = headline_table([sim, run])
+    assert table[-2].endswith("| 9 |") and table[-1].endswith("| 6 (67 %) |"), table
     cell = {k: [None] * 13 for k in ("mean", "std", "unseen")}
     cell["samples"] = [0] * 13
     i = REPORT_AXIS_DEG.index(90)

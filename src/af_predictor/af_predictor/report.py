@@ -50,8 +50,9 @@ def observed(run: dict[str, Any]) -> list[int]:
 
 
 def headline(run: dict[str, Any]) -> dict[str, Any]:
-    """Minimum and mean over viewpoints of the per-viewpoint accuracy, accuracy at 0 and 180 degrees, and the
-    worst single cell (object, action, viewpoint)."""
+    """Minimum and mean over viewpoints of the per-viewpoint accuracy, accuracy at 0 and 180 degrees, the
+    worst single cell (object, action, viewpoint) and ``windows``, the test windows the accuracies come from
+    (every observer once; None for a run without counts)."""
     views = per_viewpoint_accuracy(run)
     seen = observed(run)
     worst = None
@@ -67,6 +68,9 @@ def headline(run: dict[str, Any]) -> dict[str, Any]:
         "at_0": views[topics.REPORT_AXIS_DEG.index(0)],
         "at_180": views[topics.REPORT_AXIS_DEG.index(180)],
         "worst": worst,
+        "windows": sum(run["n_samples"][o][a][i] for o in run["objects"] for a in run["actions"] for i in seen)
+        if "n_samples" in run
+        else None,
     }
 
 
@@ -142,11 +146,18 @@ def _number(value: float | None, digits: int = 3) -> str:
 
 
 def headline_table(runs: list[dict[str, Any]]) -> list[str]:
+    """The headline as a markdown table; ``windows`` of a depth run also as a share of the simulator run's of
+    the same study and frame (the trials whose depth window was not made do not enter its accuracy)."""
+    heads = {(r["study"], r["setting"], r["frame"], r["source"]): headline(r) for r in runs}
     rows = []
     for run in runs:
-        h = headline(run)
+        h = heads[run["study"], run["setting"], run["frame"], run["source"]]
         worst = h["worst"]
         cell = "-" if worst is None else f"{worst[0]:.2f} ({worst[1]}, {worst[2]}, {worst[3]} deg)"
+        windows = "-" if h["windows"] is None else str(h["windows"])
+        sim = heads.get((run["study"], run["setting"], run["frame"], "sim"))
+        if run["source"] != "sim" and h["windows"] is not None and sim and sim["windows"]:
+            windows += f" ({100 * h['windows'] / sim['windows']:.0f} %)"
         rows.append(
             [
                 f"{run['study']}-{run['setting']}",
@@ -157,10 +168,13 @@ def headline_table(runs: list[dict[str, Any]]) -> list[str]:
                 _number(h["at_0"]),
                 _number(h["at_180"]),
                 cell,
+                windows,
             ]
         )
-    header = ["study", "frame", "source", "min over viewpoints", "mean", "at 0 deg", "at 180 deg", "worst cell"]
-    return _table(rows, header, ["---", "---", "---", "---:", "---:", "---:", "---:", "---"])
+    header = [
+        "study", "frame", "source", "min over viewpoints", "mean", "at 0 deg", "at 180 deg", "worst cell", "windows"
+    ]  # fmt: skip
+    return _table(rows, header, ["---", "---", "---", "---:", "---:", "---:", "---:", "---", "---:"])
 
 
 def thesis_table(runs: list[dict[str, Any]]) -> list[str]:
