@@ -148,14 +148,18 @@ def _number(value: float | None, digits: int = 3) -> str:
 def headline_table(runs: list[dict[str, Any]]) -> list[str]:
     """The headline as a markdown table; ``windows`` of a depth run also as a share of the simulator run's of
     the same study and frame (the trials whose depth window was not made do not enter its accuracy)."""
-    heads = {(r["study"], r["setting"], r["frame"], r["source"]): headline(r) for r in runs}
+
+    def key(run: dict[str, Any], source: str) -> tuple[str, str, str, str]:
+        return run["study"], run["setting"], run["frame"], source
+
+    heads = {key(run, run["source"]): headline(run) for run in runs}
     rows = []
     for run in runs:
-        h = heads[run["study"], run["setting"], run["frame"], run["source"]]
+        h = heads[key(run, run["source"])]
         worst = h["worst"]
         cell = "-" if worst is None else f"{worst[0]:.2f} ({worst[1]}, {worst[2]}, {worst[3]} deg)"
         windows = "-" if h["windows"] is None else str(h["windows"])
-        sim = heads.get((run["study"], run["setting"], run["frame"], "sim"))
+        sim = heads.get(key(run, "sim"))
         if run["source"] != "sim" and h["windows"] is not None and sim and sim["windows"]:
             windows += f" ({100 * h['windows'] / sim['windows']:.0f} %)"
         rows.append(
