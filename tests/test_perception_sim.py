@@ -185,3 +185,22 @@ def test_the_actors_camera_rides_on_its_head_and_sees_its_hand_through_the_grasp
     in_world, in_observer = scene.camera_poses(0)
     assert np.linalg.norm(in_world.position - scene.geometry.camera_pose(0).position) > 0.05
     assert in_world is in_observer
+
+
+def test_af_perceive_prints_every_asked_viewpoint_and_names_bad_input():
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    af = [str(Path(sys.executable).parent / "af"), "perceive"]
+    args = ["push", "vertical_cylinder", "--study", "single", "--angle", "-90", "--viewpoints", "180,-90", "--json"]
+    done = subprocess.run([*af, *args], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    assert set(result["viewpoints"]) == {"180", "-90"} and result["study"] == "single"
+    for view in result["viewpoints"].values():
+        assert len(view["hand_visible"]) == len(result["stamps"]) and view["source"] == "depth"
+        assert sum(view["hand_visible"][:4]) >= 2  # seen before the vicinity entry (sample 3), about the right pivot
+    bad = subprocess.run([*af, "wave", "sphere", "--json"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "unknown action 'wave'" in bad.stderr, bad.stderr
