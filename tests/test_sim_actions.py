@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import tempfile
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -36,6 +37,14 @@ def test_urdf_is_primitives_with_green_gripper_only():
             assert not (r > 0.5 and g < 0.2 and b < 0.2), f"{link.get('name')} is red: only objects may be red"
     names = {link.get("name") for link in root.iter("link")}
     assert {robot.HEAD_CAMERA_LINK, robot.HEAD_CAMERA_OPTICAL_LINK, actions.TOOL_LINK} <= names
+
+
+def test_a_world_leaves_no_files_behind(tmp_path, monkeypatch):
+    # Every trial runner, renderer and sim node builds a World; each used to leave its URDF folder in /tmp.
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    with world.World(actions.START_JOINTS) as built:
+        assert built.joint_names
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_head_camera_looks_at_the_table(runner):

@@ -28,7 +28,6 @@ detector can segment the gripper (green) and the object (red, see :mod:`af_sim.w
 from __future__ import annotations
 
 import math
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
@@ -296,9 +295,8 @@ def urdf() -> str:
     return "\n".join(parts) + "\n"
 
 
-def write_urdf(directory: str | Path | None = None) -> Path:
-    """Write :func:`urdf` to ``directory`` (a new temporary directory by default); returns the file path."""
-    folder = Path(directory) if directory is not None else Path(tempfile.mkdtemp(prefix="af_sim_"))
-    path = folder / "torobo_like.urdf"
+def write_urdf(directory: str | Path) -> Path:
+    """Write :func:`urdf` to ``directory``; returns the file path."""
+    path = Path(directory) / "torobo_like.urdf"
     path.write_text(urdf())
     return path

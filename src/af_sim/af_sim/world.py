@@ -13,6 +13,7 @@ horizontal cylinder's axis is its body x axis (so with yaw 0 the round end faces
 from __future__ import annotations
 
 import math
+import tempfile
 from dataclasses import dataclass
 
 import numpy as np
@@ -101,8 +102,11 @@ class World:
         p.setGravity(0, 0, -GRAVITY)
         p.setTimeStep(1.0 / PHYSICS_RATE)
         p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=50)
-        self._urdf_path = robot.write_urdf()
-        self.robot = p.loadURDF(str(self._urdf_path), useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+        # pybullet reads the file while loading it; keeping it would leave a folder in /tmp per world.
+        with tempfile.TemporaryDirectory(prefix="af_sim_") as folder:
+            self.robot = p.loadURDF(
+                str(robot.write_urdf(folder)), useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE
+            )
         self.joint_index: dict[str, int] = {}
         self.link_index: dict[str, int] = {}
         for j in range(p.getNumJoints(self.robot)):
