@@ -24,9 +24,12 @@ axis). Starts: with a wrist, approach directions spread over the sphere that put
 each with four rolls; without one, every principal axis of the points, either sign, as the approach. The
 cheapest are refined; each refined candidate is also scored by free space: model surface that faces the camera and
 lies inside the image must be seen green there, or hidden behind something nearer; model surface projected where
-the camera sees further background counts against it. The lowest combined score wins; its origin is the hand
-position. Too few points, or no candidate that explains the image, and the caller reports the hand not visible
-(see :func:`fit_gripper`'s ``status``).
+the camera sees further background counts against it. The lowest combined score wins. With a wrist, the winner
+is then refined once more with its pivot released (all 7 parameters, from inside the basin the wrist found): the
+wrist sphere, fitted to its visible side, is a few millimetres off, and turning about it carries that error into
+the centre point. The released pose is kept where it scores at least as well and its pivot stays within
+``WRIST_SLACK`` of the wrist seen. The winner's origin is the hand position. Too few points, or no candidate that
+explains the image, and the caller reports the hand not visible (see :func:`fit_gripper`'s ``status``).
 
 Points are in a levelled frame with the camera at the origin (the observer frame's axes), metres.
 """
@@ -61,6 +64,10 @@ COARSE_STEPS = 2
 REFINED = 3
 """Of those, the best by surface and free space, refined for up to ``FINE_STEPS`` more."""
 FINE_STEPS = 6
+RELEASED_STEPS = 8
+"""Levenberg-Marquardt steps of the best wrist-constrained pose once the pivot is released."""
+WRIST_SLACK = 0.015
+"""A released pose may move its pivot this far (m) from the wrist sphere's centre; further, the image's wrist wins."""
 WRIST_GATE = 0.12
 """Dark points further than this (m) from the green points' median cannot be this gripper's wrist."""
 WRIST_MIN_POINTS = 4
@@ -321,10 +328,20 @@ def fit_gripper(
     rotations, positions, openings, cost = refine(points, *candidates, model, wrist, iterations=FINE_STEPS)
     total, contradicted = score((rotations, positions, openings), cost)
     best = int(np.argmin(total))
+    pose = (rotations[best : best + 1], positions[best : best + 1], openings[best : best + 1])
+    if wrist is not None:
+        # The wrist sphere is fitted to its visible side and lies a few millimetres off, an error the turn about
+        # it carries into the centre point. From the basin it found, the green points alone place the hand
+        # (7 parameters); kept where the image agrees at least as well and the pivot stays near the wrist seen.
+        *free, free_cost = refine(points, *pose, model, None, iterations=RELEASED_STEPS)
+        free_total, free_contradicted = score(free, free_cost)
+        pivot = free[1][0] - model.wrist_offset * free[0][0][:, 2]
+        if free_total[0] <= total[best] and np.linalg.norm(pivot - wrist) <= WRIST_SLACK:
+            pose, cost, contradicted, best = tuple(free), free_cost, free_contradicted, 0
+    rotation, position, opening = (c[0] for c in pose)
     rms = float(np.sqrt(cost[best]))
     status = "model" if rms <= MAX_RMS else "poor_fit"
-    opening, contradiction = float(openings[best]), float(contradicted[best])
-    return GripperFit(positions[best], rotations[best], opening, rms, contradiction, wrist is not None, status)
+    return GripperFit(position, rotation, float(opening), rms, float(contradicted[best]), wrist is not None, status)
 
 
 def posed_surface(rotations, positions, openings, model: GripperModel, step: float = 0.01):
