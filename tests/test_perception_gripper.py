@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from af_perception import gripper
 from af_perception.gripper import GripperModel, find_wrist, fit_gripper, posed_surface
 
 
@@ -100,3 +101,38 @@ def test_the_wrist_places_a_gripper_seen_from_behind():
         assert fit.wrist and fit.status == "model"
         recovered += np.linalg.norm(fit.position - position) < 0.01
     assert recovered == 12, recovered
+
+
+def _pivot(fit, model) -> np.ndarray:
+    """The point the fitted hand turns about: ``wrist_offset`` behind the centre point along the approach."""
+    return fit.position - model.wrist_offset * fit.rotation[:, 2]
+
+
+def test_a_wrist_a_few_millimetres_off_does_not_move_the_hand():
+    # The wrist sphere is fitted to its visible side only; the hand must not inherit its error.
+    model, rng = GripperModel(), np.random.default_rng(5)
+    errors = []
+    for _ in range(8):
+        rotation, position = _rotation(rng), np.array([0.0, 0.0, 0.8]) + rng.normal(scale=0.05, size=3)
+        miss = np.cross(rotation[:, 2], rng.normal(size=3))
+        wrist = position - model.wrist_offset * rotation[:, 2] + 0.005 * miss / np.linalg.norm(miss)
+        fit = fit_gripper(_visible_surface(rotation, position, 0.0, model), model, wrist=wrist)
+        assert fit.status == "model"
+        errors.append(np.linalg.norm(fit.position - position))
+    # Turning about the given wrist puts the centre point about 5 mm off; released, the surface places it.
+    assert np.median(errors) < 0.001 and max(errors) < 0.003, np.round(np.array(errors) * 1000, 2)
+
+
+def test_the_wrist_seen_bounds_how_far_the_released_pivot_moves(monkeypatch):
+    model, rng = GripperModel(), np.random.default_rng(6)
+    rotation, position = _rotation(rng), np.array([0.0, 0.0, 0.8])
+    miss = np.cross(rotation[:, 2], [1.0, 0.0, 0.0])
+    wrist = position - model.wrist_offset * rotation[:, 2] + 0.03 * miss / np.linalg.norm(miss)
+    points = _visible_surface(rotation, position, 0.0, model)
+    slack = gripper.WRIST_SLACK
+    fit = fit_gripper(points, model, wrist=wrist)
+    assert np.linalg.norm(_pivot(fit, model) - wrist) <= slack
+    # Without the bound the surface would pull the pivot 3 cm from the wrist the image showed.
+    monkeypatch.setattr(gripper, "WRIST_SLACK", 1.0)
+    unbounded = fit_gripper(points, model, wrist=wrist)
+    assert np.linalg.norm(_pivot(unbounded, model) - wrist) > 2 * slack

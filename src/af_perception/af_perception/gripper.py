@@ -19,17 +19,17 @@ the opening (4 parameters) to the green points. Without a wrist the pose can be 
 measurably worse (docs/perception.md): the detector then reports the hand not visible unless told otherwise.
 
 The fit: the robust (Huber) sum of squared signed distances of the green points to the union of the three boxes,
-Levenberg-Marquardt with analytic Jacobians, run for many start poses at once (numpy over a leading candidate
-axis). Starts: with a wrist, approach directions spread over the sphere that put the points ahead of the wrist,
-each with four rolls; without one, every principal axis of the points, either sign, as the approach. The
-cheapest are refined; each refined candidate is also scored by free space: model surface that faces the camera and
-lies inside the image must be seen green there, or hidden behind something nearer; model surface projected where
-the camera sees further background counts against it. The lowest combined score wins. With a wrist, the winner
-is then refined once more with its pivot released (all 7 parameters, from inside the basin the wrist found): the
-wrist sphere, fitted to its visible side, is a few millimetres off, and turning about it carries that error into
-the centre point. The released pose is kept where it scores at least as well and its pivot stays within
-``WRIST_SLACK`` of the wrist seen. The winner's origin is the hand position. Too few points, or no candidate that
-explains the image, and the caller reports the hand not visible (see :func:`fit_gripper`'s ``status``).
+Levenberg-Marquardt with analytic Jacobians, run for many start poses at once (numpy over a leading candidate axis).
+Starts: with a wrist, approach directions spread over the sphere that put the points ahead of the wrist, each with four
+rolls; without one, every principal axis of the points, either sign, as the approach. The cheapest are refined; each
+refined candidate is also scored by free space: model surface that faces the camera and lies inside the image must be
+seen green there, or hidden behind something nearer; model surface projected where the camera sees further background
+counts against it. The lowest combined score wins. With a wrist, the winner is then refined once more with its pivot
+released (all 7 parameters, from inside the basin the wrist found): the wrist sphere, fitted to its visible side, is a
+few millimetres off, and turning about it carries that error into the centre point. The released pose is kept where its
+pivot stays within ``WRIST_SLACK`` of the wrist seen (the free-space score is too coarse to judge millimetres: a 1 cm
+sample grid, a 12 mm tolerance). The winner's origin is the hand position. Too few points, or no candidate that explains
+the image, and the caller reports the hand not visible (see :func:`fit_gripper`'s ``status``).
 
 Points are in a levelled frame with the camera at the origin (the observer frame's axes), metres.
 """
@@ -332,12 +332,12 @@ def fit_gripper(
     if wrist is not None:
         # The wrist sphere is fitted to its visible side and lies a few millimetres off, an error the turn about
         # it carries into the centre point. From the basin it found, the green points alone place the hand
-        # (7 parameters); kept where the image agrees at least as well and the pivot stays near the wrist seen.
-        *free, free_cost = refine(points, *pose, model, None, iterations=RELEASED_STEPS)
-        free_total, free_contradicted = score(free, free_cost)
-        pivot = free[1][0] - model.wrist_offset * free[0][0][:, 2]
-        if free_total[0] <= total[best] and np.linalg.norm(pivot - wrist) <= WRIST_SLACK:
-            pose, cost, contradicted, best = tuple(free), free_cost, free_contradicted, 0
+        # (7 parameters), as long as the pivot stays near the wrist the image showed.
+        *released, released_cost = refine(points, *pose, model, None, iterations=RELEASED_STEPS)
+        pivot = released[1][0] - model.wrist_offset * released[0][0][:, 2]
+        if np.linalg.norm(pivot - wrist) <= WRIST_SLACK:
+            pose, cost, best = tuple(released), released_cost, 0
+            contradicted = score(pose, cost)[1]
     rotation, position, opening = (c[0] for c in pose)
     rms = float(np.sqrt(cost[best]))
     status = "model" if rms <= MAX_RMS else "poor_fit"
