@@ -106,3 +106,12 @@ def test_parameter_table_matches_what_the_node_declares(kind):
     node_kind = launcher.NODE_KINDS[kind]
     assert _declared(SRC / node_kind.source) == set(node_kind.parameters)
     assert node_kind.path().exists(), node_kind.path()
+
+
+def test_start_up_times_out_only_when_no_further_subscription_comes_up():
+    progress = launcher.StartupProgress(timeout_s=2.0)
+    # Forty nodes on a loaded machine: one more subscription matched every 1.5 s, 60 s in all, never stalled.
+    assert not any(progress.stalled(matched, 1.5 * matched) for matched in range(40))
+    assert not progress.stalled(39, 58.5 + 1.9)
+    # A hung node: nothing more comes up, and 2 s after the last match the start-up has stalled.
+    assert progress.stalled(39, 58.5 + 2.0)

@@ -143,7 +143,7 @@ IMAGE = "sensor_msgs/msg/Image"
 SOURCES = ("sim", "depth", "both")
 """Detector sources of a graph: ground truth, depth cameras, or both side by side (one detector of each)."""
 EXIT_STARTUP = 3
-"""Exit code of a graph whose subscriptions were not all up within ``ready_timeout_s`` (the sim never started):
+"""Exit code of a graph whose subscriptions stopped coming up for ``ready_timeout_s`` (the sim never started):
 a node hung or died at start-up. Starting the same graph again is safe (``af experiment`` does, once)."""
 DRAIN_S = 2.5
 """Seconds the launcher keeps listening after the sim's schedule is done, before it stops the graph."""
@@ -621,6 +621,25 @@ class LiveWatch:
         self.context.try_shutdown()
 
 
+@dataclass
+class StartupProgress:
+    """Whether a starting graph has stalled: no further subscription matched for ``timeout_s`` seconds.
+
+    A loaded machine brings forty nodes up slowly, one subscription after another; a hung node brings nothing more
+    up. So the timeout runs from the last subscription that matched, not from the start of the graph.
+    """
+
+    timeout_s: float
+    matched: int = -1
+    since: float = 0.0
+
+    def stalled(self, matched: int, now: float) -> bool:
+        """``matched``: subscriptions matched so far; ``now``: seconds of a monotonic clock."""
+        if matched > self.matched:
+            self.matched, self.since = matched, now
+        return now - self.since >= self.timeout_s
+
+
 def readiness(graph: Graph, started: list[NodeSpec], own: dict[str, int]) -> dict[str, int]:
     """Subscribers each topic needs before the sim starts: every started node's subscriptions, the recorder's
     subscriptions to what the started nodes publish, and the launcher's own (``own``)."""
@@ -685,10 +704,14 @@ def run_graph(graph: Graph, console: Console) -> int:
             if node.kind == "sim":
                 need = readiness(graph, graph.nodes[:-1], own)
                 ok = False
-                while not stop_requested and time.monotonic() - began < settings["ready_timeout_s"]:
+                startup = StartupProgress(settings["ready_timeout_s"])
+                while not stop_requested:
                     watch.spin(0.1)
-                    if all(watch.subscribers(t) >= n for t, n in need.items()):
+                    matched = sum(min(watch.subscribers(t), n) for t, n in need.items())
+                    if matched == sum(need.values()):
                         ok = True
+                        break
+                    if startup.stalled(matched, time.monotonic()):
                         break
                     dead = [p for p in group.processes if not p.running()]
                     if dead:
