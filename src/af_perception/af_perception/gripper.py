@@ -328,20 +328,22 @@ def fit_gripper(
     rotations, positions, openings, cost = refine(points, *candidates, model, wrist, iterations=FINE_STEPS)
     total, contradicted = score((rotations, positions, openings), cost)
     best = int(np.argmin(total))
-    pose = (rotations[best : best + 1], positions[best : best + 1], openings[best : best + 1])
+    rotation, position, opening = rotations[best], positions[best], openings[best]
+    best_cost, contradiction = cost[best], contradicted[best]
     if wrist is not None:
         # The wrist sphere is fitted to its visible side and lies a few millimetres off, an error the turn about
         # it carries into the centre point. From the basin it found, the green points alone place the hand
         # (7 parameters), as long as the pivot stays near the wrist the image showed.
-        *released, released_cost = refine(points, *pose, model, None, iterations=RELEASED_STEPS)
+        *released, released_cost = refine(
+            points, rotation[None], position[None], np.array([opening]), model, None, iterations=RELEASED_STEPS
+        )
         pivot = released[1][0] - model.wrist_offset * released[0][0][:, 2]
         if np.linalg.norm(pivot - wrist) <= WRIST_SLACK:
-            pose, cost, best = tuple(released), released_cost, 0
-            contradicted = score(pose, cost)[1]
-    rotation, position, opening = (c[0] for c in pose)
-    rms = float(np.sqrt(cost[best]))
+            (rotation,), (position,), (opening,) = released
+            best_cost, contradiction = released_cost[0], score(released, released_cost)[1][0]
+    rms = float(np.sqrt(best_cost))
     status = "model" if rms <= MAX_RMS else "poor_fit"
-    return GripperFit(position, rotation, float(opening), rms, float(contradicted[best]), wrist is not None, status)
+    return GripperFit(position, rotation, float(opening), rms, float(contradiction), wrist is not None, status)
 
 
 def posed_surface(rotations, positions, openings, model: GripperModel, step: float = 0.01):
