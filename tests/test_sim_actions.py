@@ -64,15 +64,19 @@ def test_push_at_minus_90_moves_the_cylinder_away_upright(runner):
     assert not result.grasped
 
 
-def test_off_axis_push_turns_the_horizontal_cylinder_about_its_axis(runner):
-    # The round end faces the robot, so a push at -90 mostly slides it along its axis; 15 degrees off axis the
-    # finger catches the rim and the cylinder turns about its own axis while it moves (it slips as it turns).
-    result = run(runner, "push", "horizontal_cylinder", -105.0, study="multi")
-    assert np.linalg.norm(result.effect[:2]) > 0.03
-    turn = Rotation.from_quat(result.object_final_orientation) * Rotation.from_quat(result.object_orientations[0]).inv()
-    axis = Rotation.from_quat(result.object_orientations[0]).apply([1.0, 0.0, 0.0])
-    assert abs(math.degrees(turn.as_rotvec() @ axis)) > 45.0
-    assert abs(result.effect[2]) < 0.005  # still lying on the table
+def test_push_at_minus_90_rolls_the_horizontal_cylinder_out_sideways(runner):
+    # P1, on the 6 cm circle, lies over the near end of the 13 cm cylinder lying along x: the closed fingers come
+    # down on its rim at the 6.5 cm push height and squeeze it out sideways, turning it about its own axis.
+    result = run(runner, "push", "horizontal_cylinder", -90.0, study="multi")
+    start = Rotation.from_quat(result.object_orientations[0])
+    end = Rotation.from_quat(result.object_final_orientation)
+    axis_before, axis_after = start.apply([1.0, 0.0, 0.0]), end.apply([1.0, 0.0, 0.0])
+    assert result.effect[0] > 0.03  # away from the robot
+    assert abs(result.effect[1]) > 0.02  # and across its axis
+    turn = math.degrees((end * start.inv()).as_rotvec() @ axis_before)
+    assert abs(turn) > 30.0, turn
+    assert math.degrees(math.acos(min(1.0, axis_before @ axis_after))) < 15.0  # still lying along x
+    assert abs(result.effect[2]) < 0.005
 
 
 def test_push_direction_follows_the_angle(runner):

@@ -1,4 +1,5 @@
-"""Success rates over random trials (thesis ranges): poke knocks the cylinder over, grasps reach their goals.
+"""Success rates over random trials (thesis ranges): poke knocks the cylinder over, grasps reach their goals, push
+rolls the horizontal cylinder aside.
 
 ``AF_SIM_STATISTICS_TRIALS`` sets the trials per case (default 10 for grasps, poke always at least 50); the
 figures in docs/simulation.md were measured with ``AF_SIM_STATISTICS_TRIALS=50`` (and with 10 per grasp case).
@@ -10,6 +11,7 @@ import os
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from af_sim import trial
 
@@ -56,3 +58,24 @@ def test_grasp_actions_reach_their_goal(runner, study, setting, action, object_t
     rate = np.mean(np.array(distances) < GOAL_TOLERANCE)
     print(f"{study} {setting} {action} {object_type}: {rate:.0%} of {TRIALS} within 5 cm of the goal")
     assert rate >= 0.95, distances
+
+
+@pytest.mark.parametrize("setting", trial.SETTINGS)
+def test_push_rolls_the_horizontal_cylinder_aside(runner, setting):
+    # Its near end lies under P1: the fingers come down on it and squeeze it out sideways, turning it about its
+    # axis. It must not be flung across the table (the hand once came down through it and shot it 68 cm).
+    count = max(TRIALS, 30)
+    aside, turns, distances = [], [], []
+    for seed in seeds(f"push{setting}", count):
+        result = runner.run(trial.make_trial_spec("push", "horizontal_cylinder", study="multi", setting=setting, seed=seed))
+        start = Rotation.from_quat(result.object_orientations[0])
+        end = Rotation.from_quat(result.object_final_orientation)
+        turns.append(np.degrees(abs((end * start.inv()).as_rotvec() @ start.apply([1.0, 0.0, 0.0]))))
+        aside.append(abs(result.effect[1]))
+        distances.append(np.linalg.norm(result.effect[:2]))
+    aside_rate, turn_rate = np.mean(np.array(aside) > 0.02), np.mean(np.array(turns) > 15.0)
+    print(f"multi {setting} push horizontal_cylinder, {count} trials: {aside_rate:.0%} over 2 cm aside, {turn_rate:.0%} "
+          f"turned over 15 degrees (median {np.median(turns):.0f}), farthest {max(distances) * 100:.1f} cm")  # fmt: skip
+    assert aside_rate >= 0.85
+    assert turn_rate >= 0.5
+    assert max(distances) < 0.2

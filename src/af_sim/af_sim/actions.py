@@ -21,9 +21,9 @@ between robot and object and a push at -90 moves the object straight away from t
 Via-points (the gripper centre point, :func:`af_sim.robot.gripper_link`): P0 the start configuration's
 gripper position, P1 on the 6 cm circle (raised 5 cm for top-down grasps, see :data:`TOP_DOWN_P1_LIFT`),
 P2 the object centre, P3 the point opposite P1 (push, poke) or the action's goal (grasp actions). Push and
-poke contact at fixed heights above the table (push: the object's centre height, 6.5 cm for the 13 cm
-cylinder; poke: 11.5 cm) with the closed gripper pointing down, leaning 30 degrees forward, the side of the
-closed fingers leading. Grasp actions approach with the gripper pitched 90 degrees (horizontal, the
+poke run at fixed heights above the table (:data:`CONTACT_HEIGHT`: 6.5 cm and 11.5 cm, for every object, so P2
+lies above the centre of the 5.8 cm sphere and horizontal cylinder) with the closed gripper pointing down,
+leaning 30 degrees forward, the side of the closed fingers leading. Grasp actions approach with the gripper pitched 90 degrees (horizontal, the
 vertical cylinder) or 160 degrees (70 degrees below the horizontal: sphere and horizontal cylinder), with the
 fingers closing across the approach direction.
 
@@ -54,8 +54,9 @@ from af_sim.world import TABLE_TOP_Z, World
 
 APPROACH_RADIUS = 0.06
 """Radius of the via-point circle around the object, m."""
-POKE_HEIGHT = 0.115
-"""Poke contact height above the table top, m."""
+CONTACT_HEIGHT = {"push": 0.065, "poke": 0.115}
+"""Height of P1, P2 and P3 above the table top for push and poke, m (thesis 4.2: 6.5 cm and 11.5 cm, whatever the
+object: half way up the 13 cm cylinder and near its top)."""
 SAMPLE_INTERVALS = 20
 """Spline samples per action (21 commanded configurations, P0 included)."""
 CARRY_HEIGHT = 0.10
@@ -177,7 +178,7 @@ def via_points(action: str, object_type: str, angle_deg: float, object_position,
     ``p0`` (3,) the start gripper position."""
     spec = ACTIONS[action]
     centre = np.asarray(object_position, dtype=float)
-    height = centre[2] if action != "poke" else TABLE_TOP_Z + POKE_HEIGHT
+    height = TABLE_TOP_Z + CONTACT_HEIGHT[action] if action in CONTACT_HEIGHT else centre[2]
     contact = np.array([centre[0], centre[1], height])
     p1 = contact + APPROACH_RADIUS * p1_direction(angle_deg)
     if spec.grasp and GRIPPER_ANGLE_DEG[object_type] > 90.0:
