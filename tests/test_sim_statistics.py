@@ -67,15 +67,17 @@ def test_push_rolls_the_horizontal_cylinder_aside(runner, setting):
     count = max(TRIALS, 30)
     aside, turns, distances = [], [], []
     for seed in seeds(f"push{setting}", count):
-        result = runner.run(trial.make_trial_spec("push", "horizontal_cylinder", study="multi", setting=setting, seed=seed))
+        spec = trial.make_trial_spec("push", "horizontal_cylinder", study="multi", setting=setting, seed=seed)
+        result = runner.run(spec)
         start = Rotation.from_quat(result.object_orientations[0])
         end = Rotation.from_quat(result.object_final_orientation)
         turns.append(np.degrees(abs((end * start.inv()).as_rotvec() @ start.apply([1.0, 0.0, 0.0]))))
         aside.append(abs(result.effect[1]))
         distances.append(np.linalg.norm(result.effect[:2]))
     aside_rate, turn_rate = np.mean(np.array(aside) > 0.02), np.mean(np.array(turns) > 15.0)
-    print(f"multi {setting} push horizontal_cylinder, {count} trials: {aside_rate:.0%} over 2 cm aside, {turn_rate:.0%} "
-          f"turned over 15 degrees (median {np.median(turns):.0f}), farthest {max(distances) * 100:.1f} cm")  # fmt: skip
+    print(f"multi {setting} push horizontal_cylinder, {count} trials: {aside_rate:.0%} over 2 cm aside, "
+          f"{turn_rate:.0%} turned over 15 degrees (median {np.median(turns):.0f}), "
+          f"farthest {max(distances) * 100:.1f} cm")  # fmt: skip
     assert aside_rate >= 0.85
     assert turn_rate >= 0.5
     assert max(distances) < 0.2

@@ -23,9 +23,11 @@ gripper position, P1 on the 6 cm circle (raised 5 cm for top-down grasps, see :d
 P2 the object centre, P3 the point opposite P1 (push, poke) or the action's goal (grasp actions). Push and
 poke run at fixed heights above the table (:data:`CONTACT_HEIGHT`: 6.5 cm and 11.5 cm, for every object, so P2
 lies above the centre of the 5.8 cm sphere and horizontal cylinder) with the closed gripper pointing down,
-leaning 30 degrees forward, the side of the closed fingers leading. Grasp actions approach with the gripper pitched 90 degrees (horizontal, the
-vertical cylinder) or 160 degrees (70 degrees below the horizontal: sphere and horizontal cylinder), with the
-fingers closing across the approach direction.
+leaning 30 degrees forward, the side of the closed fingers leading. (The lying cylinder's 6.5 cm half-length
+reaches past the circle, so P1 lies over its near end: the fingers come down on its rim and squeeze it out
+sideways.) Grasp actions approach with the gripper pitched 90 degrees (horizontal, the vertical cylinder) or
+160 degrees (70 degrees below the horizontal: sphere and horizontal cylinder), with the fingers closing across
+the approach direction.
 
 Inverse kinematics: damped least squares over the torso (2 joints, down-weighted) and the left arm (7 joints)
 at every via-point, position and orientation, each started from the previous via-point's solution. The
