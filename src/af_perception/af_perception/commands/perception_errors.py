@@ -4,8 +4,9 @@ and action, for the gripper and the object, with the fraction of unseen samples,
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
+
+from tqdm import tqdm
 
 from af_core.cli import UsageError
 from af_core.topics import parse_viewpoints
@@ -46,11 +47,9 @@ def run(args) -> int:
         raise UsageError(str(error)) from None
     table = ErrorTable()
     with TrialRunner() as runner, SimScene("multi") as scene:
-        for n, spec in enumerate(specs, 1):
+        for spec in tqdm(specs, desc="trials", unit="trial"):
             result = runner.run(spec)
             table.add(spec.object_type, spec.action, perceive_trial(scene, result, viewpoints, "depth", downsample))
-            print(f"\r{n}/{len(specs)} trials", end="", file=sys.stderr, flush=True)
-    print(file=sys.stderr)
     for path in table.write(args.out):
         print(path)
     return 0
