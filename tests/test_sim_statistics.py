@@ -1,8 +1,9 @@
 """Success rates over random trials (thesis ranges): poke knocks the cylinder over, grasps reach their goals, push
 rolls the horizontal cylinder aside.
 
-``AF_SIM_STATISTICS_TRIALS`` sets the trials per case (default 10 for grasps, poke always at least 50); the
-figures in docs/simulation.md were measured with ``AF_SIM_STATISTICS_TRIALS=50`` (and with 10 per grasp case).
+``AF_SIM_STATISTICS_TRIALS`` sets the trials per case (default 10 for grasps, poke always at least 50, the
+horizontal cylinder's push at least 30); the figures in docs/simulation.md were measured with
+``AF_SIM_STATISTICS_TRIALS=50`` (and with 10 per grasp case).
 """
 
 from __future__ import annotations
@@ -63,7 +64,7 @@ def test_grasp_actions_reach_their_goal(runner, study, setting, action, object_t
 @pytest.mark.parametrize("setting", trial.SETTINGS)
 def test_push_rolls_the_horizontal_cylinder_aside(runner, setting):
     # Its near end lies under P1: the fingers come down on it and squeeze it out sideways, turning it about its
-    # axis. It must not be flung across the table (the hand once came down through it and shot it 68 cm).
+    # axis. It must not be flung across the table (the hand once came down through it and shot it 83 cm).
     count = max(TRIALS, 30)
     aside, turns, distances = [], [], []
     for seed in seeds(f"push{setting}", count):
