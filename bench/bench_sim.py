@@ -3,7 +3,8 @@
 For each action (on the vertical cylinder, the objects of its study) runs trials with random angles and
 positions in one reused pybullet world and prints trials per second, the time split between planning (IK and
 splines) and execution (physics at 240 Hz), and the ratio to real time: a trial lasts 20 sample intervals plus
-1 s of settling of simulated time, so real time allows 1 / duration trials per second.
+the settling until the object is at rest (at most 1 s) of simulated time, so real time allows 1 / duration trials
+per second.
 
 Run: .venv/bin/python bench/bench_sim.py [--trials 20]
 """
@@ -52,7 +53,10 @@ def main() -> None:
     rate, realtime = count / (plan_s + execute_s), count / sim_s
     print(f"{'overall':<16}{rate:>10.1f}{plan_s / count * 1e3:>10.1f}{execute_s / count * 1e3:>12.1f}"
           f"{realtime:>20.2f}{rate / realtime:>13.1f}")  # fmt: skip
-    print(f"physics: {actions.SAMPLE_INTERVALS} intervals per action at 240 Hz plus {trial.SETTLE_TIME} s settling")
+    print(
+        f"physics: {actions.SAMPLE_INTERVALS} intervals per action at 240 Hz plus settling until the object is at rest"
+        f" (at most {trial.SETTLE_TIME} s)"
+    )
 
 
 if __name__ == "__main__":
