@@ -173,7 +173,7 @@ def test_full_graph_restarts_a_killed_detector_and_stops_cleanly_on_sigint(tmp_p
         expected = {"camera_0", "camera_180", "detector_0", "detector_180", "af_transformer", "af_predictor"}
         assert set(nodes) == {*expected, "sim_node"}, nodes
         seen.update({p.pid: p for p in nodes.values()})
-        assert wait_until(lambda: "[live] observer_180: trial" in output(launcher), timeout=30), output(launcher)
+        assert wait_until(lambda: "[live] observer_180 AF: trial" in output(launcher), timeout=30), output(launcher)
         assert "[detector_180] " in output(launcher) and (tmp_path / "logs" / "detector_180.log").stat().st_size > 0
 
         victim = nodes["detector_180"]

@@ -6,5 +6,6 @@ echo "[test] ruff check"
 .venv/bin/ruff check src tests bench
 echo "[test] ruff format --check"
 .venv/bin/ruff format --check src tests bench
+bash tools/browser.sh
 echo "[test] pytest"
 exec .venv/bin/python -m pytest "$@"

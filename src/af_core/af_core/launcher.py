@@ -121,6 +121,10 @@ FIXED_NAMES = {
 }
 """ROS node names of the single nodes (the names the nodes give themselves); per-observer nodes are
 ``camera_<k>`` and ``detector_<k>`` with ``k`` as in the topic names (``detector_m90``)."""
+SECOND_PREDICTOR = "af_predictor_2"
+"""The node name of the second model's predictor (``af up --model AF --model EF``); both publish on each
+observer's ``prediction`` topic, and the messages say their frame kind."""
+MAX_MODELS = 2
 
 LAUNCHER_DEFAULTS: dict[str, Any] = {
     "observers": "all",
@@ -255,6 +259,8 @@ def classify(name: str) -> tuple[str, int | None]:
     for kind, fixed in FIXED_NAMES.items():
         if name == fixed:
             return kind, None
+    if name == SECOND_PREDICTOR:
+        return "predictor", None
     match = re.fullmatch(r"(camera|detector|sim_detector)_(m?\d+)", name)
     if match:
         try:
@@ -265,7 +271,16 @@ def classify(name: str) -> tuple[str, int | None]:
             suffixes = ", ".join(map(observer_suffix, topics.VIEWPOINTS_DEG))
             raise ConfigError(f"unknown observer in node {name!r}: observers are {suffixes}")
         return match.group(1).removeprefix("sim_"), viewpoint
-    known = [*FIXED_NAMES.values(), "camera_<k>", "detector_<k>", "sim_detector_<k>", LAUNCHER_KEY, "/**", "/*"]
+    known = [
+        *FIXED_NAMES.values(),
+        SECOND_PREDICTOR,
+        "camera_<k>",
+        "detector_<k>",
+        "sim_detector_<k>",
+        LAUNCHER_KEY,
+        "/**",
+        "/*",
+    ]
     raise ConfigError(f"unknown node {name!r}: expected one of {', '.join(known)}")
 
 
@@ -309,6 +324,7 @@ def load_config(path: Path) -> dict[str, dict[str, Any]]:
 
 def _candidate_names() -> dict[str, tuple[str, int | None]]:
     names = {fixed: (kind, None) for kind, fixed in FIXED_NAMES.items()}
+    names[SECOND_PREDICTOR] = ("predictor", None)
     for viewpoint in topics.VIEWPOINTS_DEG:
         for prefix, kind in (("camera", "camera"), ("detector", "detector"), ("sim_detector", "detector")):
             names[f"{prefix}_{observer_suffix(viewpoint)}"] = (kind, viewpoint)
@@ -373,6 +389,18 @@ def _viewpoints(value: Any) -> list[int]:
         raise ConfigError(f"unknown observer in 'observers': {error}") from None
 
 
+def models(value: Any) -> list[Path]:
+    """The model files of the launcher's ``model`` setting: a path, a comma-separated pair (``af.afm,ef.afm``)
+    or a list; at most :data:`MAX_MODELS` (an AF and an EF model, shown side by side); raises ConfigError."""
+    items = value if isinstance(value, (list, tuple)) else [value]
+    paths = [Path(part.strip()) for item in items for part in str(item or "").split(",") if part.strip()]
+    if len(paths) > MAX_MODELS:
+        raise ConfigError(
+            f"launcher parameter 'model': at most {MAX_MODELS} model files (an AF and an EF model), got {len(paths)}"
+        )
+    return paths
+
+
 def build_graph(config_path: Path | None, cli: dict[str, Any]) -> Graph:
     """Read and validate the configuration, apply the command-line options; nothing starts."""
     config_path = Path(config_path) if config_path else default_config_path()
@@ -401,15 +429,14 @@ def build_graph(config_path: Path | None, cli: dict[str, Any]) -> Graph:
             overrides = {"viewpoint_deg": k, "source": "sim"}
         nodes.append(NodeSpec(name, "detector", k, overrides))
     nodes.append(NodeSpec(FIXED_NAMES["transformer"], "transformer", None, {"viewpoints": viewpoints}))
-    if settings["model"]:
-        model = Path(settings["model"])
+    for name, model in zip((FIXED_NAMES["predictor"], SECOND_PREDICTOR), models(settings["model"]), strict=False):
         if not model.is_file():
             raise ConfigError(f"model {model} does not exist (write one with 'af train')")
         overrides = {"model_path": str(model.resolve()), "viewpoints": viewpoints}
         if settings["source"] == "both":
             # Windows of both sources arrive; the model predicts those of the source it was trained on.
             overrides["window_source"] = "model"
-        nodes.append(NodeSpec(FIXED_NAMES["predictor"], "predictor", None, overrides))
+        nodes.append(NodeSpec(name, "predictor", None, overrides))
     if settings["record"]:
         record = Path(settings["record"])
         if record.exists():
@@ -469,7 +496,11 @@ def write_overrides(node: NodeSpec, directory: Path) -> Path:
 
 
 class Console:
-    """Prefixed node lines and the live table; on a TTY the table stays at the bottom, redrawn in place."""
+    """Prefixed node lines and the live table; on a TTY the table stays at the bottom, redrawn in place, and the
+    nodes' routine ``[INFO]`` lines (their periodic counts) go to their log files only: warnings, errors and
+    anything else a node prints still show. Into a pipe or file every line is written."""
+
+    QUIET = ("[INFO]", "[DEBUG]")
 
     def __init__(self, stream=None):
         self.stream = stream or sys.stdout
@@ -489,6 +520,8 @@ class Console:
             self.drawn = len(self.table)
 
     def node_line(self, name: str, line: str) -> None:
+        if self.tty and line.lstrip().startswith(self.QUIET):
+            return  # in logs/<name>.log already (the process group tees it there)
         self.say(f"[{name}] {line}")
 
     def say(self, text: str) -> None:
@@ -515,8 +548,89 @@ class Console:
             self.stream.flush()
 
 
+FRAME_ORDER = ("af", "ef")
+
+
+@dataclass
+class LiveState:
+    """What the live view shows: windows per observer, the true action of each trial and, per observer and frame
+    kind (a column group per model: AF beside EF), the last prediction and the running accuracy."""
+
+    viewpoints: list[int]
+    predictions: bool
+    truth: dict[int, str] = field(default_factory=dict)
+    trials_ended: int = 0
+    windows: dict[int, int] = field(default_factory=lambda: defaultdict(int))
+    last: dict[tuple[int, str], tuple[int, str, float, str]] = field(default_factory=dict)
+    correct: dict[tuple[int, str], int] = field(default_factory=lambda: defaultdict(int))
+    total: dict[tuple[int, str], int] = field(default_factory=lambda: defaultdict(int))
+    seen: set[tuple[int, str, int]] = field(default_factory=set)
+    shared: set[str] = field(default_factory=set)
+    """Frame kinds predicted twice for the same trial and observer: two models of one frame share a column."""
+
+    def on_prediction(self, viewpoint: int, trial_id: int, frame: str, action: str, confidence: float) -> None:
+        key = (viewpoint, frame, trial_id)
+        if key in self.seen:
+            self.shared.add(frame)
+            return  # counted once: the column cannot tell two models of one frame apart
+        self.seen.add(key)
+        true = self.truth.get(trial_id, "?")
+        self.last[(viewpoint, frame)] = (trial_id, action, confidence, true)
+        if true != "?":
+            self.total[(viewpoint, frame)] += 1
+            self.correct[(viewpoint, frame)] += int(true == action)
+
+    def frames(self) -> list[str]:
+        """The frame kinds predicted so far, AF first."""
+        kinds = {frame for _, frame in self.last}
+        return sorted(kinds, key=lambda k: (FRAME_ORDER.index(k) if k in FRAME_ORDER else len(FRAME_ORDER), k))
+
+    def _accuracy(self, key: tuple[int, str]) -> str:
+        if not self.total[key]:
+            return "-"
+        return f"{self.correct[key] / self.total[key]:.2f} ({self.correct[key]}/{self.total[key]})"
+
+    def table(self) -> list[str]:
+        """The terminal table: a row per observer; with predictions the last trial and its true action, then per
+        frame kind the recognised action, its confidence and the running accuracy."""
+        if not self.predictions:
+            head = f"{'observer':<14}{'windows':>8}   trials ended: {self.trials_ended}"
+            return [head, *(f"{topics.observer_name(k):<14}{self.windows[k]:>8}" for k in self.viewpoints)]
+        frames = self.frames() or [""]  # before the first prediction: one empty group
+        head = f"{'observer':<14}{'trial':>6}  {'true':<14}"
+        head += "".join(
+            f"| {(frame.upper() + ' recognised').strip():<16}{'conf':>5}  {'accuracy':<13}" for frame in frames
+        )
+        rows = [head.rstrip()]
+        for k in self.viewpoints:
+            latest = [self.last[(k, f)] for f in frames if (k, f) in self.last]
+            trial, true = max(latest)[0::3] if latest else ("-", "-")
+            row = f"{topics.observer_name(k):<14}{trial!s:>6}  {true:<14}"
+            for frame in frames:
+                _, action, confidence, _ = self.last.get((k, frame), ("-", "-", None, "-"))
+                conf = "-" if confidence is None else f"{confidence:.2f}"
+                row += f"| {action:<16}{conf:>5}  {self._accuracy((k, frame)):<13}"
+            rows.append(row.rstrip())
+        return rows
+
+    def plain(self) -> list[str]:
+        """One self-describing line per observer and frame kind (what a log or a pipe gets instead of the table)."""
+        if not self.predictions:
+            return [f"{topics.observer_name(k)}: {self.windows[k]} windows" for k in self.viewpoints]
+        lines = []
+        for k in self.viewpoints:
+            for frame in self.frames():
+                if (k, frame) in self.last:
+                    trial, action, confidence, true = self.last[(k, frame)]
+                    lines.append(
+                        f"{topics.observer_name(k)} {frame.upper()}: trial {trial} recognised {action} (confidence "
+                        f"{confidence:.2f}), true {true}, accuracy {self._accuracy((k, frame))}"
+                    )
+        return lines
+
+
 class LiveWatch:
-    """An rclpy node in the launcher: readiness (subscriber counts) and the live table per observer."""
+    """An rclpy node in the launcher: readiness (subscriber counts) and the :class:`LiveState` of the graph."""
 
     def __init__(self, viewpoints: list[int], predictions: bool):
         import rclpy
@@ -531,14 +645,7 @@ class LiveWatch:
         self.node = rclpy.create_node("af_launcher_watch", context=self.context)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.viewpoints = viewpoints
-        self.predictions = predictions
-        self.truth: dict[int, str] = {}
-        self.trials_ended = 0
-        self.windows: dict[int, int] = defaultdict(int)
-        self.last: dict[int, Any] = {}
-        self.correct: dict[int, int] = defaultdict(int)
-        self.total: dict[int, int] = defaultdict(int)
+        self.state = LiveState(viewpoints, predictions)
         self.first_prediction: float | None = None
         self.first_window: float | None = None
         latched = QoSProfile(
@@ -560,21 +667,17 @@ class LiveWatch:
 
     def _on_event(self, msg) -> None:
         if msg.event == msg.START:
-            self.truth[msg.trial_id] = msg.action
+            self.state.truth[msg.trial_id] = msg.action
         else:
-            self.trials_ended += 1
+            self.state.trials_ended += 1
 
     def _on_window(self, viewpoint: int, msg) -> None:
-        self.windows[viewpoint] += 1
+        self.state.windows[viewpoint] += 1
         self.first_window = self.first_window or time.monotonic()
 
     def _on_prediction(self, viewpoint: int, msg) -> None:
         self.first_prediction = self.first_prediction or time.monotonic()
-        true = self.truth.get(msg.trial_id, "?")
-        self.last[viewpoint] = (msg.trial_id, msg.action, msg.confidence, true)
-        if true != "?":
-            self.total[viewpoint] += 1
-            self.correct[viewpoint] += int(true == msg.action)
+        self.state.on_prediction(viewpoint, int(msg.trial_id), msg.frame_kind, msg.action, float(msg.confidence))
 
     def subscribers(self, topic: str) -> int:
         return self.node.count_subscribers(topic)
@@ -583,37 +686,6 @@ class LiveWatch:
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
-
-    def table(self) -> list[str]:
-        if not self.predictions:
-            head = f"{'observer':<14}{'windows':>8}   trials ended: {self.trials_ended}"
-            return [head, *(f"{topics.observer_name(k):<14}{self.windows[k]:>8}" for k in self.viewpoints)]
-        rows = [f"{'observer':<14}{'trial':>6}  {'recognised':<16}{'conf':>5}  {'true':<16}{'accuracy':>12}"]
-        for k in self.viewpoints:
-            trial, action, confidence, true = self.last.get(k, ("-", "-", float("nan"), "-"))
-            accuracy = f"{self.correct[k]}/{self.total[k]}" if self.total[k] else "-"
-            if self.total[k]:
-                accuracy = f"{self.correct[k] / self.total[k]:.2f} ({accuracy})"
-            rows.append(
-                f"{topics.observer_name(k):<14}{trial!s:>6}  {action:<16}{confidence:5.2f}  {true:<16}{accuracy:>12}"
-            )
-        return rows
-
-    def plain(self) -> list[str]:
-        """One self-describing line per observer (what a log or a pipe gets instead of the table)."""
-        if not self.predictions:
-            return [f"{topics.observer_name(k)}: {self.windows[k]} windows" for k in self.viewpoints]
-        lines = []
-        for k in self.viewpoints:
-            if k in self.last:
-                trial, action, confidence, true = self.last[k]
-                accuracy = f"{self.correct[k] / self.total[k]:.2f}" if self.total[k] else "-"
-                accuracy += f" ({self.correct[k]}/{self.total[k]})"
-                lines.append(
-                    f"{topics.observer_name(k)}: trial {trial} recognised {action} (confidence {confidence:.2f}), "
-                    f"true {true}, accuracy {accuracy}"
-                )
-        return lines
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -694,6 +766,8 @@ def run_graph(graph: Graph, console: Console) -> int:
     by_name = {}
     try:
         console.say(f"[launcher] domain {env.get('ROS_DOMAIN_ID', '0')}, logs in {out / 'logs'}, pid {os.getpid()}")
+        if console.tty:
+            console.say(f"[launcher] the nodes' [INFO] lines go to {out / 'logs'} only, while the table is shown")
         own = {topics.observer_topic(k, "window"): 1 for k in graph.viewpoints}
         if settings["model"]:
             own.update({topics.observer_topic(k, "prediction"): 1 for k in graph.viewpoints})
@@ -740,11 +814,18 @@ def run_graph(graph: Graph, console: Console) -> int:
             console.say(f"[launcher] started {node.name} (pid {process.pid})")
         sim_name = FIXED_NAMES["sim"]
         last_view = 0.0
+        warned: set[str] = set()
         while not stop_requested and not unclean[-1:] == ["startup"]:
             watch.spin(0.1)
             if time.monotonic() - last_view >= settings["view_period_s"]:
-                console.show(watch.table(), watch.plain())
+                console.show(watch.state.table(), watch.state.plain())
                 last_view = time.monotonic()
+                for frame in sorted(watch.state.shared - warned):
+                    warned.add(frame)
+                    console.say(
+                        f"[launcher] two models predict in the {frame.upper()} frame: the table counts each trial "
+                        "once (give one AF and one EF model to see them side by side)"
+                    )
             finished = False
             for process in list(group.processes):
                 if process.running():
@@ -779,7 +860,7 @@ def run_graph(graph: Graph, console: Console) -> int:
                 break
         if stop_requested:
             console.say(f"[launcher] {stop_requested[0]}: stopping the graph")
-        console.show(watch.table(), watch.plain())
+        console.show(watch.state.table(), watch.state.plain())
         if watch.first_prediction is not None:
             console.say(f"[launcher] first prediction {watch.first_prediction - began:.1f} s after start")
     finally:

@@ -121,6 +121,20 @@ class Profile:
         return len(self.study_actions(study)) * len(self.study_objects(study))
 
 
+def profile_from_settings(settings: dict[str, Any]) -> tuple[Profile, tuple[str, ...]]:
+    """The profile and sources an experiment directory records (``profile.json``, ``results.json``'s
+    ``settings``); raises ``ValueError`` naming what does not fit."""
+    fields = {name: settings[name] for name in Profile.__dataclass_fields__ if name in settings}
+    try:
+        fields["studies"] = tuple(Study(**study) for study in fields["studies"])
+        for name in ("seeds", "observers", "actions", "objects"):
+            if name in fields:
+                fields[name] = tuple(fields[name])
+        return Profile(**fields), tuple(settings.get("sources", SOURCES))
+    except (KeyError, TypeError) as error:
+        raise ValueError(f"the recorded settings do not describe a profile: {error}") from None
+
+
 THESIS_SEEDS = (7, 13, 26, 32, 48, 56, 5, 357, 9, 845)
 SINGLE = Study("single", "mixed")
 MULTI_FIXED, MULTI_VARIABLE = Study("multi", "fixed"), Study("multi", "variable")

@@ -124,7 +124,12 @@ class PredictorNode(Node):
             for k in viewpoints
         ]
         self.report = CountReport(
-            self, self.counts, name=NODE_NAME, what="windows", information=INFORMATION_COUNTS, period=summary_period
+            self,
+            self.counts,
+            name=self.get_name(),
+            what="windows",
+            information=INFORMATION_COUNTS,
+            period=summary_period,
         )
         layout = self.model.layout
         self.get_logger().info(

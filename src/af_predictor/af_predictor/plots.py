@@ -1,5 +1,10 @@
 """Thesis-style result figures (figures 14-24): rows accuracy, angle error, effect error; a column per object;
-x the viewpoint difference; a line per action with its standard-deviation band over the seeds."""
+x the viewpoint difference; a line per action with its standard-deviation band over the seeds.
+
+Every figure is written three times side by side: PNG at 300 dpi, SVG and PDF (vector, fonts embedded), without
+dates in the files so that redrawing the same data gives the same bytes. Legends sit outside the axes, where
+they cannot cover a curve.
+"""
 
 from __future__ import annotations
 
@@ -12,18 +17,51 @@ import matplotlib
 matplotlib.use("Agg")  # files only: no display on robots, CI or containers
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 ROWS = (("accuracy", "accuracy"), ("angle_rmse_deg", "angle RMSE (deg)"), ("effect_rmse_cm", "effect RMSE (cm)"))
+FORMATS = ("png", "svg", "pdf")
+PNG_DPI = 300
+"""Journals ask for 300 dpi for line art with text."""
+GAP_MARKER = "x"
+"""Drawn on the x axis of an error row where a viewpoint has windows but no correct recognition (no error)."""
+_METADATA = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}
+STYLE = {"pdf.fonttype": 42, "svg.fonttype": "path", "svg.hashsalt": "af-mirror"}
+"""TrueType fonts in PDFs (editable text), text as paths in SVGs (no font needed to show it), stable ids."""
+
+
+def save_figure(fig: Figure, path: str | Path) -> Path:
+    """Write ``fig`` as ``path`` with the suffixes png, svg and pdf, close it and return the PNG's path."""
+    png = Path(path).with_suffix(".png")
+    with matplotlib.rc_context(STYLE):
+        for suffix in FORMATS:
+            fig.savefig(png.with_suffix(f".{suffix}"), dpi=PNG_DPI, metadata=_METADATA[suffix])
+    plt.close(fig)
+    return png
 
 
 def _series(values: list[float | None]) -> np.ndarray:
     return np.array([np.nan if v is None else v for v in values], dtype=float)
 
 
-def plot_results(results: dict[str, Any], path: str | Path) -> Path:
-    """Draw ``results`` (the structure of :func:`af_predictor.evaluate.evaluate`) into the image file ``path``."""
+def gaps(results: dict[str, Any], metric: str, obj: str, action: str) -> list[int]:
+    """Viewpoints (degrees, report axis) where ``metric`` (an error) has no value though windows were scored
+    there: no seed recognised any of them, so there is no error to average."""
+    accuracy = results["accuracy"][obj][action]["mean"]
+    values = results[metric][obj][action]["mean"]
+    return [
+        v for v, a, e in zip(results["viewpoints_deg"], accuracy, values, strict=True) if a is not None and e is None
+    ]
+
+
+def results_figure(results: dict[str, Any]) -> Figure:
+    """The figure of ``results`` (the structure of :func:`af_predictor.evaluate.evaluate`)."""
     objects, actions, x = results["objects"], results["actions"], results["viewpoints_deg"]
-    fig, axes = plt.subplots(len(ROWS), len(objects), figsize=(4.2 * len(objects), 8.5), squeeze=False, sharex=True)
+    fig, axes = plt.subplots(
+        len(ROWS), len(objects), figsize=(4.2 * len(objects), 9.0), squeeze=False, sharex=True, layout="constrained"
+    )
+    handles: dict[str, Any] = {}
     for col, obj in enumerate(objects):
         for row, (metric, label) in enumerate(ROWS):
             ax = axes[row][col]
@@ -31,36 +69,56 @@ def plot_results(results: dict[str, Any], path: str | Path) -> Path:
                 mean = _series(results[metric][obj][action]["mean"])
                 std = _series(results[metric][obj][action]["std"])
                 (line,) = ax.plot(x, mean, marker="o", markersize=3, label=action)
-                ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.2, linewidth=0)
+                handles.setdefault(action, line)
+                # A band of mean +- std would leave the range a metric can take: clip it there.
+                high = 1.0 if metric == "accuracy" else np.inf
+                low, top = np.clip(mean - std, 0.0, high), np.clip(mean + std, 0.0, high)
+                ax.fill_between(x, low, top, color=line.get_color(), alpha=0.2, linewidth=0)
+                missing = gaps(results, metric, obj, action) if metric != "accuracy" else []
+                if missing:
+                    # On the x axis (axes coordinates in y): the marker does not change the error scale.
+                    (gap,) = ax.plot(
+                        missing, [0.0] * len(missing), GAP_MARKER, color=line.get_color(), markersize=6,
+                        transform=ax.get_xaxis_transform(), clip_on=False,
+                    )  # fmt: skip
+                    handles.setdefault("gap", gap)
             ax.set_xticks(x[::2])
             ax.grid(alpha=0.3)
             if row == 0:
                 ax.set_title(obj.replace("_", " "))
                 ax.set_ylim(-0.05, 1.05)
+            else:
+                ax.set_ylim(bottom=0.0)
             if col == 0:
                 ax.set_ylabel(label)
             if row == len(ROWS) - 1:
                 ax.set_xlabel("viewpoint difference (deg)")
-    axes[0][0].legend(fontsize=8)
+    labels = list(actions)
+    lines = [handles[a] for a in actions if a in handles]
+    if "gap" in handles:
+        lines.append(Line2D([], [], linestyle="", marker=GAP_MARKER, color="0.3"))
+        labels.append("no correct recognition: no error (gap in the line)")
+    fig.legend(lines, labels, loc="outside lower center", ncols=min(len(labels), 6), fontsize=8, frameon=False)
     seeds = len(results["seeds"])
     fig.suptitle(
         f"{results['frame'].upper()}, {results['source']} data, {results['study']}-object study, {seeds} seeds"
     )
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig
 
 
-def plot_trajectories(trials: list[dict[str, Any]], path: str | Path, per_action: int = 6) -> Path:
+def plot_results(results: dict[str, Any], path: str | Path) -> Path:
+    """Draw ``results`` into ``path`` (PNG, SVG and PDF side by side); returns the PNG's path."""
+    return save_figure(results_figure(results), path)
+
+
+def trajectories_figure(trials: list[dict[str, Any]], per_action: int = 6) -> Figure:
     """Hand trajectories of recorded trials like thesis figures 9-10: top view (x forward, y left) and side view
     (x, z) in the world frame, a colour per action, the object's initial position marked.
 
     ``trials``: dicts with ``action``, ``object``, ``hand`` (T, 3) and ``object_initial`` (3,), metres.
     """
     actions = list(dict.fromkeys(t["action"] for t in trials))
-    fig, (top, side) = plt.subplots(1, 2, figsize=(11, 4.8))
+    fig, (top, side) = plt.subplots(1, 2, figsize=(11, 5.2), layout="constrained")
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for index, action in enumerate(actions):
         colour = colours[index % len(colours)]
@@ -77,13 +135,14 @@ def plot_trajectories(trials: list[dict[str, Any]], path: str | Path, per_action
     side.set(xlabel="x (m, forward)", ylabel="z (m, up)", title="side view", aspect="equal")
     for ax in (top, side):
         ax.grid(alpha=0.3)
-    top.legend(fontsize=8, loc="best")
+    fig.legend(loc="outside lower center", ncols=max(1, min(len(actions), 6)), fontsize=8, frameon=False)
     fig.suptitle("recorded hand trajectories (world frame; red squares: the object at the start)")
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig
+
+
+def plot_trajectories(trials: list[dict[str, Any]], path: str | Path, per_action: int = 6) -> Path:
+    """Draw :func:`trajectories_figure` into ``path`` (PNG, SVG and PDF); returns the PNG's path."""
+    return save_figure(trajectories_figure(trials, per_action), path)
 
 
 def plot_camera_frames(views: list[Any], path: str | Path, title: str) -> Path:
@@ -106,7 +165,4 @@ def plot_camera_frames(views: list[Any], path: str | Path, title: str) -> Path:
         )
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

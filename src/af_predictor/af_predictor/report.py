@@ -9,7 +9,10 @@ viewpoint. Everything is computed from the files of the run.
 
 from __future__ import annotations
 
+import base64
 import json
+import mimetypes
+import re
 from collections import defaultdict
 from collections.abc import Iterable
 from pathlib import Path
@@ -286,7 +289,6 @@ def collect_runs(experiment: Experiment) -> list[dict[str, Any]]:
         run["model"] = str(experiment.model(stage).relative_to(experiment.out))
         run["train_bags"] = [f"bags/{name}" for name in stage.train_bags]
         run["test_bags"] = [f"bags/{name}" for name in stage.test_bags]
-        run["figure"] = str((experiment.evaluation(stage) / "results.png").relative_to(experiment.out))
         runs.append(run)
     return runs
 
@@ -296,26 +298,59 @@ def _test_bags(experiment: Experiment, study: Study) -> list[Path]:
     return [experiment.bag(name) for name in stage.test_bags]
 
 
-def write_report(experiment: Experiment, minutes: float) -> dict[str, Any]:
-    """Write ``results.json``, ``report.md``, ``report.html`` and the figures; returns the results. ``minutes``:
-    the wall time of the stages, over every invocation that ran them."""
-    import markdown
+def missing_bags(experiment: Experiment) -> list[Path]:
+    """The test bags of the plan that are not complete rosbag2 directories (their report sections are left out)."""
+    bags = [bag for study in experiment.profile.studies for bag in _test_bags(experiment, study)]
+    return [bag for bag in bags if not (bag / "metadata.yaml").is_file()]
 
-    from af_predictor.plots import plot_trajectories
+
+def rmse_gaps(run: dict[str, Any]) -> list[str]:
+    """Where the error lines of ``run``'s figure have gaps although windows were scored (no seed recognised any
+    window of that cell, so it has no error): one ``object action: viewpoints`` entry per cell with gaps."""
+    from af_predictor.plots import gaps
+
+    found = []
+    for obj in run["objects"]:
+        for action in run["actions"]:
+            missing = gaps(run, "angle_rmse_deg", obj, action)
+            if missing:
+                found.append(f"{obj} {action} at {', '.join(map(str, missing))} deg")
+    return found
+
+
+def _figure_lines(run: dict[str, Any]) -> list[str]:
+    lines = [f"![{run['frame'].upper()}, {run['source']} data]({run['figure']})", ""]
+    found = rmse_gaps(run)
+    if found:
+        lines += [
+            f"Gaps in the angle and effect RMSE lines of {run['frame'].upper()} with {run['source']} data (x on the "
+            "axis): no seed recognised any test window there, so there is no error to show: " + "; ".join(found) + ".",
+            "",
+        ]
+    return lines
+
+
+def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: float) -> dict[str, Any]:
+    """Write ``results.json``, ``report.md``, ``report.html`` and the figures from ``runs`` (the model stages'
+    evaluations, :func:`collect_runs`) and the test bags; returns the results. ``minutes``: the wall time of the
+    stages, over every invocation that ran them."""
+    from af_predictor.plots import plot_results, plot_trajectories
 
     out, profile = experiment.out, experiment.profile
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)
-    runs = collect_runs(experiment)
     perception, deviations, sections = {}, {}, []
     for study in profile.studies:
-        bags = _test_bags(experiment, study)
-        if not all((bag / "metadata.yaml").is_file() for bag in bags):
-            continue
         lines = [f"## {study.name}: figures and data", ""]
         for run in runs:
             if (run["study"], run["setting"]) == (study.study, study.setting):
-                lines += [f"![{run['frame']} {run['source']}]({run['figure']})", ""]
+                run["figure"] = f"figures/{study.name}-{run['source']}-{run['frame']}.png"
+                plot_results(run, out / run["figure"])
+                lines += _figure_lines(run)
+        bags = _test_bags(experiment, study)
+        if not all((bag / "metadata.yaml").is_file() for bag in bags):
+            sections += lines
+            continue
         if "depth" in experiment.sources:
             table = perception_table(bags, study)
             table.write(out / "perception" / study.name)
@@ -337,7 +372,8 @@ def write_report(experiment: Experiment, minutes: float) -> dict[str, Any]:
                 lines += ["### One camera frame per viewpoint (like thesis figure 25)", ""]
                 lines += [f"![camera frames]({frames.relative_to(out)})", ""]
         trajectories = plot_trajectories(trials_from_bag(bags[0]), figures / f"{study.name}-trajectories.png")
-        lines += ["### Sample trajectories (like thesis figures 9-10)", "", f"![]({trajectories.relative_to(out)})", ""]
+        lines += ["### Sample trajectories (like thesis figures 9-10)", ""]
+        lines += [f"![trajectories]({trajectories.relative_to(out)})", ""]
         sections += lines
     results = {
         "profile": profile.name,
@@ -379,18 +415,55 @@ def write_report(experiment: Experiment, minutes: float) -> dict[str, Any]:
         "",
         *short,
         "",
+        "Figures: accuracy, angle RMSE and effect RMSE over the viewpoint difference, a line per action with its "
+        "band of ± one standard deviation over the seeds (clipped to what the metric can take: accuracy 0-1, "
+        "errors from 0). Each is also in `figures/` as PNG (300 dpi), SVG and PDF.",
+        "",
         *sections,
         "## Files",
         "",
         "`results.json` (every number above), `eval/<run>/results.{json,csv,png}`, `models/*.afm`, `bags/` "
         "(rosbag2 + mcap: world states, detections, windows, trial events), `logs/`, `graphs/` (the graphs' "
-        "parameter files), `perception/`, `figures/`.",
+        "parameter files), `perception/`, `figures/` (every figure as PNG, SVG and PDF). `af report DIR` "
+        "rebuilds this report from `results.json` and the bags.",
         "",
     ]
     (out / "report.md").write_text("\n".join(text))
-    body = markdown.markdown("\n".join(text), extensions=["tables"])
-    (out / "report.html").write_text(HTML.format(title=f"AF mirror experiment: {profile.name}", body=body))
+    (out / "report.html").write_text(html_page(f"AF mirror experiment: {profile.name}", "\n".join(text), out))
     return results
+
+
+def rebuild_report(experiment: Experiment, results: dict[str, Any]) -> dict[str, Any]:
+    """``af report``: the report of ``experiment`` again from its ``results`` (the contents of its
+    ``results.json``: nothing is trained or evaluated again) and its bags."""
+    return write_report(experiment, results["runs"], results["minutes"])
+
+
+_IMAGE = re.compile(r'(<img\b[^>]*?\bsrc=")([^"]+)(")')
+
+
+def embed_images(html: str, base: Path) -> str:
+    """``html`` with every ``<img src>`` that names a file under ``base`` replaced by a data URI of it (its SVG
+    sibling when there is one: vector, and smaller than a 300 dpi PNG), so that the page is one file."""
+
+    def inline(match: re.Match) -> str:
+        path = base / match.group(2)
+        if match.group(2).startswith("data:") or not path.is_file():
+            return match.group(0)
+        svg = path.with_suffix(".svg")
+        chosen, kind = (svg, "image/svg+xml") if svg.is_file() else (path, mimetypes.guess_type(path.name)[0])
+        data = base64.b64encode(chosen.read_bytes()).decode("ascii")
+        return f"{match.group(1)}data:{kind};base64,{data}{match.group(3)}"
+
+    return _IMAGE.sub(inline, html)
+
+
+def html_page(title: str, text: str, base: Path) -> str:
+    """The Markdown ``text`` as one self-contained HTML page: its images (relative to ``base``) embedded."""
+    import markdown
+
+    body = markdown.markdown(text, extensions=["tables"])
+    return HTML.format(title=title, body=embed_images(body, base))
 
 
 HTML = """<!DOCTYPE html>

@@ -4,7 +4,8 @@ Starts each node as its own process through its executable, with ``--ros-args --
 generated parameter file of its own: the sim, the cameras (source depth), one detector per observer, the
 transformer, the predictor (with --model) and the recorder (with --record). The sim starts last, when every
 node's subscriptions are up. Node output goes to out/up/logs/<node>.log and to the console as ``[node] line``;
-the terminal shows a live table per observer (predictions with --model, windows otherwise).
+the terminal shows a live table per observer (predictions with --model, AF beside EF with two models; windows
+otherwise), and the nodes' [INFO] lines go to their log files only while it does.
 
 A node that dies is named with its exit code and last log lines and restarted or the graph stopped
 (``on_node_exit`` under ``launcher:``). SIGINT/SIGTERM stop the nodes newest first (SIGINT, SIGTERM, SIGKILL
@@ -14,6 +15,7 @@ Examples::
 
     af up                                   # the default live configuration, all twelve observers
     af up --observers 0,180 --model out/quick/models/multi-fixed-sim-af.afm
+    af up --observers 0,180 --model af.afm --model ef.afm   # an AF and an EF model side by side
     af up my_graph.yaml --source depth --observers 0 --lockstep --record out/bag_live
 """
 
@@ -32,7 +34,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--source", choices=("sim", "depth", "both"), help="detector input: sim ground truth, depth cameras or both"
     )
-    parser.add_argument("--model", help="model file from 'af train': starts the predictor and the live table")
+    parser.add_argument(
+        "--model",
+        action="append",
+        metavar="MODEL",
+        help="model file from 'af train': starts the predictor and the live table; twice (or a pair AF,EF): an AF "
+        "and an EF model, recognised side by side",
+    )
     parser.add_argument("--record", metavar="DIR", help="also record the graph into this new bag directory")
     parser.add_argument("--lockstep", action="store_true", default=None, help="sim waits for every depth detector")
     parser.add_argument("--trials", type=int, help="trials per action and object, then stop (default: until Ctrl-C)")

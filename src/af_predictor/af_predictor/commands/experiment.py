@@ -86,7 +86,7 @@ def _interrupt(_signum, _frame) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from af_predictor.experiment import SOURCES, Experiment, ExperimentError, Interrupted, estimate_seconds
-    from af_predictor.report import headline_table, write_report
+    from af_predictor.report import collect_runs, headline_table, write_report
 
     profile = _profile(args)
     sources = tuple(s for s in SOURCES if s in args.sources)
@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
         experiment.run_graphs()
         experiment.run_models()
         print("writing the report", flush=True)
-        results = write_report(experiment, experiment.stage_seconds() / 60)
+        results = write_report(experiment, collect_runs(experiment), experiment.stage_seconds() / 60)
     except (Interrupted, KeyboardInterrupt) as stop:
         # Ctrl-C during a stage reaches its command (Interrupted); between stages it is a KeyboardInterrupt.
         what = stop if isinstance(stop, Interrupted) else "interrupted between stages"
