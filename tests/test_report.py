@@ -157,7 +157,7 @@ def test_the_report_explains_the_gaps_and_embeds_every_figure(report_dir):
     text = (report_dir / "report.md").read_text()
     assert "Gaps in the angle and effect RMSE lines of EF with sim data" in text
     assert "Gaps in the angle and effect RMSE lines of AF" not in text
-    assert "sphere push at -180, -150, -120, -60, -30, 30, 60, 120, 150, 180 deg" in text
+    assert "sphere push at -150, -120, -60, -30, 30, 60, 120, 150, 180 deg" in text
     for name in ("multi-fixed-sim-af", "multi-fixed-sim-ef", "multi-fixed-trajectories"):
         for suffix in ("png", "svg", "pdf"):
             assert (report_dir / "figures" / f"{name}.{suffix}").stat().st_size > 5_000, (name, suffix)
@@ -190,18 +190,18 @@ def test_af_report_rebuilds_the_same_report_from_results_json_and_the_bags(repor
     assert {p.name: p.read_bytes() for p in (copy / "figures").iterdir()} == before, "figures differ on a rebuild"
 
 
-def test_af_report_names_a_directory_without_results(tmp_path):
-    for args, message in [
-        ([str(tmp_path)], "has no results.json"),
-        ([str(tmp_path / "nowhere")], "has no results.json"),
-    ]:
-        result = subprocess.run([AF, "report", *args], capture_output=True, text=True, timeout=60)
-        assert result.returncode == 2 and message in result.stderr and "Traceback" not in result.stderr, result
+def test_af_report_names_a_directory_without_results(tmp_path, capsys):
+    from af_core import cli
+
+    for directory in (tmp_path, tmp_path / "nowhere"):
+        assert cli.main(["report", str(directory)]) == 2
+        assert f"af report: error: {directory} has no results.json" in capsys.readouterr().err
     (tmp_path / "results.json").write_text('{"runs": []}')
-    result = subprocess.run([AF, "report", str(tmp_path)], capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2 and "not the results file" in result.stderr, result.stderr
-    help_text = subprocess.run([AF, "report", "--help"], capture_output=True, text=True, timeout=60).stdout
-    assert "af report out/quick" in help_text
+    assert cli.main(["report", str(tmp_path)]) == 2
+    assert "is not the results file of an 'af experiment' run" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["report", "--help"])
+    assert "af report out/quick" in capsys.readouterr().out
 
 
 # --- the page in a browser ----------------------------------------------------------------------------------

@@ -55,9 +55,17 @@ def gaps(results: dict[str, Any], metric: str, obj: str, action: str) -> list[in
     ]
 
 
+def _scored(results: dict[str, Any], obj: str, action: str) -> bool:
+    return any(v is not None for v in results["accuracy"][obj][action]["mean"])
+
+
 def results_figure(results: dict[str, Any]) -> Figure:
     """The figure of ``results`` (the structure of :func:`af_predictor.evaluate.evaluate`)."""
-    objects, actions, x = results["objects"], results["actions"], results["viewpoints_deg"]
+    x = results["viewpoints_deg"]
+    # Objects and actions without a scored window (a run on a subset of the study) would be empty panels.
+    objects = [o for o in results["objects"] if any(_scored(results, o, a) for a in results["actions"])]
+    actions = [a for a in results["actions"] if any(_scored(results, o, a) for o in objects)]
+    objects, actions = objects or results["objects"], actions or results["actions"]
     fig, axes = plt.subplots(
         len(ROWS), len(objects), figsize=(4.2 * len(objects), 9.0), squeeze=False, sharex=True, layout="constrained"
     )

@@ -312,7 +312,7 @@ def rmse_gaps(run: dict[str, Any]) -> list[str]:
     found = []
     for obj in run["objects"]:
         for action in run["actions"]:
-            missing = gaps(run, "angle_rmse_deg", obj, action)
+            missing = [v for v in gaps(run, "angle_rmse_deg", obj, action) if v != -180]  # 180's observer
             if missing:
                 found.append(f"{obj} {action} at {', '.join(map(str, missing))} deg")
     return found
@@ -390,7 +390,7 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
         found = shortfalls(run, perception.get(name), deviations.get(name))
         if found:
             short += [f"- {run['frame'].upper()}, {run['source']} data, {name}:"]
-            short += [f"  - {line}" for line in found]
+            short += [f"    - {line}" for line in found]  # four spaces: a nested list in Markdown
     if not short:
         short = ["Every AF cell reaches its target (0.98 with simulator data, 0.95 with depth data)."]
     seeds = ", ".join(map(str, profile.seeds))
