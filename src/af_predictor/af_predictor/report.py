@@ -2,9 +2,10 @@
 
 ``results.json`` gathers every model's evaluation (``af eval``'s structure, one entry of ``runs`` per study,
 setting, source and frame) and the depth-perception errors measured on the test bags; ``report.md`` (and
-``report.html``) show the headline table, the comparison with the thesis, where a viewpoint falls short and why,
-the thesis-style figures, the perception error tables, sample trajectories and one annotated camera frame per
-viewpoint. Everything is computed from the files of the run.
+``report.html``, one self-contained file with its figures embedded) show the headline table, the comparison with
+the thesis, where a viewpoint falls short and why, the thesis-style figures with a note where their error lines
+have gaps, the perception error tables, sample trajectories and one annotated camera frame per viewpoint.
+Everything is computed from the files of the run: ``af report`` writes it again from ``results.json`` and the bags.
 """
 
 from __future__ import annotations
