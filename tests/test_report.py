@@ -190,6 +190,18 @@ def test_af_report_rebuilds_the_same_report_from_results_json_and_the_bags(repor
     assert {p.name: p.read_bytes() for p in (copy / "figures").iterdir()} == before, "figures differ on a rebuild"
 
 
+def test_af_report_names_a_missing_bag_and_leaves_its_sections_out(report_dir, tmp_path, capsys):
+    from af_core import cli
+
+    copy = tmp_path / "exp"
+    shutil.copytree(report_dir, copy, ignore=shutil.ignore_patterns("figures"))
+    shutil.rmtree(copy / "bags" / "multi-fixed-test-000")
+    assert cli.main(["report", str(copy)]) == 0
+    assert f"no bag {copy / 'bags' / 'multi-fixed-test-000'}" in capsys.readouterr().err
+    text = (copy / "report.md").read_text()
+    assert "figures/multi-fixed-sim-ef.png" in text and "trajectories" not in text
+
+
 def test_af_report_names_a_directory_without_results(tmp_path, capsys):
     from af_core import cli
 
