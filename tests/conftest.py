@@ -30,6 +30,27 @@ def processes(tmp_path, ros_domain):
 
 
 @pytest.fixture
+def memory_limit() -> int:
+    """Caps this process's address space (RLIMIT_AS) at what it maps now plus ``MEMORY_BUDGET`` for the test,
+    so that reading a hostile input that allocates from a size it declares fails with MemoryError instead of
+    exhausting the machine; the old limit is restored afterwards. Yields the budget in bytes."""
+    import resource
+
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    with open("/proc/self/statm") as statm:
+        mapped = int(statm.read().split()[0]) * resource.getpagesize()
+    limit = mapped + MEMORY_BUDGET
+    resource.setrlimit(resource.RLIMIT_AS, (limit if hard == resource.RLIM_INFINITY else min(limit, hard), hard))
+    try:
+        yield MEMORY_BUDGET
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+
+
+MEMORY_BUDGET = 1 << 30
+
+
+@pytest.fixture
 def rclpy_context(ros_domain):
     """rclpy initialised in this process, in the test's domain; shut down at teardown."""
     import rclpy

@@ -192,22 +192,50 @@ def test_loading_never_unpickles(trained, tmp_path, monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("model loading must not unpickle")
 
-    monkeypatch.setattr(pickle, "loads", forbidden)
-    monkeypatch.setattr(pickle, "load", forbidden)
-    monkeypatch.setattr(pickle, "Unpickler", forbidden)
+    for module, name in ((pickle, "loads"), (pickle, "load"), (pickle, "Unpickler"), (torch, "load")):
+        monkeypatch.setattr(module, name, forbidden)
     load_model(path)
-    # A pickle disguised as a model file is refused before anything is decoded.
+    # A pickle that would run code (here: create a file) disguised as a model file runs nothing and is refused.
+    opened = tmp_path / "opened-by-the-payload"
+
+    class Payload:
+        def __reduce__(self):
+            return (open, (str(opened), "w"))
+
     evil = tmp_path / "evil.afmodel"
-    evil.write_bytes(pickle.dumps({"weights": 1}))
+    evil.write_bytes(pickle.dumps(Payload()))
     with pytest.raises(ModelFileError, match="not an af_predictor model file"):
         load_model(evil)
+    assert not opened.exists()
+
+
+def test_a_model_file_is_safetensors_with_the_metadata_in_its_header(trained, tmp_path):
+    from safetensors import safe_open
+
+    model, _ = trained
+    path = save_model(model, tmp_path / "m.afmodel")
+    with safe_open(str(path), framework="np") as stored:
+        meta = stored.metadata()
+        assert set(stored.keys()) == {"w0", "w1", "w2", "w3", "b0", "b1", "b2", "b3", "x_lo", "x_hi", "y_lo", "y_hi"}
+        np.testing.assert_array_equal(stored.get_tensor("x_lo"), model.x_scaler.lo)
+    assert (meta["format"], meta["version"], meta["frame"], meta["source"]) == ("af_predictor model", "2", "ef", "sim")
+    assert json.loads(meta["layout"]) == model.layout.to_dict() and json.loads(meta["seeds"]) == [7, 13, 26]
+    assert json.loads(meta["train_config"]) == model.config.to_dict() and meta["data_sha256"] == model.data_sha256
+    assert json.loads(meta["extra"])["n_train"] == model.extra["n_train"]
+
+
+def test_a_model_file_of_the_first_format_says_what_to_do(tmp_path):
+    old = tmp_path / "old.afmodel"
+    old.write_bytes(b"AFMODEL\0" + (2).to_bytes(8, "little") + b"{}")
+    with pytest.raises(ModelFileError, match="old format .*: train it again with 'af train'"):
+        load_model(old)
 
 
 def test_truncated_corrupt_and_missing_files_give_clear_errors(trained, tmp_path):
     model, _ = trained
     raw = save_model(model, tmp_path / "m.afmodel").read_bytes()
     cases = {
-        "short": (raw[: len(raw) - 10], "truncated or corrupt"),
+        "short": (raw[: len(raw) - 10], "corrupt tensor table"),
         "header": (raw[:40], "truncated"),
         "flipped": (raw[:-1] + bytes([raw[-1] ^ 1]), "checksum"),
     }
