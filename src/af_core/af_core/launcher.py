@@ -149,6 +149,10 @@ DRAIN_S = 2.5
 """Seconds the launcher keeps listening after the sim's schedule is done, before it stops the graph."""
 
 
+MAX_CONFIG_BYTES = 1 << 20
+"""A parameter file is a few kB; a larger one is refused unread."""
+
+
 class ConfigError(ValueError):
     """A configuration the launcher refuses; the message names the bad key."""
 
@@ -278,15 +282,26 @@ def _key_matches(key: str, name: str) -> bool:
 
 
 def load_config(path: Path) -> dict[str, dict[str, Any]]:
-    """The parameter file as ``{node key: parameters}``; raises ConfigError naming a malformed key."""
+    """The parameter file as ``{node key: parameters}``; raises ConfigError naming a malformed key, or a file
+    that is not UTF-8 YAML of at most ``MAX_CONFIG_BYTES`` without aliases or tags (docs/reliability.md)."""
     import yaml
 
+    from af_core.untrusted import load_yaml, read_regular_file
+
     try:
-        data = yaml.safe_load(path.read_text())
+        raw = read_regular_file(path, MAX_CONFIG_BYTES)
     except FileNotFoundError:
         raise ConfigError(f"config {path} does not exist") from None
+    except OSError as error:
+        raise ConfigError(f"config {path} cannot be read: {error.strerror or error}") from None
+    except ValueError as error:
+        raise ConfigError(f"config {path} {error}") from None
+    try:
+        data = load_yaml(raw.decode("utf-8"))
+    except UnicodeDecodeError as error:
+        raise ConfigError(f"config {path} is not UTF-8 text (byte {raw[error.start]:#04x} at {error.start})") from None
     except yaml.YAMLError as error:
-        raise ConfigError(f"config {path} is not YAML: {error}") from None
+        raise ConfigError(f"config {path} is not YAML a parameter file can hold: {error}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
