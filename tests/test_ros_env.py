@@ -1,5 +1,7 @@
 import xml.etree.ElementTree as ET
 
+import pytest
+
 from af_core import ros_env
 
 
@@ -45,3 +47,33 @@ def test_a_just_released_domain_is_not_handed_out_again(monkeypatch, tmp_path):
     assert sorted(seen) == [1, 2, 3]
     with ros_env.reserve_domain() as domain:  # every domain was just released: one is reused rather than none
         assert domain in (1, 2, 3)
+
+
+def test_a_symlink_planted_at_a_domain_lock_is_refused(monkeypatch, tmp_path):
+    # Another user of the shared temporary directory plants a link where a lock file will be opened: following
+    # it would create or truncate the file it points to with our rights.
+    locks, victim = tmp_path / "locks", tmp_path / "victim"
+    locks.mkdir(mode=0o700)
+    victim.write_text("precious\n")
+    (locks / "1.lock").symlink_to(victim)
+    monkeypatch.setattr(ros_env, "DOMAIN_LOCK_DIR", locks)
+    monkeypatch.setattr(ros_env, "DOMAIN_RANGE", range(1, 2))
+    with pytest.raises(ros_env.DomainLockError, match=r"1\.lock cannot be opened .*symbolic link"):
+        with ros_env.reserve_domain():
+            pass
+    assert victim.read_text() == "precious\n"
+
+
+def test_a_symlinked_lock_directory_is_refused_and_a_new_one_is_private(monkeypatch, tmp_path):
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (tmp_path / "linked").symlink_to(elsewhere)
+    monkeypatch.setattr(ros_env, "DOMAIN_LOCK_DIR", tmp_path / "linked")
+    with pytest.raises(ros_env.DomainLockError, match="symbolic link"):
+        with ros_env.reserve_domain():
+            pass
+    assert not list(elsewhere.iterdir()), "a lock file was made through the link"
+    monkeypatch.setattr(ros_env, "DOMAIN_LOCK_DIR", tmp_path / "fresh")
+    with ros_env.reserve_domain() as domain:
+        assert (tmp_path / "fresh" / f"{domain}.lock").is_file()
+    assert (tmp_path / "fresh").stat().st_mode & 0o777 == 0o700

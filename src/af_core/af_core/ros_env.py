@@ -12,6 +12,7 @@ from __future__ import annotations
 import fcntl
 import itertools
 import os
+import stat
 import sys
 import tempfile
 import time
@@ -76,6 +77,52 @@ def _released_at(text: str) -> float:
         return 0.0
 
 
+class DomainLockError(RuntimeError):
+    """The domain lock directory or a lock file in it is not what this module made (a planted symlink, another
+    owner): refused rather than followed."""
+
+
+def _lock_directory() -> int:
+    """A descriptor of ``DOMAIN_LOCK_DIR``, created with mode 0700 if absent (made 0700 if it is ours), refused
+    when it is a symlink or not ours. The lock files are opened relative to it: the checked directory is the one
+    used."""
+    try:
+        DOMAIN_LOCK_DIR.mkdir(mode=0o700, parents=True, exist_ok=True)
+        fd = os.open(DOMAIN_LOCK_DIR, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError as error:
+        raise DomainLockError(
+            f"ROS domain lock directory {DOMAIN_LOCK_DIR} cannot be opened ({error.strerror}): is it a symbolic "
+            "link or a file? Remove it to let it be made again"
+        ) from None
+    info = os.fstat(fd)
+    if info.st_uid != os.geteuid():
+        os.close(fd)
+        raise DomainLockError(
+            f"ROS domain lock directory {DOMAIN_LOCK_DIR} belongs to uid {info.st_uid}, not to this user: refusing "
+            "it (another user's, or planted); remove it to let it be made again"
+        )
+    if info.st_mode & 0o077:
+        os.fchmod(fd, 0o700)  # made by an older version with the umask's mode: nobody else needs to write there
+    return fd
+
+
+def _open_lock(directory: int, domain: int) -> int:
+    """The lock file of ``domain`` opened for reading and writing without following a symlink planted there."""
+    name = f"{domain}.lock"
+    flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC
+    try:
+        fd = os.open(name, flags, 0o600, dir_fd=directory)
+    except OSError as error:
+        raise DomainLockError(
+            f"ROS domain lock {DOMAIN_LOCK_DIR / name} cannot be opened ({error.strerror}; a symbolic link there is "
+            "refused): remove it"
+        ) from None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise DomainLockError(f"ROS domain lock {DOMAIN_LOCK_DIR / name} is not a regular file: remove it")
+    return fd
+
+
 @contextmanager
 def reserve_domain() -> Iterator[int]:
     """Reserve a ``ROS_DOMAIN_ID`` no other process of this machine holds, for the ``with`` block.
@@ -84,32 +131,36 @@ def reserve_domain() -> Iterator[int]:
     nodes. The reservation is an advisory file lock, released when the block ends or the process dies. A domain
     released less than ``DOMAIN_REUSE_S`` ago is taken only when no other is free: DDS keeps a participant that
     ended without saying goodbye (a killed node) until its lease expires, and a new run in that domain would
-    count the dead node's subscriptions as its own.
+    count the dead node's subscriptions as its own. The lock files live in a directory of this user's that
+    others cannot write, and are never opened through a symlink (:class:`DomainLockError`).
     """
-    DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    start = (os.getpid() + next(_reservations)) % len(DOMAIN_RANGE)
-    order = [DOMAIN_RANGE[(start + offset) % len(DOMAIN_RANGE)] for offset in range(len(DOMAIN_RANGE))]
-    for fresh_only in (True, False):
-        for domain in order:
-            handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "a+")
-            try:
-                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                handle.close()
-                continue
-            handle.seek(0)
-            if fresh_only and time.time() - _released_at(handle.read()) < DOMAIN_REUSE_S:
-                fcntl.flock(handle, fcntl.LOCK_UN)
-                handle.close()
-                continue
-            try:
-                yield domain
-            finally:
+    directory = _lock_directory()
+    try:
+        start = (os.getpid() + next(_reservations)) % len(DOMAIN_RANGE)
+        order = [DOMAIN_RANGE[(start + offset) % len(DOMAIN_RANGE)] for offset in range(len(DOMAIN_RANGE))]
+        for fresh_only in (True, False):
+            for domain in order:
+                handle = os.fdopen(_open_lock(directory, domain), "r+")
+                try:
+                    fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except BlockingIOError:
+                    handle.close()
+                    continue
                 handle.seek(0)
-                handle.truncate()
-                handle.write(f"{time.time():.3f}\n")
-                handle.flush()
-                fcntl.flock(handle, fcntl.LOCK_UN)
-                handle.close()
-            return
+                if fresh_only and time.time() - _released_at(handle.read(64)) < DOMAIN_REUSE_S:
+                    fcntl.flock(handle, fcntl.LOCK_UN)
+                    handle.close()
+                    continue
+                try:
+                    yield domain
+                finally:
+                    handle.seek(0)
+                    handle.truncate()
+                    handle.write(f"{time.time():.3f}\n")
+                    handle.flush()
+                    fcntl.flock(handle, fcntl.LOCK_UN)
+                    handle.close()
+                return
+    finally:
+        os.close(directory)
     raise RuntimeError(f"every ROS domain id in {DOMAIN_RANGE.start}..{DOMAIN_RANGE.stop - 1} is reserved")
