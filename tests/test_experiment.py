@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import signal
 import subprocess
 import sys
@@ -31,6 +32,7 @@ from af_predictor.experiment import (
     Experiment,
     ExperimentError,
     GraphStage,
+    Interrupted,
     graph_config,
     plan,
     with_overrides,
@@ -111,6 +113,106 @@ def test_a_graph_that_did_not_come_up_is_started_once_more(tmp_path, monkeypatch
         Experiment(profile, tmp_path / "bad", runner=flaky([launcher.EXIT_STARTUP] * 2)).run_graphs(lines.append)
     with pytest.raises(ExperimentError, match="exit code 1"):
         Experiment(profile, tmp_path / "other", runner=flaky([1])).run_graphs(lines.append)
+
+
+class FakeStages:
+    """Runners for Experiment that write what a graph and the model commands would, each output unique to its
+    call (a re-recorded bag differs from the first), and can be told to stop halfway like an interrupted stage."""
+
+    def __init__(self) -> None:
+        self.calls: list[str] = []
+        self.interrupt_next = False
+
+    def _output(self, argv: list[str]) -> Path:
+        return Path(argv[argv.index("--record" if argv[0] == "up" else "--out") + 1])
+
+    def graph(self, argv: list[str], log: Path) -> int:
+        bag = self._output(argv)
+        self.calls.append(bag.name)
+        bag.mkdir(parents=True)
+        (bag / "metadata.yaml").write_text(f"call: {len(self.calls)}\n")  # what a recorder writes first
+        if self.interrupt_next:
+            self.interrupt_next = False
+            raise Interrupted("SIGINT during 'af up'")
+        (bag / "bag_0.mcap").write_bytes(b"trials %d" % len(self.calls))
+        return 0
+
+    def model(self, argv: list[str], log: Path) -> int:
+        out = self._output(argv)
+        self.calls.append(f"{argv[0]} {out.name}")
+        if argv[0] == "train":
+            out.write_bytes(b"model %d" % len(self.calls))
+        else:
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "results.json").write_text(json.dumps({"call": len(self.calls)}))
+        return 0
+
+
+@pytest.fixture
+def fake_experiment(tmp_path, monkeypatch):
+    """An experiment of two graph stages (train, test) and four model stages run by :class:`FakeStages`."""
+    monkeypatch.setattr(Experiment, "_check_trials", lambda self, stage, bag: None)
+    profile = with_overrides(PROFILES["quick"], train_trials=1, test_trials=1, seeds=(7,), observers=(0,))
+    fakes = FakeStages()
+
+    def run() -> list[str]:
+        fakes.calls.clear()
+        lines: list[str] = []
+        experiment = Experiment(profile, tmp_path / "exp", runner=fakes.graph, model_runner=fakes.model)
+        experiment.run_graphs(lines.append)
+        experiment.run_models(lines.append)
+        return lines
+
+    return SimpleNamespace(run=run, fakes=fakes, out=tmp_path / "exp")
+
+
+def test_a_finished_stage_records_the_hashes_of_its_outputs_and_is_kept(fake_experiment):
+    fake_experiment.run()
+    assert len(fake_experiment.fakes.calls) == 2 + 4 * 2
+    marker = json.loads((fake_experiment.out / "stages" / "multi-fixed-train-000.json").read_text())
+    bag = "bags/multi-fixed-train-000"
+    assert set(marker["outputs"]) == {f"{bag}/metadata.yaml", f"{bag}/bag_0.mcap"}
+    model = json.loads((fake_experiment.out / "stages" / "multi-fixed-sim-af.json").read_text())
+    assert set(model["settings"]["bags"]) == {"multi-fixed-train-000", "multi-fixed-test-000"}
+    lines = fake_experiment.run()
+    assert fake_experiment.fakes.calls == [] and sum("done before, kept" in line for line in lines) == 6
+
+
+def test_an_interrupted_redo_is_not_taken_as_done(fake_experiment):
+    # A finished bag was removed; its redo is interrupted after the recorder wrote metadata.yaml: the old
+    # marker must not make that half bag look finished on the next run.
+    fake_experiment.run()
+    bag = fake_experiment.out / "bags" / "multi-fixed-train-000"
+    shutil.rmtree(bag)
+    fake_experiment.fakes.interrupt_next = True
+    with pytest.raises(Interrupted):
+        fake_experiment.run()
+    assert not (fake_experiment.out / "stages" / "multi-fixed-train-000.json").exists()
+    lines = fake_experiment.run()
+    assert fake_experiment.fakes.calls[0] == "multi-fixed-train-000", lines
+    assert (bag / "bag_0.mcap").exists()
+
+
+def test_a_changed_output_is_not_trusted_and_a_re_recorded_bag_makes_its_models_stale(fake_experiment):
+    fake_experiment.run()
+    model = fake_experiment.out / "models" / "multi-fixed-depth-ef.afm"
+    model.write_bytes(model.read_bytes()[:-1] + b"X")  # same size, one byte changed
+    lines = fake_experiment.run()
+    assert fake_experiment.fakes.calls == ["train multi-fixed-depth-ef.afm", "eval multi-fixed-depth-ef"]
+    assert any("model multi-fixed-depth-ef: redoing it: its outputs differ" in line for line in lines), lines
+    # The test bag is altered: recorded again, then every model evaluated on it is redone.
+    mcap = fake_experiment.out / "bags" / "multi-fixed-test-000" / "bag_0.mcap"
+    mcap.write_bytes(b"bit rot")
+    lines = fake_experiment.run()
+    assert fake_experiment.fakes.calls[0] == "multi-fixed-test-000"
+    assert sum(call.startswith("train") for call in fake_experiment.fakes.calls) == 4
+    assert any("redoing it: its settings or its inputs changed" in line for line in lines), lines
+
+
+def test_a_model_stage_needs_its_bags_finished(tmp_path):
+    profile = with_overrides(PROFILES["quick"], train_trials=1, test_trials=1, seeds=(7,), observers=(0,))
+    with pytest.raises(ExperimentError, match="has no finished graph stage"):
+        Experiment(profile, tmp_path).run_models(print)
 
 
 def _run(accuracy_at: dict[int, float], frame: str = "af", source: str = "sim") -> dict:

@@ -11,14 +11,17 @@ in chunks of at most ``chunk_trials`` trials per action and object. Then for eac
 kind ``af train`` fits an ensemble on the training bags and ``af eval`` scores it on the test bags. Both sources
 see the same trials: the two detectors of an observer watch the same run.
 
-Every stage that finishes writes a marker (``DIR/stages/<name>.json``, its settings) after its output; a rerun
-skips the stages whose marker matches and redoes the others, so an interrupted run resumes where it stopped
-(an unfinished bag is discarded: the bag of a stopped graph holds fewer trials than its chunk).
+Every stage that finishes writes a marker (``DIR/stages/<name>.json``: its settings and the SHA-256 of every file
+it produced) after its output; a rerun skips the stages whose marker matches their settings and whose outputs
+still have the recorded hashes, and redoes the others, removing their marker first, so an interrupted run (or an
+interrupted redo) resumes where it stopped (an unfinished bag is discarded). A model stage's settings hold the
+hashes of its bags: a re-recorded bag makes the models built on it stale.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 import os
@@ -374,6 +377,22 @@ def _check_exit(code: int, argv: list[str], log: Path, what: str, why: str = "")
         raise ExperimentError(f"{what}: 'af {' '.join(argv)}' failed with exit code {code}{why}; log: {log}")
 
 
+def output_hashes(paths: Sequence[Path], root: Path) -> dict[str, str]:
+    """SHA-256 of every file of ``paths`` (a file, or every file under a directory), by its path relative to
+    ``root``; a missing path contributes nothing."""
+    hashes = {}
+    for path in paths:
+        files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+        for file in files:
+            if file.is_file():
+                digest = hashlib.sha256()
+                with file.open("rb") as handle:
+                    for block in iter(lambda: handle.read(1 << 20), b""):
+                        digest.update(block)
+                hashes[file.relative_to(root).as_posix()] = digest.hexdigest()
+    return hashes
+
+
 class Experiment:
     """One experiment directory: runs the stages of ``profile`` that have no matching marker."""
 
@@ -401,24 +420,51 @@ class Experiment:
     def _marker(self, name: str) -> Path:
         return self.out / "stages" / f"{name}.json"
 
-    def _done(self, name: str, settings: dict[str, Any], outputs: Sequence[Path]) -> bool:
-        """Whether the stage finished with these settings and its outputs are still there."""
-        marker = self._marker(name)
-        if not marker.is_file() or not all(path.exists() for path in outputs):
-            return False
-        return json.loads(marker.read_text()).get("settings") == settings
+    def _read_marker(self, name: str) -> dict[str, Any] | None:
+        """The marker of stage ``name``, or None when there is none or it is not one (a torn or foreign file)."""
+        try:
+            marker = json.loads(self._marker(name).read_text())
+        except (OSError, UnicodeDecodeError, ValueError):
+            return None
+        return marker if isinstance(marker, dict) else None
 
-    def _finish(self, name: str, settings: dict[str, Any], seconds: float) -> None:
+    def _verdict(self, name: str, settings: dict[str, Any], outputs: Sequence[Path]) -> str | None:
+        """None when the stage finished with these settings and its outputs are byte for byte what it
+        produced; otherwise why it must be done (again)."""
+        marker = self._read_marker(name)
+        if marker is None:
+            return "not finished"
+        if marker.get("settings") != settings:
+            return "its settings or its inputs changed since it finished"
+        recorded = marker.get("outputs")
+        if not recorded or not all(path.exists() for path in outputs) or recorded != output_hashes(outputs, self.out):
+            return "its outputs differ from the SHA-256 its marker recorded"
+        return None
+
+    def _start(self, name: str) -> None:
+        """Remove the stage's marker before it is redone: an interrupted redo must not look finished."""
+        self._marker(name).unlink(missing_ok=True)
+
+    def _finish(self, name: str, settings: dict[str, Any], outputs: Sequence[Path], seconds: float) -> None:
+        """Write the stage's marker: its settings and the SHA-256 of every file it produced."""
         marker = self._marker(name)
         marker.parent.mkdir(parents=True, exist_ok=True)
-        text = json.dumps({"settings": settings, "seconds": round(seconds, 1)}, indent=1, sort_keys=True)
-        marker.with_suffix(".tmp").write_text(text)
-        marker.with_suffix(".tmp").replace(marker)
+        record = {"settings": settings, "outputs": output_hashes(outputs, self.out), "seconds": round(seconds, 1)}
+        tmp = marker.with_suffix(".tmp")
+        tmp.write_text(json.dumps(record, indent=1, sort_keys=True))
+        tmp.replace(marker)
+
+    def bag_digest(self, name: str) -> str:
+        """SHA-256 over the file hashes the graph stage ``name`` recorded for its bag: what a model depends on."""
+        marker = self._read_marker(name)
+        if marker is None or not marker.get("outputs"):
+            raise ExperimentError(f"bag {self.bag(name)} has no finished graph stage: run its graph first")
+        return hashlib.sha256(json.dumps(marker["outputs"], sort_keys=True).encode()).hexdigest()
 
     def stage_seconds(self) -> float:
         """Wall time of every finished stage, over all the invocations that ran them."""
-        markers = [self._marker(s.name) for s in [*self.plan.graphs, *self.plan.models]]
-        return sum(json.loads(m.read_text()).get("seconds", 0.0) for m in markers if m.is_file())
+        markers = [self._read_marker(s.name) for s in [*self.plan.graphs, *self.plan.models]]
+        return sum(float(m.get("seconds", 0.0)) for m in markers if m is not None)
 
     def _af(self, argv: list[str], log: Path, what: str, runner: Runner | None = None) -> None:
         _check_exit((runner or self.runner)(argv, log), argv, log, what)
@@ -441,9 +487,13 @@ class Experiment:
             settings = json.loads(json.dumps(settings))
             head = f"[{index}/{len(self.plan.graphs)}] graph {stage.name}"
             bag = self.bag(stage.name)
-            if self._done(stage.name, settings, [bag / "metadata.yaml"]):
+            why = self._verdict(stage.name, settings, [bag])
+            if why is None:
                 progress(f"{head}: done before, kept ({bag})")
                 continue
+            if self._marker(stage.name).exists():
+                progress(f"{head}: redoing it: {why}")
+            self._start(stage.name)
             if bag.exists():
                 progress(f"{head}: discarding the unfinished bag {bag}")
                 shutil.rmtree(bag)
@@ -469,7 +519,7 @@ class Experiment:
             why = " (the graph did not come up, twice)" if code == launcher.EXIT_STARTUP else ""
             _check_exit(code, argv, log, head, why)
             self._check_trials(stage, bag)
-            self._finish(stage.name, settings, time.monotonic() - began)
+            self._finish(stage.name, settings, [bag], time.monotonic() - began)
 
     def run_models(self, progress: Callable[[str], None] = print) -> None:
         for index, stage in enumerate(self.plan.models, start=1):
@@ -477,12 +527,18 @@ class Experiment:
                 **json.loads(json.dumps(asdict(stage))),
                 "seeds": list(self.profile.seeds),
                 "epochs": self.profile.epochs,
+                # A re-recorded bag makes the models built on it stale.
+                "bags": {name: self.bag_digest(name) for name in (*stage.train_bags, *stage.test_bags)},
             }
             head = f"[{index}/{len(self.plan.models)}] model {stage.name}"
             outputs = [self.model(stage), self.evaluation(stage) / "results.json"]
-            if self._done(stage.name, settings, outputs):
+            why = self._verdict(stage.name, settings, outputs)
+            if why is None:
                 progress(f"{head}: done before, kept ({self.model(stage)})")
                 continue
+            if self._marker(stage.name).exists():
+                progress(f"{head}: redoing it: {why}")
+            self._start(stage.name)
             began = time.monotonic()
             progress(f"{head}: train on {len(stage.train_bags)} bag(s), evaluate on {len(stage.test_bags)}")
             log = self.out / "logs" / f"{stage.name}.log"
@@ -496,7 +552,7 @@ class Experiment:
             self._af(train, log, head, self.model_runner)
             evaluate = ["eval", "--model", str(model), "--bags", *map(str, map(self.bag, stage.test_bags))]
             self._af([*evaluate, "--split", "test", "--out", str(self.evaluation(stage))], log, head, self.model_runner)
-            self._finish(stage.name, settings, time.monotonic() - began)
+            self._finish(stage.name, settings, outputs, time.monotonic() - began)
 
     def _check_trials(self, stage: GraphStage, bag: Path) -> None:
         """Refuse a bag that lacks a trial of its chunk (a graph that ended early)."""
