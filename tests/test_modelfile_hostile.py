@@ -141,7 +141,7 @@ def corpus(valid: bytes, tmp_path: Path) -> dict[str, tuple[bytes, str]]:
             "metadata 'seeds' is missing or not a string",
         ),  # fmt: skip
         "metadata_not_json": (with_metadata(valid, layout="{"), "metadata 'layout' is not JSON"),
-        "hidden_16x4096": (with_config(valid, hidden=[4096] * 16), "arrays do not match the architecture"),
+        "hidden_16x4096": (with_config(valid, hidden=[4096] * 16), "17 layers. needs 38 arrays, the file has 10"),
         "hidden_10^6_wide": (with_config(valid, hidden=[1_000_000]), "hidden layer sizes must be 1 to 16 integers"),
         "hidden_of_floats": (with_config(valid, hidden=[4.0, 4.0]), "hidden layer sizes must be"),
         "seeds_100000": (with_config(valid, seeds=list(range(100_000))), "seeds must be 1 to 256 integers"),
@@ -189,6 +189,22 @@ def test_paths_that_are_no_model_file_are_refused_unread(tmp_path, memory_limit)
             load_model(path)
 
 
+def test_af_eval_exits_2_with_one_line_naming_a_hostile_file(valid, tmp_path, capsys):
+    from af_core import cli
+
+    hostile = corpus(valid, tmp_path)
+    paths = [Path("/dev/zero"), tmp_path]
+    for name in ("hidden_16x4096", "header_of_2^64-1_bytes", "shape_10^9_squared", "nan_weights", "old_format"):
+        paths.append(tmp_path / f"{name}.afmodel")
+        paths[-1].write_bytes(hostile[name][0])
+    for path in paths:
+        argv = ["eval", "--model", str(path), "--trials", str(tmp_path / "t.jsonl"), "--out", str(tmp_path / "out")]
+        assert cli.main(argv) == 2, path
+        err = capsys.readouterr().err
+        assert err.startswith("af eval: error: ") and str(path) in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "out").exists()
+
+
 def test_the_memory_limit_bites(memory_limit):
     # The fixture is what turns "gigabytes from a tiny file" into a failing test.
     with pytest.raises(MemoryError):
@@ -219,8 +235,9 @@ def test_fuzz_mutated_valid_file(valid, tmp_path, memory_limit, data):
     _load_or_refuse(tmp_path / "fuzz.afmodel", bytes(raw[:cut] if data.draw(st.booleans()) else raw))
 
 
+# Not subnormal: configure_torch (run by af eval above) flushes them to zero process-wide.
 JSON = st.recursive(
-    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=10),
+    st.none() | st.booleans() | st.integers() | st.floats(allow_subnormal=False) | st.text(max_size=10),
     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
     max_leaves=20,
 )

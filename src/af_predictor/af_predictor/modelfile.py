@@ -217,7 +217,8 @@ def _int_list(what: str, value: Any, most: int, largest: int) -> list[int]:
         or not 1 <= len(value) <= most
         or not all(type(v) is int and low <= v <= largest for v in value)
     ):
-        raise ValueError(f"{what} must be 1 to {most} integers in {low}..{largest}, got {str(value)[:80]}")
+        found = f"{len(value)} values" if isinstance(value, list) and len(value) > 8 else str(value)[:80]
+        raise ValueError(f"{what} must be 1 to {most} integers in {low}..{largest}, got {found}")
     return value
 
 
@@ -258,7 +259,10 @@ def _check_arrays(layout: Layout, config: TrainConfig, arrays: dict[str, np.ndar
         expected[name] = ("<f8", (layout.n_inputs if name[0] == "x" else layout.n_outputs,))
     if set(arrays) != set(expected):
         extra, lacking = sorted(set(arrays) - set(expected)), sorted(set(expected) - set(arrays))
-        raise ValueError(f"the arrays do not match the architecture (missing {lacking}, unexpected {extra})")
+        raise ValueError(
+            f"the declared architecture ({len(sizes) - 1} layers) needs {len(expected)} arrays, the file has "
+            f"{len(arrays)} (missing {lacking[:4]}{'...' if len(lacking) > 4 else ''}, unexpected {extra[:4]})"
+        )
     for name, (dtype, shape) in expected.items():
         array = arrays[name]
         if array.dtype.str != dtype or array.shape != shape:
