@@ -27,7 +27,7 @@ FUZZ = settings(
 
 
 def billion_laughs(levels: int = 9) -> str:
-    """Nine levels of ten aliases each: 10^9 strings once expanded, from under 1 kB."""
+    """Nine levels of ten aliases each over ten strings: 10^10 strings once expanded, from under 1 kB."""
     lines = ['a0: &a0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
     for level in range(1, levels + 1):
         lines.append(f"a{level}: &a{level} [{', '.join([f'*a{level - 1}'] * 10)}]")

@@ -209,6 +209,13 @@ def test_a_changed_output_is_not_trusted_and_a_re_recorded_bag_makes_its_models_
     assert any("redoing it: its settings or its inputs changed" in line for line in lines), lines
 
 
+def test_a_torn_marker_is_no_marker(fake_experiment):
+    fake_experiment.run()
+    (fake_experiment.out / "stages" / "multi-fixed-sim-af.json").write_bytes(b'{"settings": {"stu')
+    fake_experiment.run()
+    assert fake_experiment.fakes.calls == ["train multi-fixed-sim-af.afm", "eval multi-fixed-sim-af"]
+
+
 def test_a_model_stage_needs_its_bags_finished(tmp_path):
     profile = with_overrides(PROFILES["quick"], train_trials=1, test_trials=1, seeds=(7,), observers=(0,))
     with pytest.raises(ExperimentError, match="has no finished graph stage"):
