@@ -156,8 +156,10 @@ def corpus(valid: bytes, tmp_path: Path) -> dict[str, tuple[bytes, str]]:
         "shape_a_string": (with_tensor(valid, "w1", shape="abc"), "corrupt tensor table"),
         "shape_negative": (with_tensor(valid, "w1", shape=[-1, 4]), "corrupt tensor table"),
         "offsets_beyond_the_data": (with_tensor(valid, "x_lo", data_offsets=[0, 10**12]), "corrupt tensor table"),
-        "dtype_unknown": (with_tensor(valid, "y_hi", dtype="Q64"), "corrupt tensor table"),
-        "dtype_float16": (with_tensor(valid, "y_hi", dtype="F16", shape=[44]), "checksum|corrupt"),
+        "dtype_unknown": (with_tensor(valid, "y_hi", dtype="Q64"), "dtype 'Q64', not F32 or F64"),
+        "dtype_float16": (with_tensor(valid, "y_hi", dtype="F16", shape=[44]), "dtype 'F16'"),
+        "dtype_bfloat16": (with_tensor(valid, "y_hi", dtype="BF16", shape=[44]), "dtype 'BF16'"),
+        "dtype_float8": (with_tensor(valid, "y_hi", dtype="F8_E4M3", shape=[88]), "dtype 'F8_E4M3'"),
         "flipped_data_byte": (valid[:-1] + bytes([valid[-1] ^ 1]), "checksum"),
         "truncated_data": (valid[:-8], "corrupt tensor table"),
         "nan_weights": (nan_weights(valid), "non-finite"),
@@ -258,6 +260,21 @@ def test_fuzz_metadata_values(valid, tmp_path, memory_limit, key, value):
 )
 def test_fuzz_tensor_table(valid, tmp_path, memory_limit, name, dtype, shape, offsets):
     _load_or_refuse(tmp_path / "fuzz.afmodel", with_tensor(valid, name, dtype=dtype, shape=shape, data_offsets=offsets))
+
+
+SAFETENSORS_DTYPES = {"F64": 8, "I64": 8, "U64": 8, "C64": 8, "F32": 4, "I32": 4, "U32": 4, "F16": 2, "BF16": 2,
+                     "I16": 2, "U16": 2, "F8_E4M3": 1, "F8_E5M2": 1, "F8_E8M0": 1, "I8": 1, "U8": 1, "BOOL": 1,
+                     "F6_E2M3": 1, "F6_E3M2": 1, "F4": 1}  # fmt: skip
+
+
+@FUZZ
+@given(name=st.sampled_from(["w0", "b1", "x_hi", "y_lo"]), dtype=st.sampled_from(sorted(SAFETENSORS_DTYPES)))
+def test_fuzz_dtype_of_the_right_byte_count(valid, tmp_path, memory_limit, name, dtype):
+    # Every dtype safetensors knows, with a shape that covers the tensor's bytes exactly, so the parser accepts it.
+    header, _ = split(valid)
+    start, end = header[name]["data_offsets"]
+    shape = [(end - start) // SAFETENSORS_DTYPES[dtype]]
+    _load_or_refuse(tmp_path / "fuzz.afmodel", with_tensor(valid, name, dtype=dtype, shape=shape))
 
 
 @FUZZ

@@ -51,6 +51,7 @@ MAX_NAMES = 1000
 _TEXT_KEYS = ("format", "version", "frame", "source", "study", "setting", "created", "data_sha256", "arrays_sha256")
 _JSON_KEYS = ("layout", "actions", "objects", "seeds", "train_config", "extra")
 _SCALERS = ("x_lo", "x_hi", "y_lo", "y_hi")
+_DTYPES = ("F32", "F64")
 
 
 class ModelFileError(ValueError):
@@ -167,6 +168,12 @@ def _header(path: Path, raw: bytes) -> dict[str, Any]:
     if meta.get("version") != FORMAT_VERSION:
         found = str(meta.get("version"))[:20]
         raise ModelFileError(f"model file {path} has format version {found!r}, this reader reads {FORMAT_VERSION}")
+    for name, entry in header.items():
+        # Only the dtypes this format writes: numpy has no type for some of safetensors' (BF16, F8_*).
+        if name != "__metadata__" and (not isinstance(entry, dict) or entry.get("dtype") not in _DTYPES):
+            dtype = entry.get("dtype") if isinstance(entry, dict) else None
+            found = str(dtype)[:20]
+            raise ModelFileError(f"model file {path}: tensor {name[:40]!r} has dtype {found!r}, not F32 or F64")
     return header
 
 
