@@ -74,6 +74,7 @@ def test_a_graph_stage_config_is_one_the_launcher_accepts(tmp_path):
     everyone = yaml.safe_load(path.read_text())["/**"]["ros__parameters"]
     assert everyone["hand_model"] is True and (everyone["study"], everyone["setting"]) == ("multi", "fixed")
     assert graph.nodes[0].parameters["setting"] == "fixed"  # the cameras' pivot (single study: "")
+    assert graph.nodes[0].parameters["sensor"] == "ideal"  # the experiment's cameras keep the exact depth
 
 
 def test_bad_overrides_name_the_problem():

@@ -166,3 +166,44 @@ def test_a_moving_camera_s_pose_arrives_with_each_image(processes, rclpy_context
     assert len(ys[1]) == len(ys[2]) == 1, ys  # every image placed with its own pose, late poses included
     assert abs(ys[2].pop() - ys[1].pop() - 0.5) < 1e-6
     node.destroy_node()
+
+
+def test_the_thesis_detector_publishes_closest_points_and_its_placeholder(processes, rclpy_context):
+    import rclpy
+    from rclpy.qos import QoSProfile, qos_profile_sensor_data
+    from sensor_msgs.msg import CameraInfo, Image
+
+    from af_msgs.msg import Detection
+
+    detector = processes.start(
+        "detector",
+        [PYTHON, "-m", "af_perception.detector_node", "--ros-args", "-p", "viewpoint_deg:=60",
+         "-p", "perception:=thesis", "-p", f"camera_pose:={LEVEL_CAMERA}"],
+    )  # fmt: skip
+    node = rclpy.create_node("thesis_mode_test", context=rclpy_context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    pubs = [
+        node.create_publisher(kind, f"/af/observer_60/{leaf}", qos_profile_sensor_data)
+        for leaf, kind in (("color/image_raw", Image), ("depth/image_raw", Image), ("camera_info", CameraInfo))
+    ]
+    received = []
+    node.create_subscription(Detection, "/af/observer_60/detections", received.append, QoSProfile(depth=50))
+    spin_until = _spinner(executor)
+    assert spin_until(lambda: all(p.get_subscription_count() for p in pubs), 60), detector.log_tail()
+    camera = kinect(4)
+    rgb, depth_image = _frames(camera, 0)
+    for second in range(1, 21):
+        stamp = Time(sec=second)
+        pubs[0].publish(numpy_to_image(rgb, "rgb8", stamp, "observer_60_optical"))
+        pubs[1].publish(numpy_to_image(depth_image, "32FC1", stamp, "observer_60_optical"))
+        pubs[2].publish(camera_info(camera, stamp, "observer_60_optical"))
+        if spin_until(lambda: received, 1.0):
+            break
+    assert received, detector.log_tail()
+    message = received[0]
+    # The red square's nearest point (it faces the camera 0.8 m ahead); the unseen gripper at the origin, usable.
+    assert message.object_visible and abs(message.object.x - 0.8) < 1e-3 and message.object_pixels == 25
+    assert message.hand_visible and (message.hand.x, message.hand.y, message.hand.z) == (0.0, 0.0, 0.0)
+    assert "thesis detector" in detector.log_tail()
+    node.destroy_node()

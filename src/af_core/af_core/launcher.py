@@ -65,7 +65,9 @@ NODE_KINDS: dict[str, NodeKind] = {
             "camera",
             "af_perception",
             "camera_node",
-            frozenset("viewpoint_deg downsample study setting world_state_topic follow_head".split()),
+            frozenset(
+                "viewpoint_deg downsample study setting world_state_topic follow_head sensor sensor_seed".split()
+            ),
             "af_perception/af_perception/camera_node.py",
         ),
         NodeKind(
@@ -76,7 +78,7 @@ NODE_KINDS: dict[str, NodeKind] = {
                 "viewpoint_deg source color_topic depth_topic camera_info_topic detections_topic world_state_topic "
                 "frame_id camera_pose camera_pose_topic red_hsv green_hsv object_shape object_radius object_length "
                 "hand_offset hand_model hand_wrist wrist_hsv object_memory depth_scale sync_tolerance study "
-                "setting min_blob_pixels".split()
+                "setting min_blob_pixels perception".split()
             ),
             "af_perception/af_perception/detector_node.py",
         ),

@@ -2,7 +2,9 @@
 it and publishes ``/af/observer_<k>/color/image_raw`` (rgb8), ``depth/image_raw`` (32FC1, m) and
 ``camera_info``, and ``camera_pose`` (the optical frame in the observer frame, ``geometry_msgs/PoseStamped``), all
 stamped with the world state's stamp. Viewpoint 0 is the actor's own head camera and moves with its torso
-(``follow_head``); the other observers stand still.
+(``follow_head``); the other observers stand still. The depth image is what the ``sensor`` profile measures
+(:mod:`af_perception.sensor`; ``kinect`` by default, ``ideal`` for the exact rendered depth), its noise seeded by
+``sensor_seed``, the trial, the tick and the viewpoint.
 
 Lockstep contract with the sim node: ``camera_info`` is published last, after both images and the pose of a
 tick, with exactly the world state's stamp; a sim node in lockstep mode waits for it before the next tick.
@@ -22,6 +24,7 @@ from af_perception import camera as camera_model
 from af_perception.messages import camera_info, numpy_to_image, pose_message, pose_tuple
 from af_perception.render import Renderer
 from af_perception.scene import SimScene
+from af_perception.sensor import DEFAULT_SENSOR, check_sensor, measure, sensor_rng
 
 
 class CameraNode(Node):
@@ -44,6 +47,10 @@ class CameraNode(Node):
         self.follow_head = af_node.declare(
             self, "follow_head", True, "Viewpoint 0 only: render from the actor's head as it moves (false: fixed)."
         )
+        self.sensor = check_sensor(
+            af_node.declare(self, "sensor", DEFAULT_SENSOR, "Depth sensor: kinect (noise, holes) or ideal (exact).")
+        )
+        self.sensor_seed = af_node.declare(self, "sensor_seed", 0, "Seed of the sensor noise (with trial, tick).")
         if topics.canonical_viewpoint(viewpoint) != viewpoint or viewpoint % 30:
             raise ValueError(f"viewpoint_deg must be one of {sorted(topics.VIEWPOINTS_DEG)}, got {viewpoint}")
         self.viewpoint = viewpoint
@@ -63,7 +70,8 @@ class CameraNode(Node):
         self.create_subscription(WorldState, world_topic, self.on_world_state, QoSProfile(depth=10))
         moving = " (on the actor's head)" if self.follow_head and viewpoint == topics.ACTOR_VIEWPOINT else ""
         self.get_logger().info(
-            f"viewpoint {viewpoint} deg{moving}, {self.camera.width}x{self.camera.height}, listening on {world_topic}"
+            f"viewpoint {viewpoint} deg{moving}, {self.camera.width}x{self.camera.height}, {self.sensor} sensor, "
+            f"listening on {world_topic}"
         )
 
     def on_world_state(self, msg: WorldState) -> None:
@@ -77,9 +85,11 @@ class CameraNode(Node):
             return
         in_world, in_observer = self.scene.camera_poses(self.viewpoint, self.follow_head)
         image = self.renderer.render(in_world)
+        rng = sensor_rng(self.sensor_seed, msg.trial_id, msg.tick, self.viewpoint)
+        depth = measure(image.depth, self.camera, self.sensor, rng)
         stamp = msg.header.stamp
         self.color_pub.publish(numpy_to_image(image.rgb, "rgb8", stamp, self.frame_id))
-        self.depth_pub.publish(numpy_to_image(image.depth, "32FC1", stamp, self.frame_id))
+        self.depth_pub.publish(numpy_to_image(depth, "32FC1", stamp, self.frame_id))
         self.pose_pub.publish(pose_message(in_observer, stamp, topics.observer_name(self.viewpoint)))
         self.info_pub.publish(camera_info(self.camera, stamp, self.frame_id))
 

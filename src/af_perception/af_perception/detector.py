@@ -280,6 +280,16 @@ def _detect_gripper(hsv, mask, depth, camera, camera_pose, target, settings, pix
     return Detection(True, fit.position + np.asarray(camera_pose.position), pixels, len(points), centroid, "model")
 
 
+def check_images(rgb: np.ndarray, depth: np.ndarray, camera: CameraModel) -> None:
+    """``ValueError`` naming the problem unless ``rgb`` is (H, W, 3) uint8 and ``depth`` (H, W), ``camera``'s size."""
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise ValueError(f"colour image must be (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
+    if depth.shape != rgb.shape[:2]:
+        raise ValueError(f"depth image {depth.shape[::-1]} and colour image {rgb.shape[1::-1]} differ in size (W, H)")
+    if depth.shape != (camera.height, camera.width):
+        raise ValueError(f"images are {depth.shape[::-1]} (W, H) but the camera is {camera.width} x {camera.height}")
+
+
 def detect(
     rgb: np.ndarray,
     depth: np.ndarray,
@@ -298,12 +308,7 @@ def detect(
     Raises ``ValueError`` naming the problem when the images do not match each other or the camera.
     """
     settings = settings or DetectorSettings()
-    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
-        raise ValueError(f"colour image must be (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
-    if depth.shape != rgb.shape[:2]:
-        raise ValueError(f"depth image {depth.shape[::-1]} and colour image {rgb.shape[1::-1]} differ in size (W, H)")
-    if depth.shape != (camera.height, camera.width):
-        raise ValueError(f"images are {depth.shape[::-1]} (W, H) but the camera is {camera.width} x {camera.height}")
+    check_images(rgb, depth, camera)
     hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
     found = {t.name: detect_target(hsv, depth, camera, camera_pose, t, settings) for t in targets if t.gripper is None}
     # The gripper last: the object found first tells which of several green grippers is the acting one.

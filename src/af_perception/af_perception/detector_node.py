@@ -4,7 +4,9 @@
 ``source:=depth`` detects colour blobs in the observer camera's RGB-D images (colour and depth paired by stamp,
 intrinsics from ``camera_info``); ``source:=sim`` turns the simulator's ground truth (``/af/world_state``
 gripper and object poses) into the same messages through the same observer transform, so later stages switch
-between the two with one parameter. Bad input is logged (throttled per reason), counted and dropped.
+between the two with one parameter. ``perception`` picks the depth detector: ``model`` (shape priors, the hand
+model) or ``thesis`` (the closest point of each colour blob, :mod:`af_perception.thesis_detector`). Bad input is
+logged (throttled per reason), counted and dropped.
 """
 
 from __future__ import annotations
@@ -42,8 +44,10 @@ from af_perception.messages import (
     pose_from_message,
     pose_tuple,
 )
+from af_perception.pipeline import PERCEPTIONS
 from af_perception.scene import SimScene, object_prior
 from af_perception.shapes import KINDS, ShapePrior
+from af_perception.thesis_detector import detect_thesis
 
 SOURCES = ("depth", "sim")
 PENDING = 10
@@ -78,6 +82,11 @@ class DetectorNode(Node):
         self.source = declare(self, "source", "depth", "depth: colour blobs in RGB-D images; sim: ground truth.")
         if self.source not in SOURCES:
             raise ValueError(f"source must be one of {', '.join(SOURCES)}, got {self.source!r}")
+        self.perception = declare(
+            self, "perception", "model", "Depth detector: model (shape priors, hand model) or thesis (closest points)."
+        )
+        if self.perception not in PERCEPTIONS:
+            raise ValueError(f"perception must be one of {', '.join(PERCEPTIONS)}, got {self.perception!r}")
         color_topic = declare(self, "color_topic", topics.observer_topic(vp, "color/image_raw"), "rgb8/bgr8 input.")
         depth_topic = declare(
             self, "depth_topic", topics.observer_topic(vp, "depth/image_raw"), "32FC1 (m) or 16UC1 (mm) input."
@@ -142,7 +151,7 @@ class DetectorNode(Node):
         if not memory_s >= 0.0:
             raise ValueError(f"object_memory must be >= 0 s, got {memory_s}")
         self.memory, self.memory_trial = ObjectMemory(memory_s), 0
-        if self.source == "depth":
+        if self.source == "depth" and self.perception == "model":
             kernels.warm_up()  # compiled (or loaded) now, not on the first image of a lockstep tick
         self.drops: Counter[str] = Counter()
         self._last_log: dict[str, float] = {}
@@ -164,7 +173,8 @@ class DetectorNode(Node):
         inputs = world_topic if self.source == "sim" else f"{color_topic}, {depth_topic}, {info_topic}"
         if self.source == "depth" and self.pose_topic:
             inputs += f", {self.pose_topic}"
-        self.get_logger().info(f"source {self.source}, viewpoint {vp}: {inputs} -> {out_topic} ({self.frame_id})")
+        mode = f" ({self.perception} detector)" if self.source == "depth" else ""
+        self.get_logger().info(f"source {self.source}{mode}, viewpoint {vp}: {inputs} -> {out_topic} ({self.frame_id})")
 
     # -- bookkeeping ----------------------------------------------------------------------------------------
     def drop(self, reason: str, detail: str) -> None:
@@ -281,8 +291,11 @@ class DetectorNode(Node):
             self.memory_trial = trial
         now_s = stamp_ns(color_msg.header.stamp) * 1e-9
         targets = (self.hand_target, target)
-        found = detect(rgb, depth, self.camera, camera_pose, targets, self.settings, self.memory.recall(now_s))
-        self.memory.update(now_s, found["object"])
+        if self.perception == "thesis":
+            found = detect_thesis(rgb, depth, self.camera, camera_pose, targets, self.settings)
+        else:
+            found = detect(rgb, depth, self.camera, camera_pose, targets, self.settings, self.memory.recall(now_s))
+            self.memory.update(now_s, found["object"])
         self.publish(color_msg.header.stamp, found["hand"], found["object"], tick, trial)
 
     def publish_ground_truth(self, msg: WorldState) -> None:

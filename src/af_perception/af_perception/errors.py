@@ -1,6 +1,7 @@
 """Perception error tables like the thesis's tables 1-6: per viewpoint and action, for the gripper and the object,
 mean and standard deviation of the 3D distance (cm) between depth-based and simulator positions over the visible
-samples, and the fraction of samples not visible (which the thesis hid behind a 5 m or origin placeholder)."""
+samples, and the fraction of samples not visible (which the thesis hid behind a 5 m or origin placeholder; the
+``thesis`` detector's origin placeholder counts as not visible here too)."""
 
 from __future__ import annotations
 
@@ -61,9 +62,9 @@ class ErrorTable:
             out.setdefault(object_type, {}).setdefault(name, {})[action] = columns
         return out
 
-    def markdown(self) -> str:
-        """One table per (object, target): rows = report axis -180..180, columns = actions."""
-        blocks = []
+    def markdown(self, caption: str = "") -> str:
+        """One table per (object, target): rows = report axis -180..180, columns = actions; ``caption`` first."""
+        blocks = [caption] if caption else []
         groups = sorted({(o, t) for o, t, _ in self.keys()})
         for object_type, target in groups:
             actions = sorted({a for o, t, a in self.keys() if (o, t) == (object_type, target)})
@@ -83,11 +84,12 @@ class ErrorTable:
             blocks.append("\n".join(lines))
         return "\n\n".join(blocks) + "\n"
 
-    def write(self, directory: Path) -> list[Path]:
-        """``perception_errors.md`` and ``perception_errors.csv`` in ``directory``; returns their paths."""
+    def write(self, directory: Path, caption: str = "") -> list[Path]:
+        """``perception_errors.md`` (``caption`` first) and ``perception_errors.csv`` in ``directory``; returns
+        their paths."""
         directory.mkdir(parents=True, exist_ok=True)
         md, table = directory / "perception_errors.md", directory / "perception_errors.csv"
-        md.write_text(self.markdown())
+        md.write_text(self.markdown(caption))
         with table.open("w", newline="") as handle:
             writer = csv.writer(handle)
             writer.writerow(["object", "target", "action", "viewpoint_deg", "mean_cm", "std_cm", "unseen", "samples"])
@@ -106,7 +108,8 @@ def table_from_messages(
     ``WorldState`` with the same trial and tick (several runs count ticks from 1 each), in that observer's frame;
     action and object from the trials' END events.
 
-    Detections of the sim source, of ticks no world state has, or of trials without an END event are skipped.
+    Detections of the sim source, of ticks no world state has, or of trials without an END event are skipped. A
+    position at the observer frame's origin is the thesis detector's placeholder: not visible.
     """
     truth = {(int(s.trial_id), int(s.tick)): s for s in world_states}
     trials = {int(e.trial_id): (e.object_type, e.action) for e in trial_events if int(e.event) == 1}
@@ -122,7 +125,7 @@ def table_from_messages(
         ):
             key = (trial[0], target, trial[1], canonical_viewpoint(int(msg.viewpoint_deg)))
             position = np.array([point.x, point.y, point.z])
-            if visible and np.isfinite(position).all():
+            if visible and np.isfinite(position).all() and position.any():
                 table.distances[key].append(float(np.linalg.norm(position - expected)))
             else:
                 table.unseen[key] += 1

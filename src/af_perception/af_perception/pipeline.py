@@ -16,16 +16,22 @@ from af_perception.detector import GREEN_BANDS, RED_BANDS, WRIST_BANDS, ObjectMe
 from af_perception.gripper import GripperModel
 from af_perception.render import Renderer
 from af_perception.scene import SimScene, object_prior
+from af_perception.sensor import check_sensor, measure, sensor_rng
+from af_perception.thesis_detector import PLACEHOLDER_STATUS, detect_thesis
 
 SOURCES = ("depth", "sim")
+PERCEPTIONS = ("model", "thesis")
+"""``model``: the detector with shape priors and the hand model (:mod:`af_perception.detector`); ``thesis``: the
+thesis's closest point per blob (:mod:`af_perception.thesis_detector`)."""
 
 
 @dataclass(frozen=True, eq=False)
 class ViewpointPerception:
     """One observer's view of one trial, observer frame, metres; ``T`` samples.
 
-    ``hand`` and ``object`` (T, 3) are the perceived positions (NaN rows where not visible), ``*_truth`` (T, 3)
-    the simulator's positions in the same frame, ``*_visible`` (T,) bool and ``*_pixels`` (T,) blob sizes.
+    ``hand`` and ``object`` (T, 3) are the perceived positions (NaN rows where not visible, or the thesis
+    detector's placeholder), ``*_truth`` (T, 3) the simulator's positions in the same frame, ``*_visible`` (T,)
+    bool (seen: false for a placeholder) and ``*_pixels`` (T,) blob sizes.
     """
 
     viewpoint_deg: int
@@ -40,8 +46,10 @@ class ViewpointPerception:
     object_pixels: np.ndarray
 
     def errors(self, target: str) -> np.ndarray:
-        """(T,) distance between perceived and simulator position of ``target`` (hand|object), m; NaN if unseen."""
-        return np.linalg.norm(getattr(self, target) - getattr(self, f"{target}_truth"), axis=1)
+        """(T,) distance between perceived and simulator position of ``target`` (hand|object), m; NaN if unseen
+        (a placeholder included)."""
+        distance = np.linalg.norm(getattr(self, target) - getattr(self, f"{target}_truth"), axis=1)
+        return np.where(getattr(self, f"{target}_visible"), distance, np.nan)
 
     def to_json(self) -> dict:
         def rows(array):
@@ -80,14 +88,22 @@ def perceive_trial(
     source: str = "depth",
     downsample: int = camera_model.DEFAULT_DOWNSAMPLE,
     follow_head: bool = True,
+    perception: str = "model",
+    sensor: str = "ideal",
+    sensor_seed: int = 0,
 ) -> dict[int, ViewpointPerception]:
     """Every viewpoint's perception of ``result`` (an :class:`af_sim.trial.TrialResult`), keyed by viewpoint.
 
     ``source`` "depth" renders and detects; "sim" transforms the simulator positions (always visible).
     ``follow_head``: viewpoint 0's camera rides on the actor's head (:meth:`SimScene.camera_poses`).
+    ``perception``: one of :data:`PERCEPTIONS`; ``sensor``: the depth sensor profile (:mod:`af_perception.sensor`),
+    its noise drawn per (``sensor_seed``, the trial's seed, sample, viewpoint).
     """
     if source not in SOURCES:
         raise ValueError(f"source must be one of {', '.join(SOURCES)}, got {source!r}")
+    if perception not in PERCEPTIONS:
+        raise ValueError(f"perception must be one of {', '.join(PERCEPTIONS)}, got {perception!r}")
+    check_sensor(sensor)
     viewpoints = list(viewpoints)
     hand_world = np.asarray(result.hand, dtype=float)
     object_world = np.asarray(result.object_positions, dtype=float)
@@ -114,12 +130,16 @@ def perceive_trial(
             for i, vp in enumerate(viewpoints):
                 in_world, in_observer = scene.camera_poses(vp, follow_head)
                 image = renderer.render(in_world)
-                last_object = memories[i].recall(now_s)
-                detections = detect(image.rgb, image.depth, camera, in_observer, targets, last_object=last_object)
-                memories[i].update(now_s, detections["object"])
+                depth = measure(image.depth, camera, sensor, sensor_rng(sensor_seed, result.spec.seed, t, vp))
+                if perception == "thesis":
+                    detections = detect_thesis(image.rgb, depth, camera, in_observer, targets)
+                else:
+                    last_object = memories[i].recall(now_s)
+                    detections = detect(image.rgb, depth, camera, in_observer, targets, last_object=last_object)
+                    memories[i].update(now_s, detections["object"])
                 for name, detection in detections.items():
                     found[name][i, t] = detection.position
-                    visible[name][i, t] = detection.visible
+                    visible[name][i, t] = detection.visible and detection.status != PLACEHOLDER_STATUS
                     pixels[name][i, t] = detection.pixels
     return {
         vp: ViewpointPerception(

@@ -290,6 +290,8 @@ def graph_config(profile: Profile, stage: GraphStage, log_dir: Path) -> str:
     ]
     if depth:
         lines.append(f"    hand_model: {'true' if profile.hand_model else 'false'}")
+        # The experiment's figures were measured on the exact rendered depth: its cameras keep it.
+        lines.append("    sensor: ideal")
     return "\n".join(lines) + "\n"
 
 

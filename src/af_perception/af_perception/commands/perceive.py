@@ -25,18 +25,30 @@ def add_arguments(parser) -> None:
     parser.add_argument("--viewpoints", default="all", help="'all' or degrees like 0,30,-90")
     parser.add_argument("--source", default="depth", choices=("depth", "sim"))
     parser.add_argument("--downsample", type=int, default=None, help="Kinect image down-sampling factor")
+    parser.add_argument("--perception", default="model", choices=("thesis", "model"), help="depth detector")
+    parser.add_argument("--sensor", default="kinect", choices=("kinect", "ideal"), help="depth sensor profile")
     parser.add_argument("--json", action="store_true", help="print JSON (the only output format)")
 
 
-def perceive_json(trial_json: dict, result, viewpoints, source: str, downsample: int | None) -> dict:
+def perceive_json(
+    trial_json: dict,
+    result,
+    viewpoints,
+    source: str,
+    downsample: int | None,
+    perception: str = "model",
+    sensor: str = "kinect",
+) -> dict:
     """``trial_json`` plus a ``viewpoints`` block: the function ``af trial --viewpoints/--source`` can call."""
     from af_perception import camera
     from af_perception.pipeline import perceive_trial
     from af_perception.scene import SimScene
 
     with SimScene(result.spec.study, result.spec.setting) as scene:
-        views = perceive_trial(scene, result, viewpoints, source, downsample or camera.DEFAULT_DOWNSAMPLE)
-    return {**trial_json, "viewpoints": {str(vp): view.to_json() for vp, view in views.items()}}
+        views = perceive_trial(scene, result, viewpoints, source, downsample or camera.DEFAULT_DOWNSAMPLE,
+                               perception=perception, sensor=sensor)  # fmt: skip
+    blocks = {str(vp): view.to_json() for vp, view in views.items()}
+    return {**trial_json, "perception": perception, "sensor": sensor, "viewpoints": blocks}
 
 
 def run(args) -> int:
@@ -52,5 +64,7 @@ def run(args) -> int:
         raise UsageError(str(error)) from None
     with TrialRunner() as runner:
         result = runner.run(spec)
-    print(json.dumps(perceive_json(result.to_json(), result, viewpoints, args.source, args.downsample)))
+    views = perceive_json(result.to_json(), result, viewpoints, args.source, args.downsample, args.perception,
+                          args.sensor)  # fmt: skip
+    print(json.dumps(views))
     return 0

@@ -22,6 +22,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--viewpoints", default="all", help="'all' or degrees like 0,30,-90")
     parser.add_argument("--downsample", type=int, default=None, help="Kinect image down-sampling factor")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first trial (then +1 per trial)")
+    parser.add_argument("--perception", default="model", choices=("thesis", "model"), help="depth detector")
+    parser.add_argument("--sensor", default="kinect", choices=("kinect", "ideal"), help="depth sensor profile")
 
 
 def run(args) -> int:
@@ -49,7 +51,10 @@ def run(args) -> int:
     with TrialRunner() as runner, SimScene("multi") as scene:
         for spec in tqdm(specs, desc="trials", unit="trial"):
             result = runner.run(spec)
-            table.add(spec.object_type, spec.action, perceive_trial(scene, result, viewpoints, "depth", downsample))
-    for path in table.write(args.out):
+            views = perceive_trial(scene, result, viewpoints, "depth", downsample, perception=args.perception,
+                                   sensor=args.sensor)  # fmt: skip
+            table.add(spec.object_type, spec.action, views)
+    caption = f"Perception `{args.perception}`, sensor `{args.sensor}`, {args.trials} trial(s) per action and object."
+    for path in table.write(args.out, caption):
         print(path)
     return 0
