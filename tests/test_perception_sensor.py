@@ -71,8 +71,11 @@ def test_range_limits_follow_rep_118():
     exact[:, 40:] = np.inf  # nothing hit
     exact[:20, 40:] = 6.0  # beyond 5 m
     measured = measure(exact, camera, "kinect", sensor_rng(0, 0, 0, 0))
-    assert np.isneginf(measured[25:, 5:35]).all()  # nearer than 0.5 m (inside the edge band: NaN)
+    assert np.isfinite(measured[:, 5:35]).all()  # no near limit by default: the actor sees its hand from 0.39 m
     assert np.isposinf(measured[:18, 42:]).all() and np.isposinf(measured[22:, 42:]).all()
+    # The Kinect v1's own near limit, where asked for (outside the edge band, which is NaN).
+    near = measure(exact, camera, "kinect", sensor_rng(0, 0, 0, 0), KinectProfile(min_range=0.5))
+    assert np.isneginf(near[25:, 5:35]).all()
 
 
 def test_unknown_sensor_is_named():

@@ -11,7 +11,8 @@ grows with its square (their equation 9):
 which is 1.44e-3 Z^2: 0.70 mm at 0.7 m, 2.1 mm at 1.2 m, 3.6 cm at 5 m. Their sigma_d is a measured
 disparity error, quantisation included, so the Gaussian part added here is the rest,
 sqrt(sigma_d^2 - step^2 / 12), and rounding to the 1/8 px step brings the total back to the formula (tested).
-The operating range is 0.5-5 m (their section 2).
+Depth ends at 5 m, the far end of their measurements. The real sensor's near limit (0.5 m) is not imposed by
+default: the actor's head camera sees its own hand from 0.39 m, and with it the actor would never see its hand.
 
 Beyond the paper: lateral noise, the depth of each pixel taken from a neighbour offset by a Gaussian of
 0.8 native pixels (Nguyen, Izadi and Lovell 2012, "Modeling Kinect sensor noise for improved 3D reconstruction
@@ -56,7 +57,8 @@ class KinectProfile:
     """Native pixels on each side of a depth discontinuity without a return."""
     edge_jump: float = 0.04
     """A discontinuity: neighbouring depths differing by more than this fraction of the nearer one."""
-    min_range: float = 0.5
+    min_range: float = 0.0
+    """m: nearer returns -inf. The Kinect v1's 0.5 m would blind the actor's head camera to its own hand."""
     max_range: float = 5.0
 
     def axial_sigma(self, depth: np.ndarray | float) -> np.ndarray | float:
