@@ -276,8 +276,14 @@ class DetectorNode(Node):
             )
         invalid = np.count_nonzero(np.isnan(depth) | np.isneginf(depth))
         if invalid:
-            # Still usable: the detector ignores those pixels; counted so that a broken sensor shows up.
-            self.drop("invalid_depth", f"{invalid} NaN or -inf depth pixels (ignored; the frame is still used)")
+            # Still usable: the detector ignores those pixels. A structured-light sensor (the cameras' kinect
+            # profile) has holes in every frame: counted, and said once rather than warned every few seconds.
+            self.drops["invalid_depth"] += 1
+            if self.drops["invalid_depth"] == 1:
+                self.get_logger().info(
+                    f"depth image with {invalid} NaN or -inf pixels (sensor holes: ignored, the frame is used; "
+                    "frames with holes are counted invalid_depth)"
+                )
         world = self.world.get(stamp_ns(color_msg.header.stamp))
         target = self.object_target
         if self.shape == "auto" and world is not None:
