@@ -22,8 +22,18 @@ def add_arguments(parser) -> None:
     parser.add_argument("--viewpoints", default="all", help="'all' or degrees like 0,30,-90")
     parser.add_argument("--downsample", type=int, default=None, help="Kinect image down-sampling factor")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first trial (then +1 per trial)")
-    parser.add_argument("--perception", default="model", choices=("thesis", "model"), help="depth detector")
-    parser.add_argument("--sensor", default="kinect", choices=("kinect", "ideal"), help="depth sensor profile")
+    parser.add_argument(
+        "--perception",
+        default="model",
+        choices=("thesis", "model"),
+        help="depth detector: model (shape fits, hand model; default) or thesis (closest points)",
+    )
+    parser.add_argument(
+        "--sensor",
+        default="kinect",
+        choices=("kinect", "ideal"),
+        help="depth sensor: kinect (noise, holes; default) or ideal (exact rendered depth)",
+    )
 
 
 def run(args) -> int:
