@@ -106,10 +106,13 @@ def measure(
 def _lateral(depth: np.ndarray, sigma_px: float, rng: np.random.Generator) -> np.ndarray:
     """Each pixel's depth from the pixel at a Gaussian offset of ``sigma_px`` image pixels (rounded)."""
     rows, cols = depth.shape
-    dv, du = np.rint(rng.normal(0.0, sigma_px, (2, rows, cols))).astype(np.intp)
-    v = np.clip(np.arange(rows)[:, None] + dv, 0, rows - 1)
-    u = np.clip(np.arange(cols)[None, :] + du, 0, cols - 1)
-    return depth[v, u]
+    dv, du = np.rint(rng.standard_normal((2, rows, cols), dtype=np.float32) * np.float32(sigma_px)).astype(np.intp)
+    # At the default resolution about 2 % of the pixels move: index only those.
+    moved = (dv != 0) | (du != 0)
+    v, u = np.nonzero(moved)
+    out = depth.copy()
+    out[v, u] = depth[np.clip(v + dv[moved], 0, rows - 1), np.clip(u + du[moved], 0, cols - 1)]
+    return out
 
 
 def _axial(depth: np.ndarray, profile: KinectProfile, rng: np.random.Generator) -> np.ndarray:
@@ -118,7 +121,7 @@ def _axial(depth: np.ndarray, profile: KinectProfile, rng: np.random.Generator) 
     total = profile.disparity_sigma * profile.disparity_step
     gaussian = math.sqrt(total**2 - profile.disparity_step**2 / 12)
     with np.errstate(divide="ignore"):
-        disparity = fb / depth + rng.normal(0.0, gaussian, depth.shape)
+        disparity = fb / depth + gaussian * rng.standard_normal(depth.shape, dtype=np.float32)
         steps = np.rint(disparity / profile.disparity_step) * profile.disparity_step
         # A disparity of zero steps is "too far" (+inf), as is nothing hit.
         return np.where(np.isfinite(depth) & (steps > 0), fb / np.maximum(steps, 1e-12), np.inf)
