@@ -199,6 +199,7 @@ def test_af_perceive_prints_every_asked_viewpoint_and_names_bad_input():
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout)
     assert set(result["viewpoints"]) == {"180", "-90"} and result["study"] == "single"
+    assert (result["perception"], result["sensor"]) == ("model", "kinect")  # the defaults
     for view in result["viewpoints"].values():
         assert len(view["hand_visible"]) == len(result["stamps"]) and view["source"] == "depth"
         assert sum(view["hand_visible"][:4]) >= 2  # seen before the vicinity entry (sample 3), about the right pivot
