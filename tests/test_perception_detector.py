@@ -3,7 +3,6 @@
 import math
 
 import numpy as np
-import pybullet
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -14,6 +13,8 @@ from af_perception.geometry import Pose, rotation_z
 from af_perception.messages import camera_from_info, camera_info, image_to_numpy, numpy_to_image
 from af_perception.render import Renderer
 from af_perception.shapes import ShapePrior
+from af_sim import bullet
+from af_sim.bullet import pybullet
 
 RADIUS = 0.0289
 SPHERE = np.array([0.55, 0.03, 1.0289])
@@ -28,7 +29,7 @@ TARGETS = (Target("hand", GREEN_BANDS), Target("object", RED_BANDS, ShapePrior("
 @pytest.fixture(scope="module")
 def scene():
     """A grey plane, a red sphere at SPHERE and a green box, in a DIRECT client of their own."""
-    client = pybullet.connect(pybullet.DIRECT)
+    client = bullet.connect(pybullet.DIRECT)
 
     def body(shape, position, rgba, **size):
         visual = pybullet.createVisualShape(shape, rgbaColor=rgba, physicsClientId=client, **size)
@@ -194,7 +195,7 @@ PARKED = (5.0, 5.0, -5.0)
 @pytest.fixture(scope="module")
 def lying_scene():
     """A grey plane, a red cylinder lying at LYING with its axis along y, and two green boxes (parked)."""
-    client = pybullet.connect(pybullet.DIRECT)
+    client = bullet.connect(pybullet.DIRECT)
 
     def body(shape, position, rgba, orientation=(0, 0, 0, 1), **size):
         visual = pybullet.createVisualShape(shape, rgbaColor=rgba, physicsClientId=client, **size)

@@ -1,4 +1,5 @@
-"""``af trial`` through the real installed command: one JSON trial, and clear one-line errors for bad input."""
+"""``af trial`` through the real installed command: one JSON trial (stdout holds nothing else: no pybullet
+banner), and clear one-line errors for bad input."""
 
 from __future__ import annotations
 
@@ -17,8 +18,9 @@ def af_trial(*args: str) -> subprocess.CompletedProcess:
 
 
 def test_json_trial_has_the_documented_fields():
-    done = af_trial("--action", "push", "--object", "vertical_cylinder", "--angle", "-90", "--json")
+    done = af_trial("push", "vertical_cylinder", "--angle", "-90", "--json")
     assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("{") and done.stdout.count("\n") == 1, done.stdout[:200]
     result = json.loads(done.stdout)
     for key in (
         "action",
@@ -48,24 +50,22 @@ def test_json_trial_has_the_documented_fields():
 @pytest.mark.parametrize(
     "args, expected",
     [
-        (["--action", "wave", "--object", "sphere"], "push, poke, move_away, bring_to_mouth"),
-        (
-            ["--action", "push", "--object", "cube", "--study", "multi"],
-            "vertical_cylinder, sphere, horizontal_cylinder",
-        ),
-        (["--action", "push", "--object", "vertical_cylinder", "--angle", "-40"], "-105 to -75"),
-        (["--action", "push", "--object", "vertical_cylinder", "--position", "0.9,0.3"], "within 0.1 m of (0.47, 0)"),
-        (["--action", "poke", "--object", "sphere", "--study", "multi"], "push, move_away, bring_to_mouth, bring_left"),
-        (["--action", "push", "--object", "sphere", "--study", "both"], "single, multi"),
+        (["wave", "sphere"], "push, poke, move_away, bring_to_mouth"),
+        (["push", "cube", "--study", "multi"], "vertical_cylinder, sphere, horizontal_cylinder"),
+        (["push", "vertical_cylinder", "--angle", "-40"], "-105 to -75"),
+        (["push", "vertical_cylinder", "--position", "0.9,0.3"], "within 0.1 m of (0.47, 0)"),
+        (["poke", "sphere", "--study", "multi"], "push, move_away, bring_to_mouth, bring_left"),
+        (["push", "sphere", "--study", "both"], "'single', 'multi'"),
     ],
 )
 def test_bad_input_exits_2_naming_the_accepted_values(args, expected):
     done = af_trial(*args)
     assert done.returncode == 2, (done.stdout, done.stderr)
     assert expected in done.stderr
-    assert "Traceback" not in done.stderr and done.stdout == ""
+    assert "Traceback" not in done.stderr and done.stdout == "" and done.stderr.count("\n") == 1
 
 
 def test_help_names_the_options():
     done = af_trial("--help")
     assert done.returncode == 0 and "--angle" in done.stdout and "-90 puts P1 between robot and object" in done.stdout
+    assert done.stdout.startswith("usage: af trial [-h]")

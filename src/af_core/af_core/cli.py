@@ -1,10 +1,13 @@
 """The ``af`` command line.
 
 Subcommands are plug-ins: every package of the project registers modules in the ``af.commands`` entry-point
-group, and each module provides ``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int``.
-This keeps ``af_core`` free of dependencies on the science packages (which depend on it).
+group, and each module provides ``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int``; its
+docstring is the command's description, plain text with examples. A command module imports only the standard
+library and argparse-level helpers (``af_core.arguments``) at module level and in ``add_arguments``; its heavy
+imports (numpy, torch, pybullet, rclpy) happen in ``run``, so that ``af X --help`` and shell completion need
+none of them. This keeps ``af_core`` free of dependencies on the science packages (which depend on it).
 
-Exit codes: 0 success, 1 a run that failed, 2 bad input (the message names it).
+Exit codes: 0 success, 1 a run that failed, 2 bad input (one line naming it), 130 interrupted.
 """
 
 from __future__ import annotations
@@ -23,19 +26,29 @@ class UsageError(Exception):
     """Bad input from the user: printed as one line, exit code 2."""
 
 
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line, ``af X: error: MESSAGE (see 'af X --help')``, exit 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 def load_commands() -> dict[str, ModuleType]:
     """The registered subcommands by name, sorted."""
     return {ep.name: ep.load() for ep in sorted(entry_points(group=GROUP), key=lambda ep: ep.name)}
 
 
-def build_parser(commands: dict[str, ModuleType], selected: str | None = None) -> argparse.ArgumentParser:
-    """The ``af`` parser. Only the ``selected`` command's arguments are added (all when ``None``): a
-    command's ``add_arguments`` may import heavy modules (pybullet, torch) that other commands never need."""
-    parser = argparse.ArgumentParser(
+def build_parser(commands: dict[str, ModuleType]) -> argparse.ArgumentParser:
+    """The ``af`` parser with every command's arguments (shell completion needs them all)."""
+    parser = Parser(
         prog="af",
         description="Action-Frame mirror system: simulate, perceive, record, train, evaluate and run the graph.",
+        epilog="'af COMMAND --help' explains each command, with examples. Exit codes: 0 success, 1 a run that "
+        "failed, 2 bad input.",
     )
-    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    subparsers = parser.add_subparsers(
+        dest="command", metavar="COMMAND", required=True, parser_class=Parser, help="the command to run"
+    )
     for name, module in commands.items():
         sub = subparsers.add_parser(
             name,
@@ -43,21 +56,27 @@ def build_parser(commands: dict[str, ModuleType], selected: str | None = None) -
             description=module.__doc__ or module.HELP,
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
-        if selected in (None, name):
-            module.add_arguments(sub)
+        module.add_arguments(sub)
         sub.set_defaults(_run=module.run)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    commands = load_commands()
-    selected = next((arg for arg in argv if not arg.startswith("-")), None)
-    args = build_parser(commands, selected if selected in commands else "").parse_args(argv)
+    parser = build_parser(load_commands())
+    if "_ARGCOMPLETE" in os.environ:  # the shell asks for completions (docs/development.md): answer and exit
+        import argcomplete
+
+        argcomplete.autocomplete(parser)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as done:  # --help (0) or a usage error (2), already printed
+        return int(done.code or 0)
     try:
         return int(args._run(args) or 0)
     except UsageError as error:
-        print(f"af {args.command}: error: {error}", file=sys.stderr)
+        one_line = " ".join(str(error).split())  # a message quoting a parser's (YAML, JSON) stays one line
+        print(f"af {args.command}: error: {one_line}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"af {args.command}: interrupted", file=sys.stderr)

@@ -285,8 +285,10 @@ def load_config(path: Path) -> dict[str, dict[str, Any]]:
         data = yaml.safe_load(path.read_text())
     except FileNotFoundError:
         raise ConfigError(f"config {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise ConfigError(f"config {path} cannot be read as YAML text: {error}") from None
     except yaml.YAMLError as error:
-        raise ConfigError(f"config {path} is not YAML: {error}") from None
+        raise ConfigError(f"config {path} is not YAML: {' '.join(str(error).split())}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):

@@ -71,7 +71,7 @@ def parse_viewpoints(text: str) -> list[int]:
         return list(VIEWPOINTS_DEG)
     try:
         values = [canonical_viewpoint(float(part)) for part in text.split(",") if part.strip()]
-    except ValueError:
+    except (ValueError, OverflowError):
         raise ValueError(f"bad viewpoint list {text!r}: expected 'all' or degrees like 0,30,-90") from None
     bad = [v for v in values if v not in VIEWPOINTS_DEG]
     if bad or not values:

@@ -6,10 +6,10 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-import pybullet
 
 from af_perception.camera import CameraModel, gl_view
 from af_perception.geometry import Pose
+from af_sim.bullet import pybullet
 
 
 @dataclass(frozen=True)

@@ -9,13 +9,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import pybullet
 
 from af_core.topics import ACTOR_VIEWPOINT
 from af_perception.geometry import ObserverGeometry, Pose, quaternion_to_matrix
 from af_perception.shapes import ShapePrior
 from af_sim import robot
 from af_sim.actions import START_JOINTS
+from af_sim.bullet import pybullet
 from af_sim.trial import placement_centre
 from af_sim.world import TABLE_TOP_Z, World, object_spec
 

@@ -91,6 +91,12 @@ class Dataset:
             digest.update(np.ascontiguousarray(array, dtype="<f4").tobytes())
         return digest.hexdigest()
 
+    def window_digests(self) -> list[str]:
+        """Per sample, the first 16 hex digits of the SHA-256 of its float32 ``X`` and ``Y`` rows: what a model
+        file keeps of its training windows, to recognise them in other inputs."""
+        rows = np.concatenate([np.asarray(self.X, "<f4"), np.asarray(self.Y, "<f4")], axis=1)
+        return [hashlib.sha256(np.ascontiguousarray(row).tobytes()).hexdigest()[:16] for row in rows]
+
 
 class WindowError(ValueError):
     """A window the network cannot take; ``reason`` is a short key for drop counts."""

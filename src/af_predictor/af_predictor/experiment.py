@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from af_core import launcher, ros_env, topics
+from af_sim.names import STUDY_ACTIONS, STUDY_OBJECTS
 
 ACTOR = topics.ACTOR_VIEWPOINT
 FRAMES = ("af", "ef")
@@ -52,9 +53,7 @@ class Interrupted(RuntimeError):
 
 
 def study_names(study: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """The actions and objects of ``study`` (af_sim's; imported here, since pybullet greets on import)."""
-    from af_sim.trial import STUDY_ACTIONS, STUDY_OBJECTS
-
+    """The actions and objects of ``study`` (af_sim's)."""
     return STUDY_ACTIONS[study], STUDY_OBJECTS[study]
 
 

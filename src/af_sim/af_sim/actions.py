@@ -47,11 +47,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 from scipy.spatial.transform import Rotation
 
 from af_sim import robot
+from af_sim.bullet import pybullet
 from af_sim.world import TABLE_TOP_Z, World
 
 APPROACH_RADIUS = 0.06

@@ -29,14 +29,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from af_sim import actions, robot
-from af_sim.world import OBJECT_TYPES, PHYSICS_RATE, World, object_spec, resting_height
+from af_sim.names import SETTINGS, STUDY_ACTIONS, STUDY_OBJECTS
+from af_sim.world import PHYSICS_RATE, World, object_spec, resting_height
 
-STUDY_ACTIONS: dict[str, tuple[str, ...]] = {
-    "single": ("push", "poke", "move_away", "bring_to_mouth"),
-    "multi": ("push", "move_away", "bring_to_mouth", "bring_left", "bring_right"),
-}
-STUDY_OBJECTS: dict[str, tuple[str, ...]] = {"single": ("vertical_cylinder",), "multi": OBJECT_TYPES}
-SETTINGS = ("fixed", "variable")
 FIXED_POSITION = {"single": (0.47, 0.0), "multi": (0.516, 0.0)}
 """Fixed-setting object position (x, y) per study, m; z is the object's resting height."""
 DISC_CENTRE = (0.47, 0.0)

@@ -17,9 +17,10 @@ import tempfile
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet
 
-from af_sim import robot
+from af_sim import bullet, robot
+from af_sim.bullet import pybullet
+from af_sim.names import OBJECT_TYPES, STUDIES
 
 PHYSICS_RATE = 240.0
 """Physics steps per simulated second."""
@@ -40,9 +41,6 @@ TABLE_FRICTION = 0.5
 FINGER_FRICTION = 1.0
 ROLLING_FRICTION = 2e-3
 SPINNING_FRICTION = 1e-3
-
-OBJECT_TYPES = ("vertical_cylinder", "sphere", "horizontal_cylinder")
-STUDIES = ("single", "multi")
 
 
 @dataclass(frozen=True)
@@ -97,7 +95,7 @@ class World:
     """
 
     def __init__(self, start_joints: dict[str, float]):
-        self.client = pybullet.connect(pybullet.DIRECT)
+        self.client = bullet.connect(pybullet.DIRECT)
         p = self._p = _Bound(self.client)
         p.setGravity(0, 0, -GRAVITY)
         p.setTimeStep(1.0 / PHYSICS_RATE)

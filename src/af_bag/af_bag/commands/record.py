@@ -1,13 +1,17 @@
 """Record topics of the running graph into a rosbag2-compatible mcap bag (runs the recorder node).
 
 By default everything under /af/ except images is recorded; --images adds sensor_msgs/Image topics.
-Ctrl-C (SIGINT) or SIGTERM finishes the bag; after a SIGKILL, 'af bag repair BAG' completes it."""
+Ctrl-C (SIGINT) or SIGTERM finishes the bag; after a SIGKILL, 'af bag repair BAG' completes it.
+
+Examples:
+  af record -o out/bag_live
+  af record -o out/bag_images --images --split-on-trial --duration 60"""
 
 from __future__ import annotations
 
 import argparse
 
-from af_core.cli import UsageError
+from af_core.arguments import float_in, new_output_dir
 
 HELP = "record /af/ topics of the running graph into a rosbag2 mcap bag"
 
@@ -17,9 +21,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--topics", default="/af/*", help="comma-separated topic patterns (default '/af/*')")
     parser.add_argument("--exclude", default="", help="comma-separated topic patterns not to record")
     parser.add_argument("--images", action="store_true", help="also record sensor_msgs/Image topics")
-    parser.add_argument("--max-bag-size", type=float, default=0.0, metavar="MB", help="split files past this size")
+    parser.add_argument(
+        "--max-bag-size", type=float_in(0), default=0.0, metavar="MB", help="split files past this size (0: never)"
+    )
     parser.add_argument("--split-on-trial", action="store_true", help="start a new file at every trial START")
-    parser.add_argument("--duration", type=float, default=0.0, metavar="S", help="stop after S seconds")
+    parser.add_argument(
+        "--duration", type=float_in(0), default=0.0, metavar="S", help="stop after S seconds (0: at Ctrl-C)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -28,8 +36,8 @@ def run(args: argparse.Namespace) -> int:
     from af_bag.recorder_node import RecorderNode
     from af_core.node import run as run_node
 
-    if args.max_bag_size < 0 or args.duration < 0:
-        raise UsageError(f"--max-bag-size and --duration must be >= 0, got {args.max_bag_size}, {args.duration}")
+    if args.output:
+        new_output_dir(args.output, "--output")
     overrides = [
         Parameter("output", value=args.output),
         Parameter("topics", value=args.topics),

@@ -2,25 +2,36 @@
 
 Every message is published again with its type, keeping the recorded relative timing scaled by --rate
 (--rate 0: as fast as the subscribers take them). Publishers are reliable and wait for acknowledgements, so
-subscribers with enough history lose nothing. Ends with a summary of what was sent."""
+subscribers with enough history lose nothing. Ends with a summary of what was sent.
+
+Examples:
+  af replay out/bag_live --rate 2
+  af replay out/quick/bags/multi-fixed-test-000 --rate 0 --topics '/af/observer_0/*' --clock"""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
+from af_core.arguments import existing_dir, float_in
 from af_core.cli import UsageError
 
 HELP = "publish the messages of a bag again, with their recorded timing"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("bag", help="bag directory (with metadata.yaml)")
-    parser.add_argument("--rate", type=float, default=1.0, help="time scale (2: twice as fast; 0: no waiting)")
-    parser.add_argument("--topics", default=None, metavar="PATTERN", help="comma-separated topic patterns")
+    parser.add_argument("bag", type=existing_dir, help="bag directory (with metadata.yaml)")
+    parser.add_argument(
+        "--rate", type=float_in(0), default=1.0, help="time scale (default 1; 2: twice as fast; 0: no waiting)"
+    )
+    parser.add_argument(
+        "--topics", default=None, metavar="PATTERN", help="comma-separated topic patterns (default: every topic)"
+    )
     parser.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
     parser.add_argument("--clock", action="store_true", help="publish /clock from the recorded time")
-    parser.add_argument("--wait", type=float, default=5.0, metavar="S", help="seconds to wait for subscribers")
+    parser.add_argument(
+        "--wait", type=float_in(0), default=5.0, metavar="S", help="seconds to wait for subscribers (default 5)"
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -29,8 +40,6 @@ def run(args: argparse.Namespace) -> int:
     from af_bag.replay import Replayer, format_summary
     from af_core import ros_env
 
-    if args.rate < 0 or args.wait < 0:
-        raise UsageError(f"--rate and --wait must be >= 0, got {args.rate} and {args.wait}")
     ros_env.configure()
     import rclpy
     from rclpy.signals import SignalHandlerOptions

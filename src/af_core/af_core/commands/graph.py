@@ -1,7 +1,11 @@
 """Print the graph 'af up' would start: nodes, executables, parameters, topics and types; starts nothing.
 
-Takes the same configuration file and options as ``af up`` and validates them the same way (exit 2 naming
-the bad key). Topics come from a static table per node kind in ``af_core.launcher``.
+Takes the same configuration file and options as 'af up' and validates them the same way (exit 2 naming
+the bad key). Topics come from a static table per node kind in af_core.launcher.
+
+Examples:
+  af graph
+  af graph my_graph.yaml --observers 0,180 --source depth
 """
 
 from __future__ import annotations

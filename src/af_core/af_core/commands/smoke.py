@@ -2,7 +2,11 @@
 
 A talker publishes --count rounds of one message of each af_msgs type; a listener in another process checks
 every field of every message. While both run, their sockets are checked to be bound to loopback only.
-Prints a table and writes result.json and report.md to --out."""
+Prints a table and writes result.json and report.md to --out.
+
+Examples:
+  af smoke
+  af smoke --count 200 --out /tmp/smoke"""
 
 from __future__ import annotations
 
@@ -10,26 +14,25 @@ import argparse
 import json
 import os
 import sys
-from pathlib import Path
 
-from af_core import ros_env
-from af_core.cli import UsageError
-from af_core.processes import ProcessGroup, wait_until
-from af_core.sockets import bound_sockets, non_loopback_sockets
+from af_core.arguments import int_in, output_dir
 
 HELP = "exchange every af_msgs type between two node processes and check DDS stays on loopback"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--count", type=int, default=50, help="rounds of messages (default 50)")
-    parser.add_argument("--out", default="out/smoke", help="directory for result.json and report.md")
+    parser.add_argument("--count", type=int_in(1), default=50, help="rounds of messages (default 50)")
+    parser.add_argument(
+        "--out", default="out/smoke", metavar="DIR", help="directory for result.json and report.md (default out/smoke)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.count < 1:
-        raise UsageError(f"--count must be at least 1, got {args.count}")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    from af_core import ros_env
+    from af_core.processes import ProcessGroup, wait_until
+    from af_core.sockets import bound_sockets, non_loopback_sockets
+
+    out = output_dir(args.out, "--out")
     received_path = out / "received.json"
     received_path.unlink(missing_ok=True)
     with ros_env.reserve_domain() as domain:

@@ -1,41 +1,47 @@
 """Start the whole graph from one ROS 2 parameter file, show it live, stop it with Ctrl-C.
 
-Starts each node as its own process through its executable, with ``--ros-args --params-file CONFIG`` and a
+Starts each node as its own process through its executable, with '--ros-args --params-file CONFIG' and a
 generated parameter file of its own: the sim, the cameras (source depth), one detector per observer, the
 transformer, the predictor (with --model) and the recorder (with --record). The sim starts last, when every
-node's subscriptions are up. Node output goes to out/up/logs/<node>.log and to the console as ``[node] line``;
+node's subscriptions are up. Node output goes to out/up/logs/<node>.log and to the console as "[node] line";
 the terminal shows a live table per observer (predictions with --model, windows otherwise).
 
 A node that dies is named with its exit code and last log lines and restarted or the graph stopped
-(``on_node_exit`` under ``launcher:``). SIGINT/SIGTERM stop the nodes newest first (SIGINT, SIGTERM, SIGKILL
-after ``grace_s``). Exit code 0 when every node ended cleanly, 1 otherwise, 2 for a bad configuration.
+(on_node_exit under launcher:). SIGINT/SIGTERM stop the nodes newest first (SIGINT, SIGTERM, SIGKILL
+after grace_s). Exit code 0 when every node ended cleanly, 1 otherwise, 2 for a bad configuration.
 
-Examples::
-
-    af up                                   # the default live configuration, all twelve observers
-    af up --observers 0,180 --model out/quick/models/multi-fixed-sim-af.afm
-    af up my_graph.yaml --source depth --observers 0 --lockstep --record out/bag_live
+Examples:
+  af up                                   # the default live configuration, all twelve observers
+  af up --observers 0,180 --model out/quick/models/multi-fixed-sim-af.afm
+  af up my_graph.yaml --source depth --observers 0 --lockstep --record out/bag_live
 """
 
 from __future__ import annotations
 
 import argparse
 
+from af_core.arguments import existing_file, int_in, output_dir
 from af_core.cli import UsageError
 
 HELP = "start the whole graph from one parameter file, watch it live, stop it with Ctrl-C"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("config", nargs="?", help="ROS 2 parameter file (default: af_core's data/graph.yaml)")
+    parser.add_argument(
+        "config", nargs="?", type=existing_file, help="ROS 2 parameter file (default: af_core's data/graph.yaml)"
+    )
     parser.add_argument("--observers", help="'all' or viewpoints in degrees like 0,30,-90")
     parser.add_argument(
         "--source", choices=("sim", "depth", "both"), help="detector input: sim ground truth, depth cameras or both"
     )
     parser.add_argument("--model", help="model file from 'af train': starts the predictor and the live table")
     parser.add_argument("--record", metavar="DIR", help="also record the graph into this new bag directory")
-    parser.add_argument("--lockstep", action="store_true", default=None, help="sim waits for every depth detector")
-    parser.add_argument("--trials", type=int, help="trials per action and object, then stop (default: until Ctrl-C)")
+    parser.add_argument(
+        "--lockstep", action="store_true", default=None, help="the sim waits for every depth detector at each tick"
+    )
+    parser.add_argument(
+        "--trials", type=int_in(1), help="trials per action and object, then stop (default: until Ctrl-C)"
+    )
     parser.add_argument("--log-dir", help="directory of logs/ and params/ (default out/up)")
     parser.add_argument("--on-node-exit", choices=("restart", "stop"), help="what a dying node does to the graph")
 
@@ -66,6 +72,8 @@ def run(args: argparse.Namespace) -> int:
     from af_core import launcher
 
     graph = graph_from(args)
+    if args.log_dir:
+        output_dir(args.log_dir, "--log-dir")
     for node in graph.nodes:
         if not node.executable.exists():
             raise UsageError(f"node executable {node.executable} is missing: run ./dev setup")

@@ -1,31 +1,36 @@
-"""Run one trial with af_sim's trial runner and perceive it from the chosen viewpoints.
+"""Run one trial with af_sim's trial runner and perceive it from the chosen viewpoints; prints JSON.
 
-Prints the trial JSON (``af_sim``'s ``TrialResult.to_json``) with a ``viewpoints`` block added: per viewpoint
-the perceived hand and object positions per sample (null when not visible), the simulator's positions in the
-same observer frame, visibility flags and blob pixel counts.
+Prints the trial JSON (af_sim's TrialResult.to_json) with a "viewpoints" block added: per viewpoint the
+perceived hand and object positions per sample (null when not visible), the simulator's positions in the same
+observer frame, visibility flags and blob pixel counts. ACTION, OBJECT and the trial options are those of
+'af trial'.
+
+Examples:
+  af perceive push sphere --viewpoints 0,90,180 --source depth
+  af perceive bring_left vertical_cylinder --viewpoints all --source sim --seed 3
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 
-from af_core.cli import UsageError
-from af_core.topics import parse_viewpoints
+from af_core.arguments import int_in, viewpoints
+from af_sim.commands.trial import add_trial_arguments, make_spec
 
 HELP = "run a trial and perceive it from observer cameras (depth) or ground truth (sim); prints JSON"
 
 
-def add_arguments(parser) -> None:
-    parser.add_argument("action", help="action name, e.g. push, bring_left")
-    parser.add_argument("object", help="vertical_cylinder, sphere or horizontal_cylinder")
-    parser.add_argument("--study", default="multi", help="single or multi (default multi)")
-    parser.add_argument("--setting", default=None, help="fixed or variable (default: the study's)")
-    parser.add_argument("--angle", type=float, default=None, help="action angle, degrees (default: drawn)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the drawn inputs")
-    parser.add_argument("--viewpoints", default="all", help="'all' or degrees like 0,30,-90")
-    parser.add_argument("--source", default="depth", choices=("depth", "sim"))
-    parser.add_argument("--downsample", type=int, default=None, help="Kinect image down-sampling factor")
-    parser.add_argument("--json", action="store_true", help="print JSON (the only output format)")
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_trial_arguments(parser, "multi")
+    parser.add_argument("--viewpoints", type=viewpoints, default="all", help="'all' (default) or degrees like 0,30,-90")
+    parser.add_argument(
+        "--source", default="depth", choices=("depth", "sim"), help="depth cameras (default) or simulator truth"
+    )
+    parser.add_argument(
+        "--downsample", type=int_in(1, 32), default=None, help="Kinect image down-sampling factor, 1..32 (default 4)"
+    )
+    parser.add_argument("--json", action="store_true", help="print JSON (the only output format; kept for scripts)")
 
 
 def perceive_json(trial_json: dict, result, viewpoints, source: str, downsample: int | None) -> dict:
@@ -39,18 +44,11 @@ def perceive_json(trial_json: dict, result, viewpoints, source: str, downsample:
     return {**trial_json, "viewpoints": {str(vp): view.to_json() for vp, view in views.items()}}
 
 
-def run(args) -> int:
-    from af_sim.trial import TrialInputError, TrialRunner, make_trial_spec
+def run(args: argparse.Namespace) -> int:
+    from af_sim.trial import TrialRunner
 
-    try:
-        viewpoints = parse_viewpoints(args.viewpoints)
-        spec = make_trial_spec(args.action, args.object, study=args.study, setting=args.setting,
-                               angle_deg=args.angle, seed=args.seed)  # fmt: skip
-        if args.downsample is not None and not 1 <= args.downsample <= 32:
-            raise ValueError(f"--downsample must be in 1..32, got {args.downsample}")
-    except (TrialInputError, ValueError) as error:
-        raise UsageError(str(error)) from None
+    spec = make_spec(args)
     with TrialRunner() as runner:
         result = runner.run(spec)
-    print(json.dumps(perceive_json(result.to_json(), result, viewpoints, args.source, args.downsample)))
+    print(json.dumps(perceive_json(result.to_json(), result, args.viewpoints, args.source, args.downsample)))
     return 0

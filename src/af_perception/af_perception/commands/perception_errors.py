@@ -1,55 +1,77 @@
-"""Depth-perception error tables (thesis tables 1-6): run trials of every action and object of the multi-object
-fixed setting, perceive them from the twelve viewpoints and write mean ± std of the 3D error (cm) per viewpoint
-and action, for the gripper and the object, with the fraction of unseen samples, as Markdown and CSV."""
+"""Depth-perception error tables (thesis tables 1-6) of the multi-object fixed setting.
+
+Runs --trials trials of every action and object, perceives them from the viewpoints and writes mean and std
+of the 3D error (cm) per viewpoint and action, for the gripper and the object, with the fraction of unseen
+samples, as Markdown and CSV files into --out.
+
+Examples:
+  af perception-errors --trials 3 --out out/perception_errors
+  af perception-errors --trials 1 --objects sphere --actions push,move_away --viewpoints 0,180 --out /tmp/pe
+"""
 
 from __future__ import annotations
 
-from pathlib import Path
+import argparse
 
-from tqdm import tqdm
-
+from af_core.arguments import int_in, name_list, output_dir, viewpoints
 from af_core.cli import UsageError
-from af_core.topics import parse_viewpoints
+from af_sim.names import STUDY_ACTIONS, STUDY_OBJECTS
 
 HELP = "write depth-perception error tables (Markdown and CSV) over N trials per action and object"
 
 
-def add_arguments(parser) -> None:
-    parser.add_argument("--trials", type=int, default=3, help="trials per action and object (default 3)")
-    parser.add_argument("--out", type=Path, required=True, help="output directory")
-    parser.add_argument("--objects", default="sphere,vertical_cylinder,horizontal_cylinder")
-    parser.add_argument("--actions", default="push,bring_to_mouth,move_away,bring_left,bring_right")
-    parser.add_argument("--viewpoints", default="all", help="'all' or degrees like 0,30,-90")
-    parser.add_argument("--downsample", type=int, default=None, help="Kinect image down-sampling factor")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the first trial (then +1 per trial)")
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--trials", type=int_in(1), default=3, help="trials per action and object (default 3)")
+    parser.add_argument("--out", required=True, metavar="DIR", help="output directory (created if needed)")
+    parser.add_argument(
+        "--objects",
+        type=name_list,
+        default=STUDY_OBJECTS["multi"],
+        help=f"comma-separated objects (default {','.join(STUDY_OBJECTS['multi'])})",
+    )
+    parser.add_argument(
+        "--actions",
+        type=name_list,
+        default=STUDY_ACTIONS["multi"],
+        help=f"comma-separated actions (default {','.join(STUDY_ACTIONS['multi'])})",
+    )
+    parser.add_argument("--viewpoints", type=viewpoints, default="all", help="'all' (default) or degrees like 0,30,-90")
+    parser.add_argument(
+        "--downsample", type=int_in(1, 32), default=None, help="Kinect image down-sampling factor, 1..32 (default 4)"
+    )
+    parser.add_argument(
+        "--seed", type=int_in(0), default=0, help="seed of the first trial, then +1 per trial (default 0)"
+    )
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
     from af_perception import camera
     from af_perception.errors import ErrorTable
     from af_perception.pipeline import perceive_trial
     from af_perception.scene import SimScene
     from af_sim.trial import TrialInputError, TrialRunner, make_trial_spec
 
-    if args.trials < 1:
-        raise UsageError(f"--trials must be >= 1, got {args.trials}")
     try:
-        viewpoints = parse_viewpoints(args.viewpoints)
         downsample = args.downsample or camera.DEFAULT_DOWNSAMPLE
         camera.kinect(downsample)
         specs = [
             make_trial_spec(action, obj, study="multi", setting="fixed", seed=args.seed + k)
-            for obj in args.objects.split(",")
-            for action in args.actions.split(",")
+            for obj in args.objects
+            for action in args.actions
             for k in range(args.trials)
         ]
     except (TrialInputError, ValueError) as error:
         raise UsageError(str(error)) from None
+    out = output_dir(args.out, "--out")
     table = ErrorTable()
     with TrialRunner() as runner, SimScene("multi") as scene:
         for spec in tqdm(specs, desc="trials", unit="trial"):
             result = runner.run(spec)
-            table.add(spec.object_type, spec.action, perceive_trial(scene, result, viewpoints, "depth", downsample))
-    for path in table.write(args.out):
+            table.add(
+                spec.object_type, spec.action, perceive_trial(scene, result, args.viewpoints, "depth", downsample)
+            )
+    for path in table.write(out):
         print(path)
     return 0

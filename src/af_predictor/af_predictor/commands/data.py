@@ -3,63 +3,63 @@
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
-from tqdm import tqdm
-
+from af_core.arguments import existing_dir, existing_file
 from af_core.cli import UsageError
-from af_predictor.dataset import SPLITS, Dataset, build_dataset
-from af_predictor.layout import STUDIES, study_layout
-from af_predictor.sources import Source, records_from_bags, records_from_trials
 
 
 def add_input_arguments(parser: argparse.ArgumentParser) -> None:
+    """--bags or --trials: where the windows come from."""
     inputs = parser.add_mutually_exclusive_group(required=True)
-    inputs.add_argument("--bags", nargs="+", metavar="BAG", help="bag directories with windows and trial events")
-    inputs.add_argument("--trials", metavar="FILE", help="JSON lines of simulated trials ('af trial --json')")
-    parser.add_argument(
-        "--split",
-        choices=SPLITS,
-        default=SPLITS[0],
-        help="study: the study's train/test split of the input's trials (default); train or test: every trial is in "
-        "that split (separate training and test inputs)",
+    inputs.add_argument(
+        "--bags", nargs="+", type=existing_dir, metavar="BAG", help="bag directories with windows and trial events"
+    )
+    inputs.add_argument(
+        "--trials", type=existing_file, metavar="FILE", help="JSON lines of simulated trials ('af trial --json')"
     )
 
 
-def _source(args: argparse.Namespace, frame: str, source: str) -> Source:
-    paths = args.bags if args.bags else [args.trials]
-    for path in paths:
-        if not Path(path).exists():
-            raise UsageError(f"no such {'bag directory' if args.bags else 'trials file'}: {path}")
-    try:
-        if args.bags:
-            return records_from_bags(args.bags, frame, source)
-        return records_from_trials(args.trials, frame, progress=lambda it: tqdm(it, desc="trials", unit="trial"))
-    except ValueError as error:  # af_bag's BagError and malformed trials are ValueErrors naming the input
-        raise UsageError(str(error)) from None
+def load_records(args: argparse.Namespace, frame: str, source: str):
+    """The input's records in ``frame`` from ``source`` (an ``af_predictor.sources.Source``), or UsageError."""
+    from tqdm import tqdm
 
+    from af_predictor.sources import records_from_bags, records_from_trials
 
-def load_dataset(
-    args: argparse.Namespace, frame: str, source: str, study: str | None, split_seed: int
-) -> tuple[Dataset, str]:
-    """The data set the options name, in ``frame`` from ``source`` (``study`` None: the one the trials declare),
-    and the trials' setting ("fixed", "variable", or "" when they do not say)."""
     if args.trials and source != "sim":
         raise UsageError(f"--trials gives simulator-provided data (source 'sim'), not {source!r}: use --bags")
-    found = _source(args, frame, source)
+    try:
+        if args.bags:
+            found = records_from_bags(args.bags, frame, source)
+        else:
+            found = records_from_trials(args.trials, frame, progress=lambda it: tqdm(it, desc="trials", unit="trial"))
+    except UnicodeDecodeError as error:
+        if args.trials:
+            raise UsageError(f"--trials {args.trials}: not a text file of JSON lines ('af trial --json')") from None
+        raise UsageError(f"--bags {' '.join(map(str, args.bags))}: unreadable text in a bag ({error})") from None
+    except ValueError as error:  # af_bag's BagError and malformed trials are ValueErrors naming the input
+        raise UsageError(str(error)) from None
     if not found.records:
+        inputs = " ".join(map(str, args.bags or [args.trials]))
         raise UsageError(
-            f"no {frame} windows from source {source} with ground truth in the input (dropped: {dict(found.dropped)})"
+            f"{inputs}: no {frame} windows from source {source} with ground truth (left out: {dict(found.dropped)})"
         )
+    return found
+
+
+def load_dataset(args: argparse.Namespace, frame: str, source: str, study: str | None, split_seed: int, split: str):
+    """The data set (an ``af_predictor.dataset.Dataset``) the options name, in ``frame`` from ``source``
+    (``study`` None: the one the trials declare), split by ``split``, the trials' setting ("fixed",
+    "variable", or "" when they do not say) and the count of the input's windows left out, by reason."""
+    from af_predictor.dataset import build_dataset
+    from af_predictor.layout import STUDIES, study_layout
+
+    found = load_records(args, frame, source)
     if study is None:
         if len(found.studies) != 1:
             raise UsageError(f"the input declares studies {sorted(found.studies)}: pass --study {'|'.join(STUDIES)}")
         (study,) = found.studies
-    if found.dropped:
-        print(f"dropped windows: {dict(found.dropped)}", file=sys.stderr)
     try:
-        data = build_dataset(found.records, study_layout(study), frame, source, split_seed, args.split)
+        data = build_dataset(found.records, study_layout(study), frame, source, split_seed, split)
     except ValueError as error:
         raise UsageError(str(error)) from None
-    return data, ",".join(sorted(found.settings))
+    return data, ",".join(sorted(found.settings)), found.dropped

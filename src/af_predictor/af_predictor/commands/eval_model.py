@@ -1,29 +1,43 @@
-"""Evaluate a model file on the test split from every viewpoint, as the thesis reports it.
+"""Evaluate a model file from every viewpoint, as the thesis reports it, on windows it was not trained on.
 
-Writes DIR/results.json (the results structure), DIR/results.csv (long form) and DIR/results.png (rows
-accuracy, angle RMSE, effect RMSE; a column per object; mean and std over the ensemble's seeds)."""
+By default it evaluates the input's test split: every window that is not of one of the model's training
+trials (the model file lists them). Separate test bags are evaluated whole; the model's own data set gives
+its study test split. It prints how many windows of how many it evaluated and why it left any out (windows
+the transformer could not complete, the model's training trials). --split study evaluates the study's test
+split of the input, --split test the whole input; both are refused (exit 2) where they would evaluate a
+training window.
+
+Writes DIR/results.json (the results structure, with "windows": what was evaluated), DIR/results.csv (long
+form) and DIR/results.png (rows accuracy, angle RMSE, effect RMSE; a column per object; mean and std over
+the ensemble's seeds). DIR may exist; its results files are replaced.
+
+Examples:
+  af eval --model out/quick/models/multi-fixed-depth-af.afm --bags out/quick/bags/multi-fixed-test-000 --out /tmp/ev
+  af eval --model af.afmodel --trials single100.jsonl --out out/eval_af
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
-import sys
-from pathlib import Path
 
+from af_core.arguments import existing_file, output_dir
 from af_core.cli import UsageError
 from af_core.topics import REPORT_AXIS_DEG
 from af_predictor.commands.data import add_input_arguments, load_dataset
-from af_predictor.evaluate import evaluate, write_csv
-from af_predictor.model import configure_torch
-from af_predictor.modelfile import ModelFileError, load_model
-from af_predictor.plots import plot_results
 
-HELP = "evaluate a model per viewpoint, action and object (JSON, CSV and figures)"
+HELP = "evaluate a model per viewpoint, action and object on its held-out windows (JSON, CSV and figures)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--model", required=True, help="model file written by 'af train'")
+    parser.add_argument("--model", required=True, type=existing_file, help="model file written by 'af train'")
     add_input_arguments(parser)
+    parser.add_argument(
+        "--split",
+        choices=("study", "test"),
+        default=None,
+        help="study: the study's test split of the input; test: all of it (default: every window that is not "
+        "of the model's training trials)",
+    )
     parser.add_argument("--out", required=True, metavar="DIR", help="directory for results.json, .csv and .png")
 
 
@@ -40,23 +54,31 @@ def _summary(results: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    import json
+
+    from af_predictor.evaluate import evaluate, write_csv
+    from af_predictor.held_out import SelectionError, select
+    from af_predictor.model import configure_torch
+    from af_predictor.modelfile import ModelFileError, load_model
+    from af_predictor.plots import plot_results
+
+    out = output_dir(args.out, "--out")
     configure_torch()
     try:
         model = load_model(args.model)
     except ModelFileError as error:
         raise UsageError(str(error)) from None
     split_seed = int(model.extra.get("split_seed", 0))
-    data, setting = load_dataset(args, model.frame, model.source, model.layout.study, split_seed)
+    data, setting, dropped = load_dataset(args, model.frame, model.source, model.layout.study, split_seed, "test")
     if data.layout != model.layout:
         raise UsageError(f"the data's layout {data.layout.to_dict()} is not the model's {model.layout.to_dict()}")
-    if args.split != "test" and data.training().sha256() != model.data_sha256:
-        print("warning: these data are not the model's training data; the test split may overlap it", file=sys.stderr)
-    test = data.test()
-    if len(test) == 0:
-        raise UsageError("the input has no test samples")
-    results = evaluate(model, test, setting)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        selection = select(data, dropped, model, args.split, split_seed)
+    except SelectionError as error:
+        raise UsageError(str(error)) from None
+    print(selection.summary(), flush=True)
+    results = evaluate(model, selection.data, setting)
+    results["windows"] = selection.to_json()
     (out / "results.json").write_text(json.dumps(results, indent=1, allow_nan=False) + "\n")
     write_csv(results, out / "results.csv")
     plot_results(results, out / "results.png")

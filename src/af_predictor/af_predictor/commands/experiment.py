@@ -8,6 +8,10 @@ headline table. Interrupted (Ctrl-C), it keeps every finished stage: the same co
 
 Profiles: quick (the README's main job), single (chapter V), multi (chapter VI), thesis (both at full size).
 The options after --profile change a profile's sizes (a smaller run to try things, or a test).
+
+Examples:
+  af experiment --profile quick
+  af experiment --profile quick --out /tmp/tiny --train-trials 2 --test-trials 1 --observers 0,180 --epochs 50
 """
 
 from __future__ import annotations
@@ -15,17 +19,12 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
-from pathlib import Path
 
 from af_core import topics
+from af_core.arguments import int_in, int_list, name_list, output_dir
 from af_core.cli import UsageError
-from af_predictor.commands.train_model import int_list
 
 HELP = "run the experiment through the live graph (profiles quick, single, multi, thesis) and write the report"
-
-
-def _names(text: str) -> tuple[str, ...]:
-    return tuple(part.strip() for part in text.split(",") if part.strip())
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -33,17 +32,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     listing = "; ".join(f"{p.name}: {p.summary}" for p in PROFILES.values())
     parser.add_argument("--profile", choices=list(PROFILES), default="quick", help=f"what to run ({listing})")
-    parser.add_argument("--out", help="experiment directory (default out/<profile>); rerun to resume it")
-    parser.add_argument("--train-trials", type=int, help="training trials per action and object")
-    parser.add_argument("--test-trials", type=int, help="test trials per action and object")
-    parser.add_argument("--chunk-trials", type=int, help="trials per action and object in one bag")
+    parser.add_argument("--out", metavar="DIR", help="experiment directory (default out/<profile>); rerun to resume it")
+    parser.add_argument("--train-trials", type=int_in(1), help="training trials per action and object")
+    parser.add_argument("--test-trials", type=int_in(1), help="test trials per action and object")
+    parser.add_argument("--chunk-trials", type=int_in(1), help="trials per action and object in one bag")
     parser.add_argument("--seeds", type=int_list, help="ensemble seeds, comma-separated")
-    parser.add_argument("--epochs", type=int, help="training epochs")
+    parser.add_argument("--epochs", type=int_in(1), help="training epochs")
     parser.add_argument("--observers", help="test viewpoints: 'all' or degrees like 0,90,180 (must include 0)")
-    parser.add_argument("--actions", type=_names, help="comma-separated subset of the studies' actions")
-    parser.add_argument("--objects", type=_names, help="comma-separated subset of the studies' objects")
+    parser.add_argument("--actions", type=name_list, help="comma-separated subset of the studies' actions")
+    parser.add_argument("--objects", type=name_list, help="comma-separated subset of the studies' objects")
     parser.add_argument(
-        "--sources", type=_names, default=SOURCES, help="perception sources, comma-separated (default sim,depth)"
+        "--sources", type=name_list, default=SOURCES, help="perception sources, comma-separated (default sim,depth)"
     )
     parser.add_argument(
         "--hand-model",
@@ -52,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the depth detectors' gripper model fit about the wrist (default on; --no-hand-model: the green "
         "points' median, 6-8 cm off)",
     )
-    parser.add_argument("--seed", type=int, help="trial draws: the trial with id t uses seed + t - 1 (default 1)")
+    parser.add_argument("--seed", type=int_in(0), help="trial draws: the trial with id t uses seed + t - 1 (default 1)")
 
 
 def _profile(args: argparse.Namespace):
@@ -90,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
 
     profile = _profile(args)
     sources = tuple(s for s in SOURCES if s in args.sources)
-    out = Path(args.out or f"out/{profile.name}")
+    out = output_dir(args.out or f"out/{profile.name}", "--out")
     experiment = Experiment(profile, out, sources)
     graphs, models = experiment.plan.graphs, experiment.plan.models
     trials = sum(s.per_combination * profile.combinations(s.study) for s in graphs)

@@ -2,56 +2,75 @@
 
 Every seed's network is trained at once as one vectorised ensemble; each member is the network its seed
 would give trained alone. The model file records the frame, source, layout, scalers, seeds and training
-configuration, and the SHA-256 of the training arrays."""
+configuration, the SHA-256 of the training arrays and a digest of each training window, so that 'af eval'
+can leave the training windows out of what it evaluates.
+
+--split study (default) trains on the study's training split of the input's trials (single-object study: a
+random 80 % per action, seeded by --split-seed; multi-object study: the last 80 % by trial id); --split train
+takes every trial of the input (separate training and test inputs, as 'af experiment' records them).
+
+Examples:
+  af train --bags out/quick/bags/multi-fixed-train-000 --split train --frame af --source depth --out af.afmodel
+  af train --trials single100.jsonl --frame ef --epochs 300 --seeds 7,13 --out ef.afmodel
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
-from tqdm import tqdm
-
+from af_core.arguments import float_in, int_in, int_list, new_output_file
 from af_core.cli import UsageError
 from af_predictor.commands.data import add_input_arguments, load_dataset
 from af_predictor.layout import STUDIES
-from af_predictor.model import THESIS_HIDDEN, THESIS_SEEDS, configure_torch
-from af_predictor.modelfile import PredictorModel, save_model
-from af_predictor.train import EPOCHS, TrainConfig, train_ensemble
 
 HELP = "train the predictor ensemble from bags or simulated trials into a model file"
 
 
-def int_list(text: str) -> tuple[int, ...]:
-    try:
-        values = tuple(int(part) for part in text.split(",") if part.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
-    if not values:
-        raise argparse.ArgumentTypeError("expected at least one integer")
-    return values
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_input_arguments(parser)
+    parser.add_argument(
+        "--split", choices=("study", "train"), default="study", help="which trials to train on (default study; above)"
+    )
     parser.add_argument("--frame", choices=("af", "ef"), required=True, help="representation to train in")
     parser.add_argument("--source", choices=("sim", "depth"), default="sim", help="perception source (default sim)")
     parser.add_argument("--study", choices=STUDIES, help="study layout (default: the one the trials declare)")
-    parser.add_argument("--out", required=True, metavar="MODEL", help="model file to write")
-    parser.add_argument("--epochs", type=int, help="epochs (default: thesis, 4000 single / 5000 multi)")
-    parser.add_argument("--seeds", type=int_list, default=THESIS_SEEDS, help="comma-separated seeds (thesis ten)")
-    parser.add_argument("--batch-size", type=int, default=64, help="minibatch size (default 64)")
-    parser.add_argument("--hidden", type=int_list, default=THESIS_HIDDEN, help="hidden layer sizes (default 16,16,16)")
-    parser.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
-    parser.add_argument("--split-seed", type=int, default=0, help="seed of the single-object random split")
-    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1: fastest here)")
+    parser.add_argument("--out", required=True, metavar="MODEL", help="model file to write (must not exist)")
+    parser.add_argument("--epochs", type=int_in(1), help="epochs (default: the thesis's, 4000 single / 5000 multi)")
+    parser.add_argument("--seeds", type=int_list, help="comma-separated seeds (default: the thesis's ten)")
+    parser.add_argument("--batch-size", type=int_in(1), default=64, help="minibatch size (default 64)")
+    parser.add_argument("--hidden", type=int_list, help="hidden layer sizes (default: the thesis's 16,16,16)")
+    parser.add_argument("--lr", type=float_in(0, open_low=True), default=1e-3, help="Adam learning rate (default 1e-3)")
+    parser.add_argument(
+        "--split-seed", type=int_in(0), default=None, help="seed of the single-object study's random split (default 0)"
+    )
+    parser.add_argument("--threads", type=int_in(1), default=1, help="torch CPU threads (default 1: fastest here)")
+
+
+def check_split_seed(args: argparse.Namespace) -> int:
+    """The split seed; UsageError where it cannot matter (--split train: no split is drawn)."""
+    if args.split_seed is not None and args.split != "study":
+        raise UsageError(f"--split-seed {args.split_seed} with --split {args.split}: only the study split is drawn")
+    return args.split_seed or 0
 
 
 def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from af_predictor.model import THESIS_HIDDEN, THESIS_SEEDS, configure_torch
+    from af_predictor.modelfile import PredictorModel, save_model
+    from af_predictor.train import EPOCHS, TrainConfig, train_ensemble
+
+    split_seed = check_split_seed(args)
+    new_output_file(args.out, "--out")
     try:
         configure_torch(args.threads)
     except ValueError as error:
         raise UsageError(str(error)) from None
-    data, setting = load_dataset(args, args.frame, args.source, args.study, args.split_seed)
+    data, setting, dropped = load_dataset(args, args.frame, args.source, args.study, split_seed, args.split)
+    if dropped:
+        print(f"left out windows: {dict(dropped)}", file=sys.stderr)
     train = data.training()
     if len(train) == 0:
         raise UsageError("the input has no training samples from the actor's viewpoint (0 degrees)")
@@ -60,8 +79,8 @@ def run(args: argparse.Namespace) -> int:
             epochs=EPOCHS[data.layout.study] if args.epochs is None else args.epochs,
             batch_size=args.batch_size,
             lr=args.lr,
-            seeds=args.seeds,
-            hidden=args.hidden,
+            seeds=args.seeds or THESIS_SEEDS,
+            hidden=args.hidden or THESIS_HIDDEN,
         )
     except ValueError as error:
         raise UsageError(str(error)) from None
@@ -82,7 +101,8 @@ def run(args: argparse.Namespace) -> int:
     model = PredictorModel.from_training(
         trained, data.layout, data.frame, data.source, train.sha256(), len(train), setting
     )
-    model.extra["split_seed"] = args.split_seed
+    model.extra["split_seed"] = split_seed
+    model.extra["train_windows"] = train.window_digests()
     path = save_model(model, args.out)
     loss = trained.loss[-1]
     print(f"trained in {time.perf_counter() - started:.1f} s; final scaled MSE {loss.min():.2e}..{loss.max():.2e}")

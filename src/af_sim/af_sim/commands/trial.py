@@ -1,37 +1,42 @@
 """Run one simulated trial without ROS and print its outcome.
 
-Examples::
-
-    af trial --action push --object vertical_cylinder --angle -90 --json
-    af trial --action bring_left --object sphere --study multi --setting variable --seed 7
-
 Angles follow af_sim's convention: the direction from the object to the approach point P1, measured from the
 robot's left (+y) towards +x; -90 puts P1 between robot and object. Positions are world metres (x forward
 from the robot, y to its left, z up). Without --angle or --position the trial draws them from --seed.
+
+Examples:
+  af trial push vertical_cylinder --angle -90 --json
+  af trial bring_left sphere --study multi --setting variable --seed 7
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 
-import numpy as np
-
+from af_core.arguments import finite_float, int_in
 from af_core.cli import UsageError
+from af_sim.names import ACTIONS, OBJECT_TYPES, SETTINGS, STUDIES
 
 HELP = "run one simulated trial (no ROS) and print its outcome"
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from af_sim import actions, trial, world
+def add_trial_arguments(parser: argparse.ArgumentParser, default_study: str) -> None:
+    """ACTION OBJECT and the options that choose a trial's inputs: shared by ``af trial`` and ``af perceive``."""
+    parser.add_argument("action", metavar="ACTION", help=f"action: {', '.join(ACTIONS)}")
+    parser.add_argument("object_type", metavar="OBJECT", help=f"object: {', '.join(OBJECT_TYPES)}")
+    parser.add_argument(
+        "--study", choices=STUDIES, default=default_study, help=f"single or multi (default {default_study})"
+    )
+    parser.add_argument("--setting", choices=SETTINGS, help="fixed or variable (default: the study's for the action)")
+    parser.add_argument("--angle", type=finite_float, help="action angle, degrees (default: drawn from --seed)")
+    parser.add_argument("--seed", type=int_in(0), default=0, help="seed of the drawn inputs (default 0)")
 
-    parser.add_argument("--action", required=True, help=f"one of {', '.join(actions.ACTIONS)}")
-    parser.add_argument("--object", required=True, dest="object_type", help=f"one of {', '.join(world.OBJECT_TYPES)}")
-    parser.add_argument("--angle", type=float, help="action angle, degrees (default: drawn from --seed)")
-    parser.add_argument("--study", default="single", help="single or multi (default single)")
-    parser.add_argument("--setting", help=f"one of {', '.join(trial.SETTINGS)} (default: the study's for the action)")
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_trial_arguments(parser, "single")
     parser.add_argument("--position", help="object centre X,Y[,Z], metres (default: from the setting)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the drawn angle and position (default 0)")
     parser.add_argument("--json", action="store_true", help="print the whole trial as one JSON object")
 
 
@@ -39,26 +44,38 @@ def _position(text: str | None) -> list[float] | None:
     if text is None:
         return None
     try:
-        return [float(part) for part in text.split(",")]
+        values = [float(part) for part in text.split(",")]
     except ValueError:
-        raise UsageError(f"bad --position {text!r}: expected X,Y or X,Y,Z in metres, e.g. 0.47,0.0") from None
+        values = []
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise UsageError(f"bad --position {text!r}: expected X,Y or X,Y,Z in metres, e.g. 0.47,0.0")
+    return values
 
 
-def run(args: argparse.Namespace) -> int:
-    from af_sim.trial import TrialInputError, TrialRunner, make_trial_spec
+def make_spec(args: argparse.Namespace, position: list[float] | None = None):
+    """The trial spec the ACTION OBJECT arguments and options name; UsageError naming a bad one."""
+    from af_sim.trial import TrialInputError, make_trial_spec
 
     try:
-        spec = make_trial_spec(
+        return make_trial_spec(
             args.action,
             args.object_type,
             study=args.study,
             setting=args.setting,
             angle_deg=args.angle,
-            position=_position(args.position),
+            position=position,
             seed=args.seed,
         )
     except TrialInputError as error:
         raise UsageError(str(error)) from None
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from af_sim.trial import TrialRunner
+
+    spec = make_spec(args, _position(args.position))
     with TrialRunner() as runner:
         result = runner.run(spec)
     if args.json:

@@ -1,0 +1,15 @@
+"""The names of af_sim's studies, settings, actions and objects (standard library only).
+
+Command lines and other packages take them from here without importing the simulator (pybullet, scipy)."""
+
+from __future__ import annotations
+
+STUDIES = ("single", "multi")
+SETTINGS = ("fixed", "variable")
+ACTIONS = ("push", "poke", "move_away", "bring_to_mouth", "bring_left", "bring_right")
+OBJECT_TYPES = ("vertical_cylinder", "sphere", "horizontal_cylinder")
+STUDY_ACTIONS: dict[str, tuple[str, ...]] = {
+    "single": ("push", "poke", "move_away", "bring_to_mouth"),
+    "multi": ("push", "move_away", "bring_to_mouth", "bring_left", "bring_right"),
+}
+STUDY_OBJECTS: dict[str, tuple[str, ...]] = {"single": ("vertical_cylinder",), "multi": OBJECT_TYPES}
