@@ -19,12 +19,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from af_core.topics import ACTOR_VIEWPOINT
 from af_predictor.dataset import TEST, Dataset, assign_splits
-from af_predictor.modelfile import PredictorModel
+
+if TYPE_CHECKING:
+    from af_predictor.modelfile import PredictorModel
 
 SPLITS = ("study", "test")
 """The ``--split`` values of ``af eval``; None is the default above."""
