@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -96,3 +97,27 @@ def test_pybullet_banner_is_silenced():
 def test_installed_command_help_has_no_banner(argv):
     done = subprocess.run([AF, *argv], capture_output=True, text=True, timeout=60, check=True)
     assert done.stdout.startswith("usage: af") and done.stderr == ""
+
+
+COMPLETIONS = [
+    ("af tr", {"train", "trial"}),
+    ("af eval --sp", {"--split"}),
+    ("af trial pu", {"push"}),
+    ("af bag re", {"repair"}),
+]
+
+
+@pytest.mark.parametrize("line, expected", COMPLETIONS)
+def test_shell_completion_offers_commands_options_and_names(line, expected, tmp_path):
+    # argcomplete's protocol: the shell's line in COMP_LINE, the answer in a file (fd 8 for a real shell).
+    answer = tmp_path / "completions"
+    env = {
+        **os.environ,
+        "_ARGCOMPLETE": "1",
+        "_ARGCOMPLETE_IFS": "\n",
+        "_ARGCOMPLETE_STDOUT_FILENAME": str(answer),
+        "COMP_LINE": line,
+        "COMP_POINT": str(len(line)),
+    }
+    subprocess.run([AF], env=env, capture_output=True, timeout=60, check=False)
+    assert {word.strip() for word in answer.read_text().split("\n") if word.strip()} == expected

@@ -1,3 +1,4 @@
+# PYTHON_ARGCOMPLETE_OK (shell completion: docs/development.md)
 """The ``af`` command line.
 
 Subcommands are plug-ins: every package of the project registers modules in the ``af.commands`` entry-point

@@ -24,8 +24,10 @@ HELP = "run one simulated trial (no ROS) and print its outcome"
 
 def add_trial_arguments(parser: argparse.ArgumentParser, default_study: str) -> None:
     """ACTION OBJECT and the options that choose a trial's inputs: shared by ``af trial`` and ``af perceive``."""
-    parser.add_argument("action", metavar="ACTION", help=f"action: {', '.join(ACTIONS)}")
-    parser.add_argument("object_type", metavar="OBJECT", help=f"object: {', '.join(OBJECT_TYPES)}")
+    action = parser.add_argument("action", metavar="ACTION", help=f"action: {', '.join(ACTIONS)}")
+    action.completer = lambda **_: ACTIONS  # argcomplete: offered on TAB (not choices: the study decides)
+    obj = parser.add_argument("object_type", metavar="OBJECT", help=f"object: {', '.join(OBJECT_TYPES)}")
+    obj.completer = lambda **_: OBJECT_TYPES
     parser.add_argument(
         "--study", choices=STUDIES, default=default_study, help=f"single or multi (default {default_study})"
     )
