@@ -84,9 +84,9 @@ def test_bad_command_input_exits_with_code_2(trials_file, tmp_path, capsys):
     foreign.write_text("{}")
     model, out = str(tmp_path / "m.afmodel"), str(tmp_path / "results")
     cases = [
-        (["train", "--trials", str(tmp_path / "absent.jsonl"), "--frame", "af", "--out", model], "no such trials file"),
+        (["train", "--trials", str(tmp_path / "absent.jsonl"), "--frame", "af", "--out", model], "no such file"),
         (["train", "--trials", str(trials_file), "--frame", "af", "--source", "depth", "--out", model], "--bags"),
-        (["train", "--trials", str(trials_file), "--frame", "af", "--epochs", "0", "--out", model], "must be positive"),
+        (["train", "--trials", str(trials_file), "--frame", "af", "--epochs", "0", "--out", model], "integer >= 1"),
         (["eval", "--model", str(foreign), "--trials", str(trials_file), "--out", out], "not an af_predictor model"),
     ]
     for argv, message in cases:
