@@ -55,6 +55,7 @@ def test_separate_test_bags_are_evaluated_whole():
     test = records(21, 3, seed=2)
     chosen = select(dataset(test), Counter(), model, None)
     assert (len(chosen.data), chosen.total, chosen.left_out) == (18, 18, {})
+    assert chosen.summary() == "evaluated 18 of 18 windows (the whole input: none of it is the model's training data)"
     # what the README's command did before: the study split of test bags, a third of them, now only on request
     study = select(dataset(test), Counter(), model, "study")
     assert (len(study.data), study.left_out) == (6, {"the study's training split": 12})

@@ -119,12 +119,19 @@ def _check_writable(directory: Path, option: str, named: Path) -> None:
         raise UsageError(f"{option} {named}: cannot write there ({error.strerror or error})") from None
 
 
-def output_dir(path: str | Path, option: str) -> Path:
+def output_dir(path: str | Path, option: str, create: bool = True) -> Path:
     """The output directory ``path`` of ``option``, created if needed and checked to be writable (UsageError
-    naming the option otherwise: an existing file, an unwritable place)."""
+    naming the option otherwise: an existing file, an unwritable place). ``create`` False checks only what can
+    be checked without creating anything (a command's first look, before its inputs are read)."""
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise UsageError(f"{option} {path}: expected a directory, but a file of that name exists")
+    if not create:
+        existing = next(p for p in (path, *path.absolute().parents) if p.exists())
+        if not existing.is_dir():
+            raise UsageError(f"{option} {path}: cannot write there ({existing} is a file)")
+        _check_writable(existing, option, path)  # a probe file in the nearest existing directory, removed
+        return path
     _check_writable(path, option, path)
     return path
 

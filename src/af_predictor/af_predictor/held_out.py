@@ -120,7 +120,11 @@ def select(
                 f"the input is the model's training data ({n_trained} windows): there is nothing held out to "
                 "evaluate; pass its test bags"
             )
-        label = "the input's test split: every trial the model was not trained on"
+        label = (
+            "the input's test split: every trial the model was not trained on"
+            if n_trained
+            else "the whole input: none of it is the model's training data"
+        )
         reason = "the model's training trials"
     if (~keep).any():
         left_out[reason] = int((~keep).sum())

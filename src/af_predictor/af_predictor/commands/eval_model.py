@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     from af_predictor.modelfile import ModelFileError, load_model
     from af_predictor.plots import plot_results
 
-    out = output_dir(args.out, "--out")
+    output_dir(args.out, "--out", create=False)
     configure_torch()
     try:
         model = load_model(args.model)
@@ -76,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
         selection = select(data, dropped, model, args.split, split_seed)
     except SelectionError as error:
         raise UsageError(str(error)) from None
+    out = output_dir(args.out, "--out")
     print(selection.summary(), flush=True)
     results = evaluate(model, selection.data, setting)
     results["windows"] = selection.to_json()
