@@ -2,10 +2,12 @@
 
 Each help is run --runs times (default 5) as a fresh process, as a user's shell runs it; the table shows the
 median, the fastest and the slowest run per command, the median CPU time (user + system) of the process,
-which a busy machine inflates far less than the wall time, and whether stdout held nothing but the help text
-(no banner of a library before it). With --json the last line is one JSON object with the same figures.
+which a busy machine inflates far less than the wall time, and whether the output was the help text alone
+(stdout the usage and nothing else, stderr empty: no library banner). With --json the last line is one JSON
+object with the same figures. The af it runs is this interpreter's: PYTHONPATH pointing at another checkout's
+src/af_* packages times that code instead (how the before figures in docs/development.md were taken).
 
-Run: .venv/bin/python bench/bench_cli.py [--runs 5] [--json]
+Run: .venv/bin/python bench/bench_cli.py [--runs 5] [--commands 'af,af trial'] [--json]
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ def commands() -> list[tuple[str, ...]]:
 
 
 def time_help(command: tuple[str, ...], runs: int) -> dict:
-    """Seconds of each of ``runs`` runs of ``af COMMAND --help``, and whether stdout began with the usage."""
+    """Wall and CPU seconds of ``runs`` runs of ``af COMMAND --help``, and whether it printed the help alone."""
     seconds, cpu, clean = [], [], True
     for _ in range(runs):
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -48,7 +50,7 @@ def time_help(command: tuple[str, ...], runs: int) -> dict:
         cpu.append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
         if done.returncode != 0:
             raise SystemExit(f"af {' '.join(command)} --help exited {done.returncode}: {done.stderr.strip()}")
-        clean = clean and done.stdout.startswith("usage: ")
+        clean = clean and done.stdout.startswith("usage: ") and not done.stderr
     return {
         "median_s": statistics.median(seconds),
         "min_s": min(seconds),
@@ -68,7 +70,7 @@ def main() -> int:
         parser.error(f"--runs must be at least 1, got {args.runs}")
     figures = {}
     print(f"af COMMAND --help, {args.runs} runs each, wall time of a fresh process ({AF})")
-    print(f"{'command':24s} {'median s':>9s} {'min s':>7s} {'max s':>7s} {'cpu s':>7s}  stdout")
+    print(f"{'command':24s} {'median s':>9s} {'min s':>7s} {'max s':>7s} {'cpu s':>7s}  output")
     chosen = commands()
     if args.commands:
         wanted = {name.strip() for name in args.commands.split(",")}
@@ -78,7 +80,7 @@ def main() -> int:
     for command in chosen:
         name = " ".join(("af", *command))
         row = figures[name] = time_help(command, args.runs)
-        stdout = "help only" if row["clean"] else "OTHER OUTPUT BEFORE THE HELP"
+        stdout = "help only" if row["clean"] else "OTHER OUTPUT"
         times = f"{row['median_s']:9.3f} {row['min_s']:7.3f} {row['max_s']:7.3f} {row['cpu_median_s']:7.3f}"
         print(f"{name:24s} {times}  {stdout}", flush=True)
     slowest = max(figures, key=lambda name: figures[name]["median_s"])
