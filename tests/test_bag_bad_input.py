@@ -35,7 +35,7 @@ def good_bag(tmp_path) -> Path:
 @pytest.mark.parametrize("command", [["bag", "info"], ["replay"], ["bag", "repair"]])
 def test_missing_directory(tmp_path, command):
     missing = tmp_path / "nowhere"
-    assert_usage_error(af(*command, str(missing)), str(missing), "not a")
+    assert_usage_error(af(*command, str(missing)), str(missing), "no such directory")
 
 
 @pytest.mark.parametrize("command", [["bag", "info"], ["replay"]])

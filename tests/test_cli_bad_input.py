@@ -37,6 +37,8 @@ CASES: list[tuple[list[str], str]] = [
     (["record", "-o", UNWRITABLE], "cannot write"),
     (["replay", MISSING], "no such directory"),
     (["replay", FILE], "expected a directory"),
+    (["replay", DIR], DIR),
+    (["replay", "{garbage_bag}"], "metadata.yaml"),
     (["replay", DIR, "--rate", "-1"], "--rate"),
     (["replay", DIR, "--rate", "inf"], "finite"),
     (["replay", DIR, "--wait", "soon"], "--wait"),

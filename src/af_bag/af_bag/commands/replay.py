@@ -37,10 +37,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from af_bag.errors import BagError
+    from af_bag.reader import open_bag
     from af_bag.replay import Replayer, format_summary
     from af_core import ros_env
 
     ros_env.configure()
+    try:
+        open_bag(args.bag)  # a bad bag is bad input, named before any node starts
+    except BagError as error:
+        raise UsageError(str(error)) from None
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
