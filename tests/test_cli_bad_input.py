@@ -21,7 +21,7 @@ EVAL = ["eval", "--model", FILE, "--trials", FILE, "--out", NEW]
 # argv, a text the one-line message must contain (the input it names or what was expected)
 CASES: list[tuple[list[str], str]] = [
     (["--no-such-option"], "required: COMMAND"),
-    (["env", "--no-such-option"], "unrecognized arguments: --no-such-option"),
+    (["env", "--no-such-option"], "af env: error: unrecognized arguments: --no-such-option"),
     (["no-such-command"], "invalid choice"),
     (["bag"], "required: ACTION"),
     (["bag", "info", MISSING], "no such directory"),
@@ -70,7 +70,7 @@ CASES: list[tuple[list[str], str]] = [
     (["trial", *TRIAL, "--position", "1"], "--position"),
     (["trial", *TRIAL, "--seed", "-1"], "--seed"),
     (["trial", *TRIAL, "--study", "both"], "--study"),
-    (["trial", "--action", "push", "--object", "sphere"], "unrecognized arguments: --action"),
+    (["trial", "--action", "push", "--object", "sphere"], "af trial: error: unrecognized arguments: --action"),
     (["perceive", "push", "cube"], "vertical_cylinder, sphere"),
     (["perceive", *TRIAL, "--viewpoints", "45"], "multiples of 30"),
     (["perceive", *TRIAL, "--downsample", "0"], "--downsample"),

@@ -58,7 +58,7 @@ def build_parser(commands: dict[str, ModuleType]) -> argparse.ArgumentParser:
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         module.add_arguments(sub)
-        sub.set_defaults(_run=module.run)
+        sub.set_defaults(_run=module.run, _parser=sub)
     return parser
 
 
@@ -70,7 +70,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         argcomplete.autocomplete(parser)
     try:
-        args = parser.parse_args(argv)
+        args, unknown = parser.parse_known_args(argv)
+        if unknown:  # named by the command's parser, whose help lists what it takes
+            args._parser.error(f"unrecognized arguments: {' '.join(unknown)}")
     except SystemExit as done:  # --help (0) or a usage error (2), already printed
         return int(done.code or 0)
     try:
