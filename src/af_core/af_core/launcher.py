@@ -318,7 +318,8 @@ def load_config(path: Path) -> dict[str, dict[str, Any]]:
     except UnicodeDecodeError as error:
         raise ConfigError(f"config {path} is not UTF-8 text (byte {raw[error.start]:#04x} at {error.start})") from None
     except yaml.YAMLError as error:
-        raise ConfigError(f"config {path} is not YAML a parameter file can hold: {error}") from None
+        reason = " ".join(str(error).split())  # one line: the parser's message spans several
+        raise ConfigError(f"config {path} is not YAML a parameter file can hold: {reason}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
