@@ -76,7 +76,10 @@ CASES: list[tuple[list[str], str]] = [
     (["perceive", *TRIAL, "--downsample", "0"], "--downsample"),
     (["perceive", *TRIAL, "--downsample", "64"], "1..32"),
     (["perceive", *TRIAL, "--source", "radar"], "--source"),
+    (["perceive", *TRIAL, "--perception", "oracle"], "--perception"),
+    (["perceive", *TRIAL, "--sensor", "lidar"], "--sensor"),
     (["perception-errors", "--trials", "0", "--out", NEW], "--trials"),
+    (["perception-errors", "--sensor", "lidar", "--out", NEW], "--sensor"),
     (["perception-errors", "--actions", "wave", "--out", NEW], "wave"),
     (["perception-errors", "--viewpoints", "1e999", "--out", NEW], "viewpoint"),
     (["perception-errors", "--out", FILE], "--out"),
@@ -107,6 +110,9 @@ CASES: list[tuple[list[str], str]] = [
     ([*EVAL[:-1], FILE], "--out"),
     ([*EVAL[:-1], UNWRITABLE], "cannot write"),
     ([*EVAL, "--split", "train"], "--split"),
+    (["report", MISSING], "has no results.json"),
+    (["report", FILE], "has no results.json"),
+    (["report", "{garbage_results}"], "not the results file"),
     (["experiment", "--profile", "huge"], "--profile"),
     (["experiment", "--train-trials", "0"], "--train-trials"),
     (["experiment", "--epochs", "-5"], "--epochs"),
@@ -130,6 +136,8 @@ def inputs(tmp_path) -> dict[str, str]:
     bag.mkdir()
     (bag / "metadata.yaml").write_bytes(b"\xff\xfe\x00garbage")
     (tmp_path / "wrong.yaml").write_text("sim_node: 3\n")
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "results.json").write_text('{"runs": 3}')
     return {
         MISSING: str(tmp_path / "absent"),
         FILE: str(tmp_path / "file.txt"),
@@ -139,6 +147,7 @@ def inputs(tmp_path) -> dict[str, str]:
         NEW: str(tmp_path / "new" / "out"),
         "{garbage_bag}": str(bag),
         "{wrong_yaml}": str(tmp_path / "wrong.yaml"),
+        "{garbage_results}": str(tmp_path / "results"),
     }
 
 

@@ -5,9 +5,8 @@ depth-perception tables, camera frames and trajectories from the test bags under
 DIR/report.md, DIR/report.html (one self-contained file: every figure embedded), the figures under
 DIR/figures (PNG at 300 dpi, SVG and PDF) and DIR/results.json again, and prints the headline table.
 
-Example:
-
-    af report out/quick            # after 'af experiment --profile quick'; then open out/quick/report.html
+Examples:
+  af report out/quick            # after 'af experiment --profile quick'; then open out/quick/report.html
 """
 
 from __future__ import annotations
