@@ -16,7 +16,7 @@ from af_predictor.layout import Layout, study_layout
 from af_predictor.model import Ensemble, MinMaxScaler
 from af_predictor.modelfile import ModelFileError, PredictorModel, load_model, read_model_file, save_model
 from af_predictor.predict import member_outputs, predict_window
-from af_predictor.train import TrainConfig, train_ensemble, train_reference
+from af_predictor.train import TrainConfig, train_ensemble, train_reference, train_study
 
 torch.set_num_threads(1)
 
@@ -147,22 +147,53 @@ def test_ensemble_member_initialisation_is_the_nn_linear_default_of_its_seed():
         assert torch.equal(ensemble.member_state(1)[name], value), name
 
 
-@pytest.mark.parametrize("batch_size", [64, 7])
-def test_every_ensemble_member_equals_its_seed_trained_alone(batch_size):
-    rng = np.random.default_rng(1)
-    X = rng.normal(size=(150, 15))
-    Y = np.concatenate([np.tanh(X[:, :3]), np.eye(4)[rng.integers(0, 4, 150)], X[:, 3:7]], axis=1)
-    config = TrainConfig(epochs=4, batch_size=batch_size, seeds=(7, 13, 357))
-    trained = train_ensemble(X, Y, config)
+def _regression_data(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    X = rng.normal(size=(n, 15))
+    return X, np.concatenate([np.tanh(X[:, :3]), np.eye(4)[rng.integers(0, 4, n)], X[:, 3:7]], axis=1)
+
+
+def _assert_members_equal_lone_training(trained, X, Y, config) -> None:
     xs, ys = trained.x_scaler.transform(X), trained.y_scaler.transform(Y)
     for index, seed in enumerate(config.seeds):
         lone = train_reference(xs, ys, seed, config).state_dict()
         member = trained.ensemble.member_state(index)
         for name, value in lone.items():
             torch.testing.assert_close(member[name], value, rtol=1e-5, atol=1e-6, msg=f"seed {seed} {name}")
+
+
+@pytest.mark.parametrize("batch_size", [64, 7])
+def test_every_ensemble_member_equals_its_seed_trained_alone(batch_size):
+    X, Y = _regression_data(150, 1)
+    config = TrainConfig(epochs=4, batch_size=batch_size, seeds=(7, 13, 357))
+    trained = train_ensemble(X, Y, config)
+    _assert_members_equal_lone_training(trained, X, Y, config)
     # The members really differ (a broken ensemble that trains one network ten times would also "match" seed 7).
     first, second = (trained.ensemble.member_state(i)["0.weight"] for i in (0, 1))
     assert not torch.allclose(first, second)
+
+
+@pytest.mark.parametrize("batch_size", [64, 7])
+def test_a_study_trained_as_one_stack_equals_each_seed_alone_on_its_own_data(batch_size):
+    # Sizes chosen so that the groups differ in batches per epoch (3, 2, 1 at batch 64) and in the size of the
+    # last batch: a member without a batch at a step must not be stepped, a short batch must not be padded into
+    # the loss, and each group must read only its own rows.
+    datasets = [_regression_data(150, 1), _regression_data(100, 2), _regression_data(47, 3)]
+    config = TrainConfig(epochs=4, batch_size=batch_size, seeds=(7, 13, 357))
+    study = train_study(datasets, config)
+    assert len(study) == 3
+    for (X, Y), trained in zip(datasets, study, strict=True):
+        _assert_members_equal_lone_training(trained, X, Y, config)
+        alone = train_ensemble(X, Y, config)
+        np.testing.assert_allclose(trained.loss, alone.loss, rtol=1e-5, atol=1e-7)
+    first, second = (trained.ensemble.member_state(0)["0.weight"] for trained in study[:2])
+    assert not torch.allclose(first, second)
+
+
+def test_a_study_refuses_data_sets_of_different_layouts():
+    X, Y = _regression_data(20, 1)
+    with pytest.raises(ValueError, match="same input and output sizes"):
+        train_study([(X, Y), (X[:, :12], Y)], TrainConfig(epochs=1))
 
 
 def test_training_reduces_the_loss_and_learns_the_toy_actions(trained):

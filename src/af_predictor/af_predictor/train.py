@@ -5,6 +5,10 @@ Member ``s`` sees exactly what the network of seed ``seeds[s]`` trained alone wo
 with that seed. The ensemble loss is the sum of the members' MSE losses, so each member's gradient is its own
 loss's gradient, and Adam is element-wise, so one optimiser over the stacked parameters steps every member
 exactly as its own optimiser would. :func:`train_reference` is that lone network, for tests and benchmarks.
+
+:func:`train_study` stacks the ensembles of several data sets of one layout (a study's sources and frames) into
+one batch of members (``af_predictor.stack``, the step written out by hand; ``af_predictor.schedule``, which rows
+each member sees): one step then advances every model of the study.
 """
 
 from __future__ import annotations
@@ -17,6 +21,8 @@ import torch
 from torch import nn
 
 from af_predictor.model import THESIS_HIDDEN, THESIS_SEEDS, Ensemble, MinMaxScaler, reference_network
+from af_predictor.schedule import BatchSchedule
+from af_predictor.stack import StackedMLP
 
 EPOCHS = {"single": 4000, "multi": 5000}
 
@@ -70,32 +76,66 @@ def train_ensemble(
 
     ``on_epoch(epoch, loss)`` is called after each epoch with the members' mean losses (S,).
     """
-    X, Y = np.asarray(X), np.asarray(Y)
-    if X.ndim != 2 or Y.ndim != 2 or len(X) != len(Y) or len(X) == 0:
-        raise ValueError(f"training arrays have shapes {X.shape} and {Y.shape}: expected (N>0, in) and (N, out)")
-    x_scaler, y_scaler = MinMaxScaler.fit(X), MinMaxScaler.fit(Y)
-    xs = torch.from_numpy(x_scaler.transform(X))
-    ys = torch.from_numpy(y_scaler.transform(Y))
-    ensemble = Ensemble(X.shape[1], Y.shape[1], config.seeds, config.hidden)
-    # fused: one kernel per step instead of a Python loop over parameters (same update up to rounding)
-    optimiser = torch.optim.Adam(ensemble.parameters(), lr=config.lr, fused=True)
-    generators = shuffle_generators(config.seeds)
-    n, size = len(xs), ensemble.size
-    history = np.zeros((config.epochs, size))
-    for epoch in range(config.epochs):
-        order = torch.stack([torch.randperm(n, generator=g) for g in generators])  # (S, N)
-        total = torch.zeros(size)
-        for start in range(0, n, config.batch_size):
-            index = order[:, start : start + config.batch_size]  # (S, B)
-            batch_loss = ((ensemble(xs[index]) - ys[index]) ** 2).mean(dim=(1, 2))  # (S,)
-            optimiser.zero_grad(set_to_none=True)
-            batch_loss.sum().backward()
-            optimiser.step()
-            total += batch_loss.detach() * index.shape[1]
-        history[epoch] = (total / n).numpy()
-        if on_epoch is not None:
-            on_epoch(epoch, history[epoch])
-    return Trained(ensemble, x_scaler, y_scaler, config, history)
+    report = None if on_epoch is None else lambda epoch, loss: on_epoch(epoch, loss[0])
+    return train_study([(X, Y)], config, report)[0]
+
+
+def train_study(
+    datasets: Sequence[tuple[np.ndarray, np.ndarray]],
+    config: TrainConfig = TrainConfig(),
+    on_epoch: Callable[[int, np.ndarray], None] | None = None,
+) -> list[Trained]:
+    """Train one ensemble of ``len(config.seeds)`` members per data set ``(X (N_m, in), Y (N_m, out))``, all
+    of them as one stacked batch; the data sets may differ in size but not in ``in`` and ``out``.
+
+    Each result is what :func:`train_ensemble` on that data set alone gives (and each member what its seed
+    alone gives). ``on_epoch(epoch, loss)`` is called after each epoch with the mean losses (M, S).
+    """
+    arrays = [(np.asarray(X), np.asarray(Y)) for X, Y in datasets]
+    if not arrays:
+        raise ValueError("no data sets to train on")
+    for X, Y in arrays:
+        if X.ndim != 2 or Y.ndim != 2 or len(X) != len(Y) or len(X) == 0:
+            raise ValueError(f"training arrays have shapes {X.shape} and {Y.shape}: expected (N>0, in) and (N, out)")
+        if (X.shape[1], Y.shape[1]) != (arrays[0][0].shape[1], arrays[0][1].shape[1]):
+            raise ValueError(
+                f"every data set of a study needs the same input and output sizes: got {X.shape[1]} -> "
+                f"{Y.shape[1]} beside {arrays[0][0].shape[1]} -> {arrays[0][1].shape[1]}"
+            )
+    scalers = [(MinMaxScaler.fit(X), MinMaxScaler.fit(Y)) for X, Y in arrays]
+    n_in, n_out = arrays[0][0].shape[1], arrays[0][1].shape[1]
+    ensembles = [Ensemble(n_in, n_out, config.seeds, config.hidden) for _ in arrays]
+    seeds, batch = len(config.seeds), config.batch_size
+    stack = StackedMLP(
+        (n_in, *config.hidden, n_out),
+        [seeds] * len(arrays),
+        batch,
+        [torch.cat([e.weights[i].detach() for e in ensembles]) for i in range(len(ensembles[0].weights))],
+        [torch.cat([e.biases[i].detach() for e in ensembles]) for i in range(len(ensembles[0].biases))],
+        config.lr,
+    )
+    schedule = BatchSchedule([len(X) for X, _ in arrays], seeds, batch, n_out)
+    # every data set's scaled rows back to back, inputs and targets side by side; a member's rows index into its
+    # own data set's block
+    scaled = [np.hstack([xs.transform(X), ys.transform(Y)]) for (X, Y), (xs, ys) in zip(arrays, scalers, strict=True)]
+    data = torch.from_numpy(np.concatenate(scaled))
+    generators = [g for _ in arrays for g in shuffle_generators(config.seeds)]
+    history = np.zeros((config.epochs, len(arrays), seeds))
+    losses = torch.zeros(schedule.steps, stack.size)
+    with torch.no_grad():
+        for epoch in range(config.epochs):
+            index = schedule.epoch_index(generators)
+            for k in range(schedule.steps):
+                torch.index_select(data, 0, index[k].view(-1), out=stack.batch)
+                losses[k] = stack.step(schedule.row_weight[k], schedule.groups[k])
+            history[epoch] = (losses * schedule.loss_factor).sum(dim=0).view(len(arrays), seeds).numpy()
+            if on_epoch is not None:
+                on_epoch(epoch, history[epoch])
+    results = []
+    for m, (ensemble, (x_scaler, y_scaler)) in enumerate(zip(ensembles, scalers, strict=True)):
+        ensemble.load_arrays(stack.arrays(m))
+        results.append(Trained(ensemble, x_scaler, y_scaler, config, history[:, m]))
+    return results
 
 
 def train_reference(xs: np.ndarray, ys: np.ndarray, seed: int, config: TrainConfig) -> nn.Sequential:
