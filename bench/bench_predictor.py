@@ -1,64 +1,128 @@
-"""Benchmark (not a test): ensemble training speed against a per-seed loop, and the predictor node's latency.
+"""Benchmark (not a test): training speed at the thesis's sizes, and the predictor node's latency.
 
-Training: the thesis's settings (10 seeds, batch 64, 16-16-16, Adam) on a data set of the thesis's size
-(3200 x 15 -> 11), trained as one vectorised ensemble and, in the same run, seed after seed as plain
-``nn.Sequential`` networks (:func:`af_predictor.train.train_reference`). A few epochs are timed and
-extrapolated to the thesis's 4000 (after a warm-up epoch of each); prints both and the ratio.
+Training: one study's four models (sources sim/depth x frames af/ef) at the thesis's multi-object size (12,000
+samples, 18 -> 12, 10 seeds, batch 64, 16-16-16, Adam, 5000 epochs). Timed, in the same run, a few epochs of
+
+- ``autograd``: the previous trainer (the ensemble's ``nn.Module`` forward, autograd backward, ``torch.optim.Adam``;
+  kept here only to measure it), one model;
+- ``per model``: :func:`af_predictor.train.train_ensemble`, the hand-written step, one model of 10 members;
+- ``study stack``: :func:`af_predictor.train.train_study`, the four models as one stack of 40 members, which is
+  what ``af experiment`` runs.
+
+Each is timed per epoch after a warm-up epoch; the median epoch is extrapolated to 5000 epochs (four models
+one after the other for the first two). Prints seed-batches per second (optimiser steps x members per second)
+and the minutes for one study at thesis size.
 
 Latency: a predictor node process with a 10-seed model; this process publishes FrameWindow messages at a
 steady rate and measures, on the same clock, the time from publish to the Prediction arriving (p50, p99).
 
-Run: .venv/bin/python bench/bench_predictor.py [--epochs 5] [--windows 300] [--rate 50] [--threads 1]
+Run: .venv/bin/python bench/bench_predictor.py [--epochs 3] [--windows 300] [--rate 50] [--threads 1]
+     [--profile] [--json]   (with --json the last line is one JSON object)
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from af_core import ros_env
 from af_predictor.layout import study_layout
-from af_predictor.model import configure_torch
+from af_predictor.model import Ensemble, MinMaxScaler, configure_torch
 from af_predictor.modelfile import PredictorModel, save_model
-from af_predictor.train import TrainConfig, train_ensemble, train_reference
+from af_predictor.train import TrainConfig, shuffle_generators, train_ensemble, train_study
 
-THESIS_EPOCHS = 4000
+THESIS_EPOCHS = 5000
+THESIS_SAMPLES = 12_000
+STUDY_MODELS = 4
 
 
-def thesis_sized_data(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def thesis_sized_data(seed: int = 0, n: int = THESIS_SAMPLES) -> tuple[np.ndarray, np.ndarray]:
+    """A learnable stand-in with the multi-object layout: X (n, 18), Y (n, 12)."""
     rng = np.random.default_rng(seed)
-    X = rng.normal(size=(3200, 15))
-    Y = np.concatenate([np.tanh(X[:, :3]), np.eye(4)[rng.integers(0, 4, 3200)], X[:, 3:7]], axis=1)
+    X = np.concatenate([rng.normal(size=(n, 15)), np.eye(3)[rng.integers(0, 3, n)]], axis=1)
+    Y = np.concatenate([np.tanh(X[:, :3]), np.eye(5)[rng.integers(0, 5, n)], X[:, 3:7]], axis=1)
     return X, Y
 
 
-def bench_training(epochs: int) -> None:
-    X, Y = thesis_sized_data()
-    config = TrainConfig(epochs=epochs)
-    # Warm-up: the first optimiser steps of a process pay a one-time set-up of about a second.
-    warm = train_ensemble(X[:640], Y[:640], TrainConfig(epochs=1))
-    train_reference(warm.x_scaler.transform(X[:640]), warm.y_scaler.transform(Y[:640]), 7, TrainConfig(epochs=1))
-    started = time.perf_counter()
-    trained = train_ensemble(X, Y, config)
-    ensemble_s = time.perf_counter() - started
-    xs, ys = trained.x_scaler.transform(X), trained.y_scaler.transform(Y)
-    started = time.perf_counter()
-    for seed in config.seeds:
-        train_reference(xs, ys, seed, config)
-    loop_s = time.perf_counter() - started
-    scale = THESIS_EPOCHS / epochs
-    print(f"training, {len(config.seeds)} seeds, {len(X)} x 15 -> 11, batch 64, {epochs} epochs timed:")
-    print(f"  ensemble     {ensemble_s / epochs * 1e3:7.1f} ms/epoch -> {ensemble_s * scale / 60:6.1f} min for 4000")
-    print(f"  per-seed     {loop_s / epochs * 1e3:7.1f} ms/epoch -> {loop_s * scale / 60:6.1f} min for 4000")
-    print(f"  speed-up     {loop_s / ensemble_s:7.1f} x")
+def autograd_training(X: np.ndarray, Y: np.ndarray, config: TrainConfig, on_epoch: Callable[[int], None]) -> None:
+    """The previous trainer, step for step: the ensemble's forward through ``torch.baddbmm``, autograd, fused
+    ``torch.optim.Adam`` over the stacked parameters."""
+    xs = torch.from_numpy(MinMaxScaler.fit(X).transform(X))
+    ys = torch.from_numpy(MinMaxScaler.fit(Y).transform(Y))
+    ensemble = Ensemble(X.shape[1], Y.shape[1], config.seeds, config.hidden)
+    optimiser = torch.optim.Adam(ensemble.parameters(), lr=config.lr, fused=True)
+    generators = shuffle_generators(config.seeds)
+    for epoch in range(config.epochs):
+        order = torch.stack([torch.randperm(len(xs), generator=g) for g in generators])
+        for start in range(0, len(xs), config.batch_size):
+            index = order[:, start : start + config.batch_size]
+            batch_loss = ((ensemble(xs[index]) - ys[index]) ** 2).mean(dim=(1, 2))
+            optimiser.zero_grad(set_to_none=True)
+            batch_loss.sum().backward()
+            optimiser.step()
+        on_epoch(epoch)
 
 
-def bench_latency(windows: int, rate: float) -> None:
+def epoch_seconds(run: Callable[[Callable], None]) -> float:
+    """Median wall time of the epochs ``run(on_epoch)`` trains, the first (warm-up) left out."""
+    stamps = [time.perf_counter()]
+    run(lambda *_: stamps.append(time.perf_counter()))
+    return float(np.median(np.diff(stamps)[1:]))
+
+
+def bench_training(epochs: int, profile: bool) -> dict[str, float]:
+    datasets = [thesis_sized_data(seed) for seed in range(STUDY_MODELS)]
+    X, Y = datasets[0]
+    config = TrainConfig(epochs=epochs + 1)
+    steps = -(-THESIS_SAMPLES // config.batch_size)
+    members = len(config.seeds)
+    timed = {
+        "autograd": (epoch_seconds(lambda cb: autograd_training(X, Y, config, cb)) * STUDY_MODELS, members),
+        "per model": (epoch_seconds(lambda cb: train_ensemble(X, Y, config, cb)) * STUDY_MODELS, members),
+        "study stack": (epoch_seconds(lambda cb: train_study(datasets, config, cb)), members * STUDY_MODELS),
+    }
+    print(
+        f"training one study: {STUDY_MODELS} models x {members} seeds, {THESIS_SAMPLES} samples each (18 -> 12), "
+        f"batch 64, {steps} steps per epoch; median of {epochs} timed epochs:"
+    )
+    figures: dict[str, float] = {}
+    for name, (study_epoch_s, stacked) in timed.items():
+        rate = steps * members * STUDY_MODELS / study_epoch_s
+        minutes = study_epoch_s * THESIS_EPOCHS / 60
+        print(
+            f"  {name:12s} {study_epoch_s * 1e3:8.0f} ms per study epoch  {rate:9.0f} seed-batches/s  "
+            f"{stacked:2d} members a step  -> {minutes:6.1f} min for {THESIS_EPOCHS} epochs"
+        )
+        key = name.replace(" ", "_")
+        figures[f"{key}_seed_batches_per_s"] = round(rate, 1)
+        figures[f"{key}_study_minutes"] = round(minutes, 2)
+    figures["study_thesis_size_minutes"] = figures["study_stack_study_minutes"]
+    figures["speedup"] = round(figures["autograd_study_minutes"] / figures["study_thesis_size_minutes"], 2)
+    print(f"  speed-up of the study stack over autograd: {figures['speedup']:.1f} x")
+    if profile:
+        from torch.profiler import profile as torch_profile
+
+        one = TrainConfig(epochs=1)
+        for name, run in (
+            ("autograd, one model", lambda: autograd_training(X, Y, one, lambda _: None)),
+            ("study stack", lambda: train_study(datasets, one)),
+        ):
+            with torch_profile() as prof:
+                run()
+            print(f"profile of one epoch, {name}:")
+            print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=12))
+    return figures
+
+
+def bench_latency(windows: int, rate: float) -> dict[str, float]:
     import rclpy
     from geometry_msgs.msg import Point
     from rclpy.executors import SingleThreadedExecutor
@@ -68,7 +132,7 @@ def bench_latency(windows: int, rate: float) -> None:
     from af_msgs.msg import FrameWindow, Prediction
 
     X, Y = thesis_sized_data()
-    layout = study_layout("single")
+    layout = study_layout("multi")
     X[:, :15] *= 0.05  # window-sized coordinates, metres
     trained = train_ensemble(X[:256], Y[:256], TrainConfig(epochs=1))
     model = PredictorModel.from_training(trained, layout, "af", "sim", "bench", 256, "fixed")
@@ -119,19 +183,26 @@ def bench_latency(windows: int, rate: float) -> None:
     ms = np.array(latency) * 1e3
     print(f"node latency, window published -> prediction received, 10 seeds, {rate:g} windows/s:")
     print(f"  received {len(ms)}/{windows}; p50 {np.percentile(ms, 50):.2f} ms, p99 {np.percentile(ms, 99):.2f} ms")
+    return {f"latency_p{q}_ms": round(float(np.percentile(ms, q)), 3) for q in (50, 99)}
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--epochs", type=int, default=5, help="epochs to time (extrapolated to 4000)")
+    parser.add_argument("--epochs", type=int, default=3, help="epochs to time per trainer (extrapolated to 5000)")
     parser.add_argument("--windows", type=int, default=300, help="windows to send for the latency figure")
     parser.add_argument("--rate", type=float, default=50.0, help="windows per second")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (1: fair on a shared machine)")
+    parser.add_argument("--profile", action="store_true", help="print a torch profiler summary of one epoch")
+    parser.add_argument("--json", action="store_true", help="end with one line of JSON holding the figures")
     args = parser.parse_args()
+    if args.epochs < 1 or args.windows < 1 or not args.rate > 0:
+        parser.error(f"--epochs and --windows must be at least 1 and --rate positive, got {args}")
     configure_torch(args.threads)
     ros_env.configure()
-    bench_training(args.epochs)
-    bench_latency(args.windows, args.rate)
+    figures = {"threads": args.threads, **bench_training(args.epochs, args.profile)}
+    figures.update(bench_latency(args.windows, args.rate))
+    if args.json:
+        print(json.dumps(figures))
     return 0
 
 
