@@ -277,3 +277,44 @@ def test_bad_input_is_a_usage_error(tmp_path):
         )
         assert result.returncode == 2 and message in result.stderr, (extra, result.stderr)
         assert "Traceback" not in result.stderr
+
+
+def test_a_studys_models_are_trained_together_and_resumed_per_model_file(tmp_path):
+    # Fake commands: training writes each --out, evaluation its results. A study's four models are trained in one
+    # call; a rerun trains nothing; a lost model file is trained again, alone, and only it is evaluated again.
+    profile = with_overrides(PROFILES["quick"], seeds=(7,))
+    trained: list[list[str]] = []
+    evaluated: list[str] = []
+
+    def trainer(argvs: list[list[str]], log: Path) -> int:
+        for argv in argvs:
+            assert argv[0] == "train" and "--split" in argv
+            Path(argv[argv.index("--out") + 1]).write_text("model")
+        trained.append([argv[argv.index("--out") + 1] for argv in argvs])
+        return 0
+
+    def evaluator(argv: list[str], log: Path) -> int:
+        out = Path(argv[argv.index("--out") + 1])
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "results.json").write_text("{}")
+        evaluated.append(argv[argv.index("--model") + 1])
+        return 0
+
+    experiment = Experiment(profile, tmp_path, model_runner=evaluator, study_trainer=trainer)
+    models = [str(experiment.model(stage)) for stage in experiment.plan.models]
+    experiment.run_models(lambda _: None)
+    assert trained == [models] and evaluated == models
+    trained.clear(), evaluated.clear()
+    experiment.run_models(lambda _: None)
+    assert trained == [] and evaluated == []
+    Path(models[2]).unlink()
+    experiment.run_models(lambda _: None)
+    assert trained == [[models[2]]] and evaluated == [models[2]]
+    assert experiment.stage_seconds() >= 0.0
+
+    def failing(argvs: list[list[str]], log: Path) -> int:
+        return 2
+
+    Path(models[0]).unlink()
+    with pytest.raises(ExperimentError, match="exit code 2"):
+        Experiment(profile, tmp_path, model_runner=evaluator, study_trainer=failing).run_models(lambda _: None)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 import torch
 
@@ -97,3 +98,20 @@ def test_bad_command_input_exits_with_code_2(trials_file, tmp_path, capsys):
     broken.write_text('{"hand": []}\n')
     assert cli.main(["train", "--trials", str(broken), "--frame", "af", "--out", str(tmp_path / "m")]) == 2
     assert "broken.jsonl:1: trial lacks ['object_initial'" in capsys.readouterr().err
+
+
+def test_models_trained_together_are_the_models_trained_alone(trials_file, tmp_path):
+    from af_predictor.commands.train_model import run_together
+    from af_predictor.modelfile import load_model
+    from af_predictor.predict import member_outputs
+
+    options = ["--trials", str(trials_file), "--epochs", "30", "--batch-size", "16", "--seeds", "7,13"]
+    argvs = [[*options, "--frame", f, "--out", str(tmp_path / f"{f}-together.afmodel")] for f in ("af", "ef")]
+    assert run_together(argvs) == 0
+    for frame in ("af", "ef"):
+        alone = tmp_path / f"{frame}-alone.afmodel"
+        assert cli.main(["train", *options, "--frame", frame, "--out", str(alone)]) == 0
+        together, single = load_model(tmp_path / f"{frame}-together.afmodel"), load_model(alone)
+        assert together.data_sha256 == single.data_sha256 and together.frame == frame
+        X = np.random.default_rng(0).uniform(-0.2, 0.2, size=(50, together.layout.n_inputs))
+        np.testing.assert_allclose(member_outputs(together, X), member_outputs(single, X), atol=1e-6)

@@ -43,6 +43,14 @@ HAND_MODEL_S = 0.009
 """Graph time per tick and depth camera that the gripper model fit adds (measured with the quick profile)."""
 
 
+TRAIN_STEP_S = 1.0e-4
+TRAIN_MEMBER_STEP_S = 2.7e-5
+"""Training time per optimiser step of a study's stack: a fixed part and a part per member (seed and model),
+measured with bench/bench_predictor.py (docs/predictor.md)."""
+TRAIN_LOAD_S = 3.0
+"""Reading a model's training bags and writing its model file (in process)."""
+
+
 class ExperimentError(RuntimeError):
     """A stage failed; the message names it and where its log is."""
 
@@ -250,9 +258,11 @@ def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES) -> floa
     for study in profile.studies:
         epochs = profile.epochs or (4000 if study.study == "single" else 5000)
         samples = profile.train_trials * profile.combinations(study)
-        batches = math.ceil(samples / 64)
-        # One vectorised ensemble: about 0.25 ms per batch and seed here, plus reading the bags (in process).
-        train_s += len(sources) * len(FRAMES) * (3.0 + epochs * batches * len(profile.seeds) * 2.5e-4)
+        models = len(sources) * len(FRAMES)
+        # A study's models train as one stack: every step advances all their members at once.
+        members = models * len(profile.seeds)
+        per_step = TRAIN_STEP_S + TRAIN_MEMBER_STEP_S * members
+        train_s += models * TRAIN_LOAD_S + epochs * math.ceil(samples / 64) * per_step
     return graph_s + train_s + 30.0
 
 
@@ -368,6 +378,28 @@ def run_in_process(argv: list[str], log: Path) -> int:
     return code
 
 
+StudyTrainer = Callable[[list[list[str]], Path], int]
+
+
+def train_in_process(argvs: list[list[str]], log: Path) -> int:
+    """``af train`` for each argument list, the models trained together as one stack in this process
+    (``af_predictor.commands.train_model.run_together``), output teed to the console and ``log``; returns the
+    exit code ``af train`` would give (2 for bad input). SIGINT ends the run with :class:`Interrupted`."""
+    from af_core.cli import UsageError
+    from af_predictor.commands.train_model import run_together
+
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with log.open("a") as sink, contextlib.redirect_stdout(_Tee(sys.stdout, sink)):
+        with contextlib.redirect_stderr(_Tee(sys.stderr, sink)):
+            try:
+                return run_together([argv[1:] for argv in argvs])
+            except UsageError as error:
+                print(f"af train: error: {error}", file=sys.stderr)
+                return 2
+            except KeyboardInterrupt:
+                raise Interrupted("SIGINT during 'af train'") from None
+
+
 def _check_exit(code: int, argv: list[str], log: Path, what: str, why: str = "") -> None:
     """Raise :class:`ExperimentError` naming the command, its exit code and its log unless ``code`` is 0."""
     if code != 0:
@@ -384,9 +416,11 @@ class Experiment:
         sources: Sequence[str] = SOURCES,
         runner: Runner = run_command,
         model_runner: Runner = run_in_process,
+        study_trainer: StudyTrainer | None = None,
     ):
         self.profile, self.out, self.sources = profile, Path(out), tuple(sources)
         self.runner, self.model_runner = runner, model_runner
+        self.study_trainer = study_trainer or train_in_process
         self.plan = plan(profile, self.sources)
 
     def bag(self, name: str) -> Path:
@@ -417,7 +451,8 @@ class Experiment:
 
     def stage_seconds(self) -> float:
         """Wall time of every finished stage, over all the invocations that ran them."""
-        markers = [self._marker(s.name) for s in [*self.plan.graphs, *self.plan.models]]
+        names = [s.name for s in [*self.plan.graphs, *self.plan.models]] + [f"{s.name}.train" for s in self.plan.models]
+        markers = [self._marker(name) for name in names]
         return sum(json.loads(m.read_text()).get("seconds", 0.0) for m in markers if m.is_file())
 
     def _af(self, argv: list[str], log: Path, what: str, runner: Runner | None = None) -> None:
@@ -471,32 +506,64 @@ class Experiment:
             self._check_trials(stage, bag)
             self._finish(stage.name, settings, time.monotonic() - began)
 
+    def _model_settings(self, stage: ModelStage) -> dict[str, Any]:
+        stage_fields = json.loads(json.dumps(asdict(stage)))
+        return {**stage_fields, "seeds": list(self.profile.seeds), "epochs": self.profile.epochs}
+
+    def _train_argv(self, stage: ModelStage) -> list[str]:
+        train = ["train", "--bags", *map(str, map(self.bag, stage.train_bags)), "--split", "train"]
+        train += ["--frame", stage.frame, "--source", stage.source, "--out", str(self.model(stage))]
+        train += ["--seeds", ",".join(map(str, self.profile.seeds))]
+        if self.profile.epochs is not None:
+            train += ["--epochs", str(self.profile.epochs)]
+        return train
+
     def run_models(self, progress: Callable[[str], None] = print) -> None:
-        for index, stage in enumerate(self.plan.models, start=1):
-            settings = {
-                **json.loads(json.dumps(asdict(stage))),
-                "seeds": list(self.profile.seeds),
-                "epochs": self.profile.epochs,
-            }
-            head = f"[{index}/{len(self.plan.models)}] model {stage.name}"
-            outputs = [self.model(stage), self.evaluation(stage) / "results.json"]
-            if self._done(stage.name, settings, outputs):
-                progress(f"{head}: done before, kept ({self.model(stage)})")
-                continue
-            began = time.monotonic()
-            progress(f"{head}: train on {len(stage.train_bags)} bag(s), evaluate on {len(stage.test_bags)}")
-            log = self.out / "logs" / f"{stage.name}.log"
-            model = self.model(stage)
-            model.parent.mkdir(parents=True, exist_ok=True)
-            train = ["train", "--bags", *map(str, map(self.bag, stage.train_bags)), "--split", "train"]
-            train += ["--frame", stage.frame, "--source", stage.source, "--out", str(model)]
-            train += ["--seeds", ",".join(map(str, self.profile.seeds))]
-            if self.profile.epochs is not None:
-                train += ["--epochs", str(self.profile.epochs)]
-            self._af(train, log, head, self.model_runner)
-            evaluate = ["eval", "--model", str(model), "--bags", *map(str, map(self.bag, stage.test_bags))]
-            self._af([*evaluate, "--split", "test", "--out", str(self.evaluation(stage))], log, head, self.model_runner)
-            self._finish(stage.name, settings, time.monotonic() - began)
+        """Per study: train the models without a finished training (marker ``<stage>.train``) together, as one
+        stack (``af train`` for each, in one process), then evaluate every model not evaluated yet."""
+        index = 0
+        for study in self.profile.studies:
+            stages = [stage for stage in self.plan.models if stage.study == study]
+            pending = [
+                stage
+                for stage in stages
+                if not self._done(
+                    stage.name,
+                    self._model_settings(stage),
+                    [self.model(stage), self.evaluation(stage) / "results.json"],
+                )
+            ]
+            untrained = [
+                stage
+                for stage in pending
+                if not self._done(f"{stage.name}.train", self._model_settings(stage), [self.model(stage)])
+            ]
+            if untrained:
+                names = ", ".join(stage.name for stage in untrained)
+                progress(f"train {len(untrained)} model(s) of {study.name} together: {names}")
+                log = self.out / "logs" / f"{study.name}-train.log"
+                for stage in untrained:
+                    self.model(stage).parent.mkdir(parents=True, exist_ok=True)
+                argvs = [self._train_argv(stage) for stage in untrained]
+                began = time.monotonic()
+                code = self.study_trainer(argvs, log)
+                _check_exit(code, ["train", "..."], log, f"training {names}")
+                seconds = (time.monotonic() - began) / len(untrained)
+                for stage in untrained:
+                    self._finish(f"{stage.name}.train", self._model_settings(stage), seconds)
+            for stage in stages:
+                index += 1
+                head = f"[{index}/{len(self.plan.models)}] model {stage.name}"
+                if stage not in pending:
+                    progress(f"{head}: done before, kept ({self.model(stage)})")
+                    continue
+                began = time.monotonic()
+                progress(f"{head}: evaluate on {len(stage.test_bags)} bag(s)")
+                log = self.out / "logs" / f"{stage.name}.log"
+                evaluate = ["eval", "--model", str(self.model(stage)), "--split", "test"]
+                evaluate += ["--bags", *map(str, map(self.bag, stage.test_bags)), "--out", str(self.evaluation(stage))]
+                self._af(evaluate, log, head, self.model_runner)
+                self._finish(stage.name, self._model_settings(stage), time.monotonic() - began)
 
     def _check_trials(self, stage: GraphStage, bag: Path) -> None:
         """Refuse a bag that lacks a trial of its chunk (a graph that ended early)."""
