@@ -11,7 +11,7 @@ samples, 18 -> 12, 10 seeds, batch 64, 16-16-16, Adam, 5000 epochs). Timed, in t
 
 Each is timed per epoch after a warm-up epoch; the median epoch is extrapolated to 5000 epochs (four models
 one after the other for the first two). Prints seed-batches per second (optimiser steps x members per second)
-and the minutes for one study at thesis size.
+and the minutes for one study at thesis size, by wall time and (in brackets) by this process's CPU time.
 
 Latency: a predictor node process with a 10-seed model; this process publishes FrameWindow messages at a
 steady rate and measures, on the same clock, the time from publish to the Prediction arriving (p50, p99).
@@ -71,11 +71,14 @@ def autograd_training(X: np.ndarray, Y: np.ndarray, config: TrainConfig, on_epoc
         on_epoch(epoch)
 
 
-def epoch_seconds(run: Callable[[Callable], None]) -> float:
-    """Median wall time of the epochs ``run(on_epoch)`` trains, the first (warm-up) left out."""
-    stamps = [time.perf_counter()]
-    run(lambda *_: stamps.append(time.perf_counter()))
-    return float(np.median(np.diff(stamps)[1:]))
+def epoch_seconds(run: Callable[[Callable], None]) -> tuple[float, float]:
+    """Median wall and CPU time of the epochs ``run(on_epoch)`` trains, the first (warm-up) left out. On a
+    machine shared with other work the wall time is what this process got; its CPU time is what the epoch
+    costs on an otherwise idle core."""
+    stamps = [(time.perf_counter(), time.process_time())]
+    run(lambda *_: stamps.append((time.perf_counter(), time.process_time())))
+    wall, cpu = np.diff(np.array(stamps), axis=0)[1:].T
+    return float(np.median(wall)), float(np.median(cpu))
 
 
 def bench_training(epochs: int, profile: bool) -> dict[str, float]:
@@ -85,28 +88,38 @@ def bench_training(epochs: int, profile: bool) -> dict[str, float]:
     steps = -(-THESIS_SAMPLES // config.batch_size)
     members = len(config.seeds)
     timed = {
-        "autograd": (epoch_seconds(lambda cb: autograd_training(X, Y, config, cb)) * STUDY_MODELS, members),
-        "per model": (epoch_seconds(lambda cb: train_ensemble(X, Y, config, cb)) * STUDY_MODELS, members),
-        "study stack": (epoch_seconds(lambda cb: train_study(datasets, config, cb)), members * STUDY_MODELS),
+        "autograd": (epoch_seconds(lambda cb: autograd_training(X, Y, config, cb)), STUDY_MODELS, members),
+        "per model": (epoch_seconds(lambda cb: train_ensemble(X, Y, config, cb)), STUDY_MODELS, members),
+        "study stack": (epoch_seconds(lambda cb: train_study(datasets, config, cb)), 1, members * STUDY_MODELS),
     }
     print(
         f"training one study: {STUDY_MODELS} models x {members} seeds, {THESIS_SAMPLES} samples each (18 -> 12), "
-        f"batch 64, {steps} steps per epoch; median of {epochs} timed epochs:"
+        f"batch 64, {steps} steps per epoch; median of {epochs} timed epochs, wall (CPU) time:"
     )
     figures: dict[str, float] = {}
-    for name, (study_epoch_s, stacked) in timed.items():
-        rate = steps * members * STUDY_MODELS / study_epoch_s
-        minutes = study_epoch_s * THESIS_EPOCHS / 60
+    for name, ((wall_s, cpu_s), runs, stacked) in timed.items():
+        # a study epoch: the four models' epochs one after the other, or the stack's one
+        wall_s, cpu_s = wall_s * runs, cpu_s * runs
+        rate, cpu_rate = (steps * members * STUDY_MODELS / t for t in (wall_s, cpu_s))
+        minutes, cpu_minutes = (t * THESIS_EPOCHS / 60 for t in (wall_s, cpu_s))
         print(
-            f"  {name:12s} {study_epoch_s * 1e3:8.0f} ms per study epoch  {rate:9.0f} seed-batches/s  "
-            f"{stacked:2d} members a step  -> {minutes:6.1f} min for {THESIS_EPOCHS} epochs"
+            f"  {name:12s} {wall_s * 1e3:6.0f} ({cpu_s * 1e3:5.0f}) ms per study epoch  {rate:6.0f} ({cpu_rate:6.0f}) "
+            f"seed-batches/s  {stacked:2d} members a step  -> {minutes:6.1f} ({cpu_minutes:5.1f}) min for "
+            f"{THESIS_EPOCHS} epochs"
         )
         key = name.replace(" ", "_")
         figures[f"{key}_seed_batches_per_s"] = round(rate, 1)
+        figures[f"{key}_cpu_seed_batches_per_s"] = round(cpu_rate, 1)
         figures[f"{key}_study_minutes"] = round(minutes, 2)
+        figures[f"{key}_study_cpu_minutes"] = round(cpu_minutes, 2)
     figures["study_thesis_size_minutes"] = figures["study_stack_study_minutes"]
+    figures["study_thesis_size_cpu_minutes"] = figures["study_stack_study_cpu_minutes"]
     figures["speedup"] = round(figures["autograd_study_minutes"] / figures["study_thesis_size_minutes"], 2)
-    print(f"  speed-up of the study stack over autograd: {figures['speedup']:.1f} x")
+    figures["cpu_speedup"] = round(figures["autograd_study_cpu_minutes"] / figures["study_thesis_size_cpu_minutes"], 2)
+    print(
+        f"  speed-up of the study stack over autograd: {figures['speedup']:.1f} x wall, "
+        f"{figures['cpu_speedup']:.1f} x CPU"
+    )
     if profile:
         from torch.profiler import profile as torch_profile
 
