@@ -84,6 +84,7 @@ class StackedMLP:
         self.h_t = [a.transpose(1, 2) for a in [self.x, *self.h[:-1]]]
         self.delta = [torch.empty(S, B, n_out) for _, n_out in pairs]
         self.residual = torch.empty(S, B, self.sizes[-1])
+        self._residual_rows, self._delta_rows = self.residual.view(S, -1), self.delta[-1].view(S, -1)
         # Adam: torch's fused kernel over one block per group, each with its own step count
         self.exp_avg = torch.zeros_like(self.flat)
         self.exp_avg_sq = torch.zeros_like(self.flat)
@@ -105,12 +106,12 @@ class StackedMLP:
             weight_decay=0.0, amsgrad=False, maximize=False, **self.hyper,
         )  # fmt: skip
 
-    def step(self, row_weight: torch.Tensor, groups: tuple[int, ...]) -> torch.Tensor:
+    def step(self, row_weight: torch.Tensor, groups: tuple[int, ...], out: torch.Tensor) -> None:
         """One optimiser step on the batch already gathered into ``self.batch`` (S * B, in + out).
 
         ``row_weight`` (S, B, 1): ``2 / (b * out)`` on a member's ``b`` real rows, 0 elsewhere; ``groups``: the
-        groups that have a batch at this step. Returns (S,) ``sum(residual**2 * row_weight)``, twice each
-        member's batch MSE (0 for a member without a batch).
+        groups that have a batch at this step. Writes (S,) ``sum(residual**2 * row_weight)`` into ``out``: twice
+        each member's batch MSE (0 for a member without a batch).
         """
         layers = len(self.w)
         inputs = self.x
@@ -131,7 +132,7 @@ class StackedMLP:
                     self.delta[i - 1], self.h[i - 1], 0.0, grad_input=self.delta[i - 1]
                 )
         self._adam(groups)
-        return torch.linalg.vecdot(self.residual.view(self.size, -1), self.delta[-1].view(self.size, -1))
+        torch.linalg.vecdot(self._residual_rows, self._delta_rows, out=out)
 
     def arrays(self, group: int) -> dict[str, np.ndarray]:
         """The parameters of ``group``'s members as ``Ensemble.arrays`` names them (``w0``, ``b0``, ...)."""

@@ -105,16 +105,16 @@ def train_study(
     scalers = [(MinMaxScaler.fit(X), MinMaxScaler.fit(Y)) for X, Y in arrays]
     n_in, n_out = arrays[0][0].shape[1], arrays[0][1].shape[1]
     ensembles = [Ensemble(n_in, n_out, config.seeds, config.hidden) for _ in arrays]
-    seeds, batch = len(config.seeds), config.batch_size
+    seeds = len(config.seeds)
+    schedule = BatchSchedule([len(X) for X, _ in arrays], seeds, config.batch_size, n_out)
     stack = StackedMLP(
         (n_in, *config.hidden, n_out),
         [seeds] * len(arrays),
-        batch,
+        schedule.rows,
         [torch.cat([e.weights[i].detach() for e in ensembles]) for i in range(len(ensembles[0].weights))],
         [torch.cat([e.biases[i].detach() for e in ensembles]) for i in range(len(ensembles[0].biases))],
         config.lr,
     )
-    schedule = BatchSchedule([len(X) for X, _ in arrays], seeds, batch, n_out)
     # every data set's scaled rows back to back, inputs and targets side by side; a member's rows index into its
     # own data set's block
     scaled = [np.hstack([xs.transform(X), ys.transform(Y)]) for (X, Y), (xs, ys) in zip(arrays, scalers, strict=True)]
@@ -122,12 +122,12 @@ def train_study(
     generators = [g for _ in arrays for g in shuffle_generators(config.seeds)]
     history = np.zeros((config.epochs, len(arrays), seeds))
     losses = torch.zeros(schedule.steps, stack.size)
+    step_losses, row_weights = list(losses), list(schedule.row_weight)
     with torch.no_grad():
         for epoch in range(config.epochs):
-            index = schedule.epoch_index(generators)
-            for k in range(schedule.steps):
-                torch.index_select(data, 0, index[k].view(-1), out=stack.batch)
-                losses[k] = stack.step(schedule.row_weight[k], schedule.groups[k])
+            for k, rows in enumerate(schedule.epoch_index(generators)):
+                torch.index_select(data, 0, rows, out=stack.batch)
+                stack.step(row_weights[k], schedule.groups[k], out=step_losses[k])
             history[epoch] = (losses * schedule.loss_factor).sum(dim=0).view(len(arrays), seeds).numpy()
             if on_epoch is not None:
                 on_epoch(epoch, history[epoch])
