@@ -9,14 +9,15 @@ samples, 18 -> 12, 10 seeds, batch 64, 16-16-16, Adam, 5000 epochs). Timed, in t
 - ``study stack``: :func:`af_predictor.train.train_study`, the four models as one stack of 40 members, which is
   what ``af experiment`` runs.
 
-Each is timed per epoch after a warm-up epoch; the median epoch is extrapolated to 5000 epochs (four models
-one after the other for the first two). Prints seed-batches per second (optimiser steps x members per second)
-and the minutes for one study at thesis size, by wall time and (in brackets) by this process's CPU time.
+Each is timed per epoch after a warm-up epoch; the median epoch, the best of ``--rounds`` rounds of all three,
+is extrapolated to 5000 epochs (four models one after the other for the first two). Prints seed-batches per
+second (optimiser steps x members per second) and the minutes for one study at thesis size, by wall time and
+(in brackets) by this process's CPU time.
 
 Latency: a predictor node process with a 10-seed model; this process publishes FrameWindow messages at a
 steady rate and measures, on the same clock, the time from publish to the Prediction arriving (p50, p99).
 
-Run: .venv/bin/python bench/bench_predictor.py [--epochs 3] [--windows 300] [--rate 50] [--threads 1]
+Run: .venv/bin/python bench/bench_predictor.py [--epochs 3] [--rounds 2] [--windows 300] [--rate 50] [--threads 1]
      [--profile] [--json]   (with --json the last line is one JSON object)
 """
 
@@ -81,20 +82,28 @@ def epoch_seconds(run: Callable[[Callable], None]) -> tuple[float, float]:
     return float(np.median(wall)), float(np.median(cpu))
 
 
-def bench_training(epochs: int, profile: bool) -> dict[str, float]:
+def bench_training(epochs: int, rounds: int, profile: bool) -> dict[str, float]:
     datasets = [thesis_sized_data(seed) for seed in range(STUDY_MODELS)]
     X, Y = datasets[0]
     config = TrainConfig(epochs=epochs + 1)
     steps = -(-THESIS_SAMPLES // config.batch_size)
     members = len(config.seeds)
-    timed = {
-        "autograd": (epoch_seconds(lambda cb: autograd_training(X, Y, config, cb)), STUDY_MODELS, members),
-        "per model": (epoch_seconds(lambda cb: train_ensemble(X, Y, config, cb)), STUDY_MODELS, members),
-        "study stack": (epoch_seconds(lambda cb: train_study(datasets, config, cb)), 1, members * STUDY_MODELS),
+    trainers = {
+        "autograd": (lambda cb: autograd_training(X, Y, config, cb), STUDY_MODELS, members),
+        "per model": (lambda cb: train_ensemble(X, Y, config, cb), STUDY_MODELS, members),
+        "study stack": (lambda cb: train_study(datasets, config, cb), 1, members * STUDY_MODELS),
     }
+    # Round after round, each trainer's best: the load of a shared machine comes and goes within a run.
+    best = {name: (np.inf, np.inf) for name in trainers}
+    for _ in range(rounds):
+        for name, (run, _, _) in trainers.items():
+            wall_s, cpu_s = epoch_seconds(run)
+            best[name] = (min(best[name][0], wall_s), min(best[name][1], cpu_s))
+    timed = {name: (best[name], runs, stacked) for name, (_, runs, stacked) in trainers.items()}
     print(
         f"training one study: {STUDY_MODELS} models x {members} seeds, {THESIS_SAMPLES} samples each (18 -> 12), "
-        f"batch 64, {steps} steps per epoch; median of {epochs} timed epochs, wall (CPU) time:"
+        f"batch 64, {steps} steps per epoch; median of {epochs} timed epochs, best of {rounds} rounds, "
+        "wall (CPU) time:"
     )
     figures: dict[str, float] = {}
     for name, ((wall_s, cpu_s), runs, stacked) in timed.items():
@@ -205,14 +214,15 @@ def main() -> int:
     parser.add_argument("--windows", type=int, default=300, help="windows to send for the latency figure")
     parser.add_argument("--rate", type=float, default=50.0, help="windows per second")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (1: fair on a shared machine)")
+    parser.add_argument("--rounds", type=int, default=2, help="rounds of all trainers; each trainer's best counts")
     parser.add_argument("--profile", action="store_true", help="print a torch profiler summary of one epoch")
     parser.add_argument("--json", action="store_true", help="end with one line of JSON holding the figures")
     args = parser.parse_args()
-    if args.epochs < 1 or args.windows < 1 or not args.rate > 0:
-        parser.error(f"--epochs and --windows must be at least 1 and --rate positive, got {args}")
+    if args.epochs < 1 or args.rounds < 1 or args.windows < 1 or not args.rate > 0:
+        parser.error(f"--epochs, --rounds and --windows must be at least 1 and --rate positive, got {args}")
     configure_torch(args.threads)
     ros_env.configure()
-    figures = {"threads": args.threads, **bench_training(args.epochs, args.profile)}
+    figures = {"threads": args.threads, **bench_training(args.epochs, args.rounds, args.profile)}
     figures.update(bench_latency(args.windows, args.rate))
     if args.json:
         print(json.dumps(figures))
