@@ -43,10 +43,10 @@ HAND_MODEL_S = 0.009
 """Graph time per tick and depth camera that the gripper model fit adds (measured with the quick profile)."""
 
 
-TRAIN_STEP_S = 2.0e-5
-TRAIN_MEMBER_STEP_S = 4.0e-5
+TRAIN_STEP_S = 8.0e-5
+TRAIN_MEMBER_STEP_S = 2.6e-5
 """Training time per optimiser step of a study's stack: a fixed part and a part per member (seed and model),
-from bench/bench_predictor.py's CPU times (docs/predictor.md: 1.59 ms a step for 40 members, 0.41 ms for 10)."""
+from bench/bench_predictor.py's CPU times (docs/predictor.md: 1.13 ms a step for 40 members, 0.34 ms for 10)."""
 TRAIN_LOAD_S = 3.0
 """Reading a model's training bags and writing its model file (in process)."""
 
