@@ -2,10 +2,11 @@
 
 The stack holds ``S`` members, each a network in -> hidden... -> out with ReLU between the layers, grouped into
 ``M`` groups (one group per data set, its seeds). Layer ``l`` keeps weights ``(S, n_l, n_l+1)`` and biases
-``(S, 1, n_l+1)``, each a contiguous block of one flat buffer (and its gradient of another), so a layer is one
-batched matrix product per direction. A step is a fixed list of about 25 torch operations whatever ``S`` is,
-where autograd and ``nn.Module`` calls spent about 1 ms on bookkeeping for 10 members of these 18-16-16-16-12
-networks: the arithmetic (the batched products) is what is left.
+``(S, 1, n_l+1)``, views of one flat buffer (and their gradients of another), so a layer is one batched matrix
+product per direction. A step is a fixed list of about 30 torch operations whatever ``S`` is, with no
+allocation, where autograd, ``nn.Module`` calls and the optimiser spent most of a step on bookkeeping for these
+18-16-16-16-12 networks: the arithmetic (the batched products) and the gathers of the batch rows are what is
+left (docs/predictor.md).
 
 Each member sees exactly what it would see alone:
 
