@@ -47,6 +47,14 @@ HAND_MODEL_S = 0.009
 """Graph time per tick and depth camera that the gripper model fit adds (measured with the quick profile)."""
 
 
+TRAIN_STEP_S = 8.0e-5
+TRAIN_MEMBER_STEP_S = 2.6e-5
+"""Training time per optimiser step of a study's stack: a fixed part and a part per member (seed and model),
+from bench/bench_predictor.py's CPU times (docs/predictor.md: 1.13 ms a step for 40 members, 0.34 ms for 10)."""
+TRAIN_LOAD_S = 3.0
+"""Reading a model's training bags and writing its model file (in process)."""
+
+
 class ExperimentError(RuntimeError):
     """A stage failed; the message names it and where its log is."""
 
@@ -266,9 +274,11 @@ def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES) -> floa
     for study in profile.studies:
         epochs = profile.epochs or (4000 if study.study == "single" else 5000)
         samples = profile.train_trials * profile.combinations(study)
-        batches = math.ceil(samples / 64)
-        # One vectorised ensemble: about 0.25 ms per batch and seed here, plus reading the bags (in process).
-        train_s += len(sources) * len(FRAMES) * (3.0 + epochs * batches * len(profile.seeds) * 2.5e-4)
+        models = len(sources) * len(FRAMES)
+        # A study's models train as one stack: every step advances all their members at once.
+        members = models * len(profile.seeds)
+        per_step = TRAIN_STEP_S + TRAIN_MEMBER_STEP_S * members
+        train_s += models * TRAIN_LOAD_S + epochs * math.ceil(samples / 64) * per_step
     return graph_s + train_s + 30.0
 
 
@@ -386,6 +396,28 @@ def run_in_process(argv: list[str], log: Path) -> int:
     return code
 
 
+StudyTrainer = Callable[[list[list[str]], Path], int]
+
+
+def train_in_process(argvs: list[list[str]], log: Path) -> int:
+    """``af train`` for each argument list, the models trained together as one stack in this process
+    (``af_predictor.commands.train_model.run_together``), output teed to the console and ``log``; returns the
+    exit code ``af train`` would give (2 for bad input). SIGINT ends the run with :class:`Interrupted`."""
+    from af_core.cli import UsageError
+    from af_predictor.commands.train_model import run_together
+
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with log.open("a") as sink, contextlib.redirect_stdout(_Tee(sys.stdout, sink)):
+        with contextlib.redirect_stderr(_Tee(sys.stderr, sink)):
+            try:
+                return run_together([argv[1:] for argv in argvs])
+            except UsageError as error:
+                print(f"af train: error: {error}", file=sys.stderr)
+                return 2
+            except KeyboardInterrupt:
+                raise Interrupted("SIGINT during 'af train'") from None
+
+
 def _check_exit(code: int, argv: list[str], log: Path, what: str, why: str = "") -> None:
     """Raise :class:`ExperimentError` naming the command, its exit code and its log unless ``code`` is 0."""
     if code != 0:
@@ -418,9 +450,11 @@ class Experiment:
         sources: Sequence[str] = SOURCES,
         runner: Runner = run_command,
         model_runner: Runner = run_in_process,
+        study_trainer: StudyTrainer | None = None,
     ):
         self.profile, self.out, self.sources = profile, Path(out), tuple(sources)
         self.runner, self.model_runner = runner, model_runner
+        self.study_trainer = study_trainer or train_in_process
         self.plan = plan(profile, self.sources)
 
     def bag(self, name: str) -> Path:
@@ -456,9 +490,15 @@ class Experiment:
             return "its outputs differ from the SHA-256 its marker recorded"
         return None
 
-    def _start(self, name: str) -> None:
-        """Remove the stage's marker before it is redone: an interrupted redo must not look finished."""
+    def _start(self, name: str, outputs: Sequence[Path] = ()) -> None:
+        """Remove the stage's marker, and the ``outputs`` a previous try left, before the stage is redone: an
+        interrupted redo must not look finished, and a command must not meet its old output."""
         self._marker(name).unlink(missing_ok=True)
+        for path in outputs:
+            if path.is_dir():
+                shutil.rmtree(path)
+            else:
+                path.unlink(missing_ok=True)
 
     def _finish(self, name: str, settings: dict[str, Any], outputs: Sequence[Path], seconds: float) -> None:
         """Write the stage's marker: its settings and the SHA-256 of every file it produced."""
@@ -478,7 +518,8 @@ class Experiment:
 
     def stage_seconds(self) -> float:
         """Wall time of every finished stage, over all the invocations that ran them."""
-        markers = [self._read_marker(s.name) for s in [*self.plan.graphs, *self.plan.models]]
+        names = [s.name for s in [*self.plan.graphs, *self.plan.models]] + [f"{s.name}.train" for s in self.plan.models]
+        markers = [self._read_marker(name) for name in names]
         return sum(float(m.get("seconds", 0.0)) for m in markers if m is not None)
 
     def _af(self, argv: list[str], log: Path, what: str, runner: Runner | None = None) -> None:
@@ -536,38 +577,76 @@ class Experiment:
             self._check_trials(stage, bag)
             self._finish(stage.name, settings, [bag], time.monotonic() - began)
 
+    def _model_settings(self, stage: ModelStage, test: bool = True) -> dict[str, Any]:
+        """What a model stage's result depends on: the stage, seeds and epochs, and the digests of its bags
+        (training bags only with ``test=False``): a re-recorded bag makes the models built on it stale."""
+        bags = (*stage.train_bags, *stage.test_bags) if test else stage.train_bags
+        return {
+            **json.loads(json.dumps(asdict(stage))),
+            "seeds": list(self.profile.seeds),
+            "epochs": self.profile.epochs,
+            "bags": {name: self.bag_digest(name) for name in bags},
+        }
+
+    def _model_outputs(self, stage: ModelStage) -> list[Path]:
+        return [self.model(stage), self.evaluation(stage) / "results.json"]
+
+    def _train_argv(self, stage: ModelStage) -> list[str]:
+        train = ["train", "--bags", *map(str, map(self.bag, stage.train_bags)), "--split", "train"]
+        train += ["--frame", stage.frame, "--source", stage.source, "--out", str(self.model(stage))]
+        train += ["--seeds", ",".join(map(str, self.profile.seeds))]
+        if self.profile.epochs is not None:
+            train += ["--epochs", str(self.profile.epochs)]
+        return train
+
     def run_models(self, progress: Callable[[str], None] = print) -> None:
-        for index, stage in enumerate(self.plan.models, start=1):
-            settings = {
-                **json.loads(json.dumps(asdict(stage))),
-                "seeds": list(self.profile.seeds),
-                "epochs": self.profile.epochs,
-                # A re-recorded bag makes the models built on it stale.
-                "bags": {name: self.bag_digest(name) for name in (*stage.train_bags, *stage.test_bags)},
+        """Per study: train the models without a trusted training (marker ``<stage>.train``) together, as one
+        stack (``af train`` for each, in one process), then evaluate every model not evaluated yet."""
+        index = 0
+        for study in self.profile.studies:
+            stages = [stage for stage in self.plan.models if stage.study == study]
+            why = {
+                stage.name: self._verdict(stage.name, self._model_settings(stage), self._model_outputs(stage))
+                for stage in stages
             }
-            head = f"[{index}/{len(self.plan.models)}] model {stage.name}"
-            outputs = [self.model(stage), self.evaluation(stage) / "results.json"]
-            why = self._verdict(stage.name, settings, outputs)
-            if why is None:
-                progress(f"{head}: done before, kept ({self.model(stage)})")
-                continue
-            if self._marker(stage.name).exists():
-                progress(f"{head}: redoing it: {why}")
-            self._start(stage.name)
-            began = time.monotonic()
-            progress(f"{head}: train on {len(stage.train_bags)} bag(s), evaluate on {len(stage.test_bags)}")
-            log = self.out / "logs" / f"{stage.name}.log"
-            model = self.model(stage)
-            model.parent.mkdir(parents=True, exist_ok=True)
-            train = ["train", "--bags", *map(str, map(self.bag, stage.train_bags)), "--split", "train"]
-            train += ["--frame", stage.frame, "--source", stage.source, "--out", str(model)]
-            train += ["--seeds", ",".join(map(str, self.profile.seeds))]
-            if self.profile.epochs is not None:
-                train += ["--epochs", str(self.profile.epochs)]
-            self._af(train, log, head, self.model_runner)
-            evaluate = ["eval", "--model", str(model), "--bags", *map(str, map(self.bag, stage.test_bags))]
-            self._af([*evaluate, "--split", "test", "--out", str(self.evaluation(stage))], log, head, self.model_runner)
-            self._finish(stage.name, settings, outputs, time.monotonic() - began)
+            untrained = [
+                stage
+                for stage in stages
+                if why[stage.name] is not None
+                and self._verdict(f"{stage.name}.train", self._model_settings(stage, test=False), [self.model(stage)])
+            ]
+            if untrained:
+                names = ", ".join(stage.name for stage in untrained)
+                progress(f"train {len(untrained)} model(s) of {study.name} together: {names}")
+                log = self.out / "logs" / f"{study.name}-train.log"
+                for stage in untrained:
+                    self._start(f"{stage.name}.train", [self.model(stage)])
+                    self.model(stage).parent.mkdir(parents=True, exist_ok=True)
+                argvs = [self._train_argv(stage) for stage in untrained]
+                began = time.monotonic()
+                code = self.study_trainer(argvs, log)
+                _check_exit(code, ["train", "..."], log, f"training {names}")
+                seconds = (time.monotonic() - began) / len(untrained)
+                for stage in untrained:
+                    settings = self._model_settings(stage, test=False)
+                    self._finish(f"{stage.name}.train", settings, [self.model(stage)], seconds)
+            for stage in stages:
+                index += 1
+                head = f"[{index}/{len(self.plan.models)}] model {stage.name}"
+                if why[stage.name] is None:
+                    progress(f"{head}: done before, kept ({self.model(stage)})")
+                    continue
+                if self._marker(stage.name).exists():
+                    progress(f"{head}: redoing it: {why[stage.name]}")
+                self._start(stage.name, [self.evaluation(stage)])
+                began = time.monotonic()
+                progress(f"{head}: evaluate on {len(stage.test_bags)} bag(s)")
+                log = self.out / "logs" / f"{stage.name}.log"
+                evaluate = ["eval", "--model", str(self.model(stage)), "--split", "test"]
+                evaluate += ["--bags", *map(str, map(self.bag, stage.test_bags)), "--out", str(self.evaluation(stage))]
+                self._af(evaluate, log, head, self.model_runner)
+                seconds = time.monotonic() - began
+                self._finish(stage.name, self._model_settings(stage), self._model_outputs(stage), seconds)
 
     def _check_trials(self, stage: GraphStage, bag: Path) -> None:
         """Refuse a bag that lacks a trial of its chunk (a graph that ended early)."""

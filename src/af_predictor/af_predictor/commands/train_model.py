@@ -1,9 +1,9 @@
 """Train the predictive network ensemble on self-observation data (the actor's view of the training split).
 
-Every seed's network is trained at once as one vectorised ensemble; each member is the network its seed
-would give trained alone. The model file records the frame, source, layout, scalers, seeds and training
-configuration, the SHA-256 of the training arrays and a digest of each training window, so that 'af eval'
-can leave the training windows out of what it evaluates.
+Every seed's network is trained at once as one stack; each member is the network its seed would give trained
+alone ('af experiment' stacks a study's sources and frames the same way). The model file records the frame,
+source, layout, scalers, seeds and training configuration, the SHA-256 of the training arrays and a digest of
+each training window, so that 'af eval' can leave the training windows out of what it evaluates.
 
 --split study (default) trains on the study's training split of the input's trials (single-object study: a
 random 80 % per action, seeded by --split-seed; multi-object study: the last 80 % by trial id); --split train
@@ -19,11 +19,18 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from af_core.arguments import float_in, int_in, int_list, new_output_file
 from af_core.cli import UsageError
 from af_predictor.commands.data import add_input_arguments, load_dataset
 from af_predictor.layout import STUDIES
+
+if TYPE_CHECKING:
+    from af_predictor.dataset import Dataset
+    from af_predictor.train import TrainConfig
 
 HELP = "train the predictor ensemble from bags or simulated trials into a model file"
 
@@ -55,19 +62,24 @@ def check_split_seed(args: argparse.Namespace) -> int:
     return args.split_seed or 0
 
 
-def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
+@dataclass
+class _Job:
+    """One model to train: the parsed options, its training split, the trials' setting, the configuration and
+    the split seed."""
 
-    from af_predictor.model import THESIS_HIDDEN, THESIS_SEEDS, configure_torch
-    from af_predictor.modelfile import PredictorModel, save_model
-    from af_predictor.train import EPOCHS, TrainConfig, train_ensemble
+    args: argparse.Namespace
+    train: Dataset
+    setting: str
+    config: TrainConfig
+    split_seed: int
+
+
+def _prepare(args: argparse.Namespace) -> _Job:
+    from af_predictor.model import THESIS_HIDDEN, THESIS_SEEDS
+    from af_predictor.train import EPOCHS, TrainConfig
 
     split_seed = check_split_seed(args)
     new_output_file(args.out, "--out")
-    try:
-        configure_torch(args.threads)
-    except ValueError as error:
-        raise UsageError(str(error)) from None
     data, setting, dropped = load_dataset(args, args.frame, args.source, args.study, split_seed, args.split)
     if dropped:
         print(f"left out windows: {dict(dropped)}", file=sys.stderr)
@@ -84,10 +96,27 @@ def run(args: argparse.Namespace) -> int:
         )
     except ValueError as error:
         raise UsageError(str(error)) from None
-    print(
-        f"training {len(config.seeds)} seeds on {len(train)} samples ({data.layout.n_inputs} -> "
-        f"{data.layout.n_outputs}, {data.frame}, {data.source}, {data.layout.study}), {config.epochs} epochs"
-    )
+    return _Job(args, train, setting, config, split_seed)
+
+
+def _fit(jobs: Sequence[_Job]) -> None:
+    """Train every job's ensemble as one stack (``train_study``) and write each model file."""
+    from tqdm import tqdm
+
+    from af_predictor.modelfile import PredictorModel, save_model
+    from af_predictor.train import train_study
+
+    config = jobs[0].config
+    for job in jobs:
+        print(
+            f"training {len(config.seeds)} seeds on {len(job.train)} samples ({job.train.layout.n_inputs} -> "
+            f"{job.train.layout.n_outputs}, {job.train.frame}, {job.train.source}, {job.train.layout.study}), "
+            f"{config.epochs} epochs"
+        )
+        if job.config != config or job.train.layout != jobs[0].train.layout:
+            raise UsageError(f"models trained together need one layout and configuration: {job.args.out} differs")
+    if len(jobs) > 1:
+        print(f"all {len(jobs)} models as one stack of {len(jobs) * len(config.seeds)} members")
     bar = tqdm(total=config.epochs, desc="epochs", unit="epoch")
 
     def on_epoch(epoch: int, loss) -> None:
@@ -96,15 +125,42 @@ def run(args: argparse.Namespace) -> int:
             bar.set_postfix(loss=f"{loss.mean():.2e}", refresh=False)
 
     started = time.perf_counter()
-    trained = train_ensemble(train.X, train.Y, config, on_epoch=on_epoch)
+    results = train_study([(job.train.X, job.train.Y) for job in jobs], config, on_epoch=on_epoch)
     bar.close()
-    model = PredictorModel.from_training(
-        trained, data.layout, data.frame, data.source, train.sha256(), len(train), setting
-    )
-    model.extra["split_seed"] = split_seed
-    model.extra["train_windows"] = train.window_digests()
-    path = save_model(model, args.out)
-    loss = trained.loss[-1]
-    print(f"trained in {time.perf_counter() - started:.1f} s; final scaled MSE {loss.min():.2e}..{loss.max():.2e}")
-    print(f"model: {path}")
+    print(f"trained in {time.perf_counter() - started:.1f} s")
+    for job, trained in zip(jobs, results, strict=True):
+        train = job.train
+        model = PredictorModel.from_training(
+            trained, train.layout, train.frame, train.source, train.sha256(), len(train), job.setting
+        )
+        model.extra["split_seed"] = job.split_seed
+        model.extra["train_windows"] = train.window_digests()
+        path = save_model(model, job.args.out)
+        loss = trained.loss[-1]
+        print(f"model: {path}; final scaled MSE {loss.min():.2e}..{loss.max():.2e}")
+
+
+def _configure(threads: int) -> None:
+    from af_predictor.model import configure_torch
+
+    try:
+        configure_torch(threads)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+
+
+def run(args: argparse.Namespace) -> int:
+    _configure(args.threads)
+    _fit([_prepare(args)])
+    return 0
+
+
+def run_together(argvs: Sequence[list[str]]) -> int:
+    """``af train`` for several argument lists at once, their models trained as one stack (``af experiment``
+    trains a study's sources and frames so); every list must give the same layout and training options."""
+    parser = argparse.ArgumentParser(prog="af train")
+    add_arguments(parser)
+    jobs = [_prepare(parser.parse_args(argv)) for argv in argvs]
+    _configure(jobs[0].args.threads)
+    _fit(jobs)
     return 0
