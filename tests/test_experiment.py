@@ -122,6 +122,7 @@ class FakeStages:
 
     def __init__(self) -> None:
         self.calls: list[str] = []
+        self.recordings = 0  # over every run: a bag recorded again never has the bytes of an earlier one
         self.interrupt_next = False
 
     def _output(self, argv: list[str]) -> Path:
@@ -135,8 +136,13 @@ class FakeStages:
         if self.interrupt_next:
             self.interrupt_next = False
             raise Interrupted("SIGINT during 'af up'")
-        (bag / "bag_0.mcap").write_bytes(b"trials %d" % len(self.calls))
+        self.recordings += 1
+        (bag / "bag_0.mcap").write_bytes(b"trials %d" % self.recordings)
         return 0
+
+    def trainer(self, argvs: list[list[str]], log: Path) -> int:
+        """A study's models trained together: one ``train`` call per model, in one go."""
+        return max(self.model(argv, log) for argv in argvs)
 
     def model(self, argv: list[str], log: Path) -> int:
         out = self._output(argv)
@@ -159,7 +165,9 @@ def fake_experiment(tmp_path, monkeypatch):
     def run() -> list[str]:
         fakes.calls.clear()
         lines: list[str] = []
-        experiment = Experiment(profile, tmp_path / "exp", runner=fakes.graph, model_runner=fakes.model)
+        experiment = Experiment(
+            profile, tmp_path / "exp", runner=fakes.graph, model_runner=fakes.model, study_trainer=fakes.trainer
+        )
         experiment.run_graphs(lines.append)
         experiment.run_models(lines.append)
         return lines
@@ -201,18 +209,31 @@ def test_a_changed_output_is_not_trusted_and_a_re_recorded_bag_makes_its_models_
     lines = fake_experiment.run()
     assert fake_experiment.fakes.calls == ["train multi-fixed-depth-ef.afm", "eval multi-fixed-depth-ef"]
     assert any("model multi-fixed-depth-ef: redoing it: its outputs differ" in line for line in lines), lines
-    # The test bag is altered: recorded again, then every model evaluated on it is redone.
+    # The test bag is altered: recorded again, then every model is evaluated again (their training is kept).
     mcap = fake_experiment.out / "bags" / "multi-fixed-test-000" / "bag_0.mcap"
     mcap.write_bytes(b"bit rot")
     lines = fake_experiment.run()
     assert fake_experiment.fakes.calls[0] == "multi-fixed-test-000"
-    assert sum(call.startswith("train") for call in fake_experiment.fakes.calls) == 4
+    assert sum(call.startswith("train") for call in fake_experiment.fakes.calls) == 0
+    assert sum(call.startswith("eval") for call in fake_experiment.fakes.calls) == 4
     assert any("redoing it: its settings or its inputs changed" in line for line in lines), lines
+    # The training bag is altered: every model is trained again, the four together.
+    mcap = fake_experiment.out / "bags" / "multi-fixed-train-000" / "bag_0.mcap"
+    mcap.write_bytes(b"bit rot")
+    lines = fake_experiment.run()
+    assert fake_experiment.fakes.calls[0] == "multi-fixed-train-000"
+    assert sum(call.startswith("train") for call in fake_experiment.fakes.calls) == 4
+    assert any("train 4 model(s) of multi-fixed together" in line for line in lines), lines
 
 
 def test_a_torn_marker_is_no_marker(fake_experiment):
     fake_experiment.run()
     (fake_experiment.out / "stages" / "multi-fixed-sim-af.json").write_bytes(b'{"settings": {"stu')
+    fake_experiment.run()
+    # The model's own training marker still vouches for the model file: only the evaluation is redone.
+    assert fake_experiment.fakes.calls == ["eval multi-fixed-sim-af"]
+    (fake_experiment.out / "stages" / "multi-fixed-sim-af.train.json").write_bytes(b"\x00")
+    (fake_experiment.out / "stages" / "multi-fixed-sim-af.json").write_bytes(b"")
     fake_experiment.run()
     assert fake_experiment.fakes.calls == ["train multi-fixed-sim-af.afm", "eval multi-fixed-sim-af"]
 
@@ -389,42 +410,29 @@ def test_bad_input_is_a_usage_error(tmp_path):
         assert "Traceback" not in result.stderr
 
 
-def test_a_studys_models_are_trained_together_and_resumed_per_model_file(tmp_path):
-    # Fake commands: training writes each --out, evaluation its results. A study's four models are trained in one
-    # call; a rerun trains nothing; a lost model file is trained again, alone, and only it is evaluated again.
-    profile = with_overrides(PROFILES["quick"], seeds=(7,))
-    trained: list[list[str]] = []
-    evaluated: list[str] = []
+def test_a_studys_models_are_trained_together_and_resumed_per_model_file(fake_experiment):
+    # A study's four models are trained in one call; a rerun trains nothing; a lost model file is trained
+    # again, alone, and only it is evaluated again; a failing training stops the run naming its exit code.
+    batches: list[list[str]] = []
+    record = fake_experiment.fakes.trainer
 
     def trainer(argvs: list[list[str]], log: Path) -> int:
-        for argv in argvs:
-            assert argv[0] == "train" and "--split" in argv
-            Path(argv[argv.index("--out") + 1]).write_text("model")
-        trained.append([argv[argv.index("--out") + 1] for argv in argvs])
-        return 0
+        batches.append([Path(argv[argv.index("--out") + 1]).name for argv in argvs])
+        return record(argvs, log)
 
-    def evaluator(argv: list[str], log: Path) -> int:
-        out = Path(argv[argv.index("--out") + 1])
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "results.json").write_text("{}")
-        evaluated.append(argv[argv.index("--model") + 1])
-        return 0
+    fake_experiment.fakes.trainer = trainer
+    fake_experiment.run()
+    models = sorted(path.name for path in (fake_experiment.out / "models").iterdir())
+    assert len(batches) == 1 and sorted(batches[0]) == models
+    batches.clear()
+    fake_experiment.run()
+    assert batches == [] and fake_experiment.fakes.calls == []
+    (fake_experiment.out / "models" / models[2]).unlink()
+    fake_experiment.run()
+    assert batches == [[models[2]]]
+    assert fake_experiment.fakes.calls == [f"train {models[2]}", f"eval {models[2].removesuffix('.afm')}"]
 
-    experiment = Experiment(profile, tmp_path, model_runner=evaluator, study_trainer=trainer)
-    models = [str(experiment.model(stage)) for stage in experiment.plan.models]
-    experiment.run_models(lambda _: None)
-    assert trained == [models] and evaluated == models
-    trained.clear(), evaluated.clear()
-    experiment.run_models(lambda _: None)
-    assert trained == [] and evaluated == []
-    Path(models[2]).unlink()
-    experiment.run_models(lambda _: None)
-    assert trained == [[models[2]]] and evaluated == [models[2]]
-    assert experiment.stage_seconds() >= 0.0
-
-    def failing(argvs: list[list[str]], log: Path) -> int:
-        return 2
-
-    Path(models[0]).unlink()
+    fake_experiment.fakes.trainer = lambda argvs, log: 2
+    (fake_experiment.out / "models" / models[0]).unlink()
     with pytest.raises(ExperimentError, match="exit code 2"):
-        Experiment(profile, tmp_path, model_runner=evaluator, study_trainer=failing).run_models(lambda _: None)
+        fake_experiment.run()
