@@ -211,8 +211,7 @@ def test_af_report_names_a_directory_without_results(tmp_path, capsys):
     (tmp_path / "results.json").write_text('{"runs": []}')
     assert cli.main(["report", str(tmp_path)]) == 2
     assert "is not the results file of an 'af experiment' run" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        cli.main(["report", "--help"])
+    assert cli.main(["report", "--help"]) == 0
     assert "af report out/quick" in capsys.readouterr().out
 
 
