@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
+from af_bag.mcap_file import McapFile, Rejections
 from af_bag.metadata import BagMetadata
 from af_bag.reader import open_bag, read_messages
 
@@ -29,13 +30,19 @@ class BagInfo:
     metadata: BagMetadata
     file_sizes: dict[str, int]
     trials: list[Trial] = field(default_factory=list)
+    rejected: Rejections = field(default_factory=Rejections)  # what failed its CRC in a check of every file
 
 
 def bag_info(bag_dir: str | os.PathLike) -> BagInfo:
-    """Read the bag's metadata, check its files, and collect its trials (START/END pairs by trial id)."""
+    """Read the bag's metadata, check every file (summary, data and chunk CRCs), and collect its trials
+    (START/END pairs by trial id)."""
     bag_dir = Path(bag_dir)
     metadata = open_bag(bag_dir)
     sizes = {f.path: (bag_dir / f.path).stat().st_size for f in metadata.files}
+    rejected = Rejections()
+    for f in metadata.files:
+        with McapFile(bag_dir / f.path) as mcap:
+            rejected.add(mcap.check()[1])
     event_topics = [t.name for t in metadata.topics if t.type == TRIAL_EVENT_TYPE]
     trials: dict[int, Trial] = {}
     if event_topics:
@@ -47,7 +54,7 @@ def bag_info(bag_dir: str | os.PathLike) -> BagInfo:
             )
             trial.started |= event.event == TrialEvent.START
             trial.ended |= event.event == TrialEvent.END
-    return BagInfo(bag_dir, metadata, sizes, list(trials.values()))
+    return BagInfo(bag_dir, metadata, sizes, list(trials.values()), rejected)
 
 
 def format_info(info: BagInfo, max_trials: int | None = 20) -> str:
@@ -60,6 +67,7 @@ def format_info(info: BagInfo, max_trials: int | None = 20) -> str:
         f"messages:  {m.message_count}",
         f"duration:  {m.duration_ns / 1e9:.3f} s",
         f"start:     {start} ({m.starting_time_ns} ns)",
+        f"rejected:  {info.rejected.describe() or '0 messages (every CRC matches)'}",
         f"topics:    {len(m.topics)}",
     ]
     width = max((len(t.name) for t in m.topics), default=0)

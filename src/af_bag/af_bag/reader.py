@@ -1,25 +1,26 @@
 """Reading bags: the API other packages use (the predictor builds its data sets with :func:`read_messages`).
 
-Messages come in log-time order, file after file. :func:`read_raw` yields the serialized CDR bytes;
-:func:`read_messages` deserialises them into the installed rclpy message classes. Every problem with the
-bag raises :class:`~af_bag.errors.BagError` naming the file.
+Messages come in log-time order, file after file. :func:`read_raw` gives the serialized CDR bytes;
+:func:`read_messages` deserialises them into the installed rclpy message classes. Both return a
+:class:`Messages` iterable whose ``rejected`` counts the chunks and messages that failed their CRC (skipped,
+never returned). A bag that cannot be read at all raises :class:`~af_bag.errors.BagError` naming the file.
 """
 
 from __future__ import annotations
 
 import fnmatch
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import Any, NamedTuple
-
-from mcap.exceptions import McapError
-from mcap.reader import make_reader
+from typing import Any, NamedTuple, TypeVar
 
 from af_bag import metadata as bag_metadata
 from af_bag.errors import BagError
+from af_bag.mcap_file import Corrupt, McapFile, Rejections, Summary
 from af_bag.metadata import BagMetadata
 from af_bag.schema import message_class
+
+T = TypeVar("T")
 
 
 class RawMessage(NamedTuple):
@@ -43,65 +44,92 @@ def topic_matcher(patterns: Iterable[str] | str | None):
     return lambda name: any(fnmatch.fnmatchcase(name, p) for p in patterns)
 
 
+def _check_file(path: Path, mcap: McapFile) -> Summary:
+    """The file's summary, its profile checked; raises :class:`BagError` naming the file."""
+    if mcap.header().profile != "ros2":
+        raise BagError(f"{path}: mcap profile is {mcap.header().profile!r}, expected 'ros2'")
+    try:
+        return mcap.summary()
+    except Corrupt as error:
+        raise BagError(f"{path}: not a complete mcap file ({error}); 'af bag repair' may recover it") from None
+
+
 def open_bag(bag_dir: str | os.PathLike) -> BagMetadata:
-    """The bag's metadata, checked: every listed file exists and is a complete mcap file with a summary."""
+    """The bag's metadata, checked: every listed file exists, is mcap and has a summary whose CRC matches."""
     bag_dir = Path(bag_dir)
     info = bag_metadata.read(bag_dir)
     for f in info.files:
         path = bag_dir / f.path
-        try:
-            with open(path, "rb") as stream:
-                reader = make_reader(stream)
-                header = reader.get_header()
-                summary = reader.get_summary()
-        except (McapError, OSError, ValueError, AssertionError) as error:
-            raise BagError(f"{path}: not a complete mcap file ({error}); 'af bag repair' may recover it") from None
-        if summary is None:
-            raise BagError(f"{path}: mcap file has no summary (truncated?); 'af bag repair' rebuilds it")
-        if header.profile != "ros2":
-            raise BagError(f"{path}: mcap profile is {header.profile!r}, expected 'ros2'")
+        with McapFile(path) as mcap:
+            _check_file(path, mcap)
     return info
 
 
-def read_raw(bag_dir: str | os.PathLike, topics: Iterable[str] | str | None = None) -> Iterator[RawMessage]:
-    """Yield the serialized messages of ``topics`` (names or patterns; None = all) in log-time order."""
+class Messages(Iterable[T]):
+    """The messages of a read, iterated once; :attr:`rejected` counts what failed its checks so far (a chunk
+    whose CRC does not match is skipped, its messages counted, and reading goes on)."""
+
+    def __init__(self, produce: Callable[[Rejections], Iterator[T]]):
+        self.rejected = Rejections()
+        self._iterator = produce(self.rejected)
+
+    def __iter__(self) -> Iterator[T]:
+        return self._iterator
+
+
+def read_raw(bag_dir: str | os.PathLike, topics: Iterable[str] | str | None = None) -> Messages[RawMessage]:
+    """The serialized messages of ``topics`` (names or patterns; None = all), in log-time order per file."""
     bag_dir = Path(bag_dir)
     info = open_bag(bag_dir)
     wanted = topic_matcher(topics)
     types = {t.name: t.type for t in info.topics if wanted(t.name)}
-    for f in info.files:
-        path = bag_dir / f.path
-        try:
-            with open(path, "rb") as stream:
-                reader = make_reader(stream)
-                for _, channel, message in reader.iter_messages(topics=list(types), log_time_order=True):
-                    if channel.message_encoding != "cdr":
+
+    def produce(rejected: Rejections) -> Iterator[RawMessage]:
+        for f in info.files:
+            path = bag_dir / f.path
+            with McapFile(path) as mcap:
+                summary = _check_file(path, mcap)
+                channel_ids = {i for i, c in summary.channels.items() if c.topic in types}
+                for channel in summary.channels.values():
+                    if channel.id in channel_ids and channel.message_encoding != "cdr":
                         raise BagError(f"{path}: topic {channel.topic} is {channel.message_encoding!r}, not cdr")
+                chunks_before = rejected.chunks
+                for channel, message in mcap.messages(summary, channel_ids, rejected):
                     yield RawMessage(
                         channel.topic, types[channel.topic], message.data, message.log_time, message.publish_time
                     )
-        except (McapError, KeyError, ValueError, AssertionError) as error:
-            if isinstance(error, BagError):
-                raise
-            raise BagError(f"{path}: unreadable ({type(error).__name__}: {error})") from None
+                if rejected.chunks == chunks_before and not mcap.data_crc_matches(summary):
+                    # The chunks read passed: the damage is elsewhere (another chunk, an index); say so, once.
+                    rejected.records += 1
+                    rejected.problems.append(f"{path}: data section CRC mismatch outside the chunks read")
+
+    return Messages(produce)
 
 
 def read_messages(
     bag_dir: str | os.PathLike, topics: Iterable[str] | str | None = None
-) -> Iterator[tuple[str, Any, int]]:
-    """Yield ``(topic, message, log_time_ns)`` with ``message`` an instance of the installed message class.
+) -> Messages[tuple[str, Any, int]]:
+    """``(topic, message, log_time_ns)`` with ``message`` an instance of the installed message class.
 
-    Raises :class:`BagError` before the first message when a topic's type is not installed here.
+    Raises :class:`BagError` before the first message when a topic's type is not installed here; the result's
+    ``rejected`` counts the messages skipped because their chunk failed its CRC.
     """
     from rclpy.serialization import deserialize_message
 
     info = open_bag(bag_dir)
     wanted = topic_matcher(topics)
     classes = {t.name: message_class(t.type) for t in info.topics if wanted(t.name)}
-    for raw in read_raw(bag_dir, topics):
-        try:
-            message = deserialize_message(raw.data, classes[raw.topic])
-        except Exception as error:  # rclpy raises a bare RuntimeError-like error for malformed CDR
-            where = f"{bag_dir}: message on {raw.topic} at log time {raw.log_time_ns}"
-            raise BagError(f"{where} is not a valid {raw.type}: {error}") from None
-        yield raw.topic, message, raw.log_time_ns
+    raw_messages = read_raw(bag_dir, topics)
+
+    def produce(rejected: Rejections) -> Iterator[tuple[str, Any, int]]:
+        for raw in raw_messages:
+            try:
+                message = deserialize_message(raw.data, classes[raw.topic])
+            except Exception as error:  # rclpy raises a bare RuntimeError-like error for malformed CDR
+                where = f"{bag_dir}: message on {raw.topic} at log time {raw.log_time_ns}"
+                raise BagError(f"{where} is not a valid {raw.type}: {error}") from None
+            yield raw.topic, message, raw.log_time_ns
+
+    result = Messages(produce)
+    result.rejected = raw_messages.rejected  # one tally: the raw read counts what it skips
+    return result

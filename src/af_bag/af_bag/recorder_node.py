@@ -3,7 +3,9 @@
 Topics are chosen by name pattern (default: everything under /af/ except images) and discovered from the graph
 every ``discovery_period`` seconds; each is subscribed with the QoS its publishers offer (reliable and
 transient-local where they all are, so latched trial events arrive) and ``raw=True``: callbacks only queue the
-serialized bytes for the writer thread. SIGINT and SIGTERM finish the bag (summary, index, metadata.yaml).
+serialized bytes for the writer thread. SIGINT and SIGTERM finish the bag (summary, index, metadata.yaml). A
+write that fails (a full disk) stops the recording: what reached the disk is completed into a valid bag where
+that can still be written, and the process exits 1.
 
 Run: ``af record`` or ``ros2 run af_bag recorder_node --ros-args -p output:=bags/run1``.
 """
@@ -84,6 +86,7 @@ class RecorderNode(Node):
         self._skipped: set[str] = set()
         self._reported_drops = 0
         self.summary: RecordingSummary | None = None
+        self.exit_code = 0  # what the process exits with (af_core.node.run): 1 when the recording failed
         self.discover()
         self.create_timer(period, self.discover)
         if duration > 0:
@@ -175,8 +178,9 @@ class RecorderNode(Node):
         if dropped > self._reported_drops:
             self.get_logger().warn(f"{dropped} messages dropped so far (writer queue full or lost before the recorder)")
             self._reported_drops = dropped
-        if self.recording.error:
-            self.get_logger().error(self.recording.error)
+        if self.recording.error:  # the disk is full or the file gone: a recording that failed ends now
+            self.get_logger().error(f"{self.recording.error}; stopping")
+            self.context.try_shutdown()
 
     def destroy_node(self) -> None:
         """Finish the bag before the node goes: this runs on SIGINT, SIGTERM and at the end of ``duration``."""
@@ -185,6 +189,7 @@ class RecorderNode(Node):
                 self.destroy_subscription(subscription)
             self.summary = self.recording.stop()
             print(format_summary(self.output, self.summary), flush=True)
+            self.exit_code = 1 if self.summary.failed else 0
         super().destroy_node()
 
 
@@ -192,11 +197,14 @@ def format_summary(bag_dir: str, summary: RecordingSummary) -> str:
     """The lines printed when a recording ends: counts per topic and every kind of loss."""
     lines = [f"bag {bag_dir}: {summary.recorded} messages in {len(summary.metadata.files)} file(s)"]
     for topic in summary.metadata.topics:
-        losses = summary.dropped[topic.name] + summary.lost_in_transport[topic.name]
+        name = topic.name
+        losses = summary.dropped[name] + summary.lost_in_transport[name] + summary.malformed[name]
         lost = f", {losses} dropped" if losses else ""
-        lines.append(f"  {topic.name} [{topic.type}]: {topic.message_count}{lost}")
+        lines.append(f"  {name} [{topic.type}]: {topic.message_count}{lost}")
     dropped, lost = sum(summary.dropped.values()), sum(summary.lost_in_transport.values())
     lines.append(f"dropped (writer queue full): {dropped}; lost before the recorder (sequence gaps): {lost}")
+    if summary.malformed:
+        lines.append(f"dropped (malformed, not written): {sum(summary.malformed.values())}")
     if summary.error:
         lines.append(f"error: {summary.error}")
     return "\n".join(lines)

@@ -14,6 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from af_bag.buffer import WriteBuffer
+from af_bag.errors import BagError
 from af_bag.metadata import BagMetadata
 from af_bag.writer import BagWriter
 
@@ -24,11 +25,16 @@ class RecordingSummary:
     dropped: Counter[str] = field(default_factory=Counter)
     lost_in_transport: Counter[str] = field(default_factory=Counter)
     peak_queue_bytes: int = 0
-    error: str = ""
+    error: str = ""  # non-empty: the recording failed (the recorder exits 1)
+    malformed: Counter[str] = field(default_factory=Counter)  # not written: a message the writer could not parse
 
     @property
     def recorded(self) -> int:
         return self.metadata.message_count
+
+    @property
+    def failed(self) -> bool:
+        return bool(self.error)
 
 
 class Recording:
@@ -51,6 +57,7 @@ class Recording:
         self.flush_period = flush_period
         self.is_trial_start = is_trial_start
         self.lost_in_transport: Counter[str] = Counter()
+        self.malformed: Counter[str] = Counter()
         self.error = ""
         self._thread = threading.Thread(target=self._write_loop, name="bag-writer", daemon=True)
         self._thread.start()
@@ -67,16 +74,34 @@ class Recording:
         self.lost_in_transport[topic] += count
 
     def stop(self) -> RecordingSummary:
+        """Drain the queue and finish the bag. After a write failure (a full disk) the bag is completed from what
+        reached the disk (:func:`af_bag.repair.repair`) when that can still be written, and the summary's
+        ``error`` says what happened either way."""
         self.buffer.close()
         self._thread.join()
-        try:
-            metadata = self.writer.close()
-        except OSError as error:
-            self.error = self.error or f"finishing {self.writer.bag_dir} failed: {error}"
-            metadata = self.writer.metadata
+        metadata = self.writer.metadata
+        if not self.error:
+            try:
+                metadata = self.writer.close()
+            except OSError as error:
+                self.error = f"finishing {self.writer.bag_dir} failed: {error}"
+        if self.error:
+            metadata = self._keep_what_reached_the_disk()
         return RecordingSummary(
-            metadata, self.buffer.dropped, self.lost_in_transport, self.buffer.peak_bytes, self.error
+            metadata, self.buffer.dropped, self.lost_in_transport, self.buffer.peak_bytes, self.error, self.malformed
         )
+
+    def _keep_what_reached_the_disk(self) -> BagMetadata:
+        from af_bag.repair import repair
+
+        self.writer.abandon()
+        try:
+            metadata = repair(self.writer.bag_dir).metadata
+        except BagError as error:
+            self.error += f"; metadata.yaml not written ({error}); run 'af bag repair {self.writer.bag_dir}' later"
+            return self.writer.metadata
+        self.error += f"; kept {metadata.message_count} messages that reached the disk, metadata.yaml written"
+        return metadata
 
     def _write_loop(self) -> None:
         last_flush = time.monotonic()
@@ -86,10 +111,15 @@ class Recording:
             if item is not None:
                 topic, (data, log_time, publish_time, sequence) = item
                 try:
-                    if self.is_trial_start is not None and self.is_trial_start(topic, data):
+                    starts_trial = self.is_trial_start is not None and self.is_trial_start(topic, data)
+                except Exception:  # a malformed message (bad CDR): count it, keep the writer going
+                    self.malformed[topic] += 1
+                    continue
+                try:
+                    if starts_trial:
                         self.writer.split()
                     self.writer.write(topic, data, log_time, publish_time, sequence)
-                except OSError as error:  # disk full, file removed: stop writing, keep counting drops
+                except Exception as error:  # disk full, file removed: stop writing, keep counting drops
                     self.error = f"writing {self.writer.bag_dir} failed: {error}"
                     self.buffer.close()
                     self.buffer.dropped[topic] += 1 + len(self.buffer)
@@ -98,5 +128,11 @@ class Recording:
             elif self.buffer.closed:
                 return
             if unflushed and time.monotonic() - last_flush >= self.flush_period:
-                self.writer.flush()
+                try:
+                    self.writer.flush()
+                except Exception as error:
+                    self.error = f"writing {self.writer.bag_dir} failed: {error}"
+                    self.buffer.close()
+                    self.buffer.dropped["(all topics)"] += len(self.buffer)
+                    return
                 last_flush, unflushed = time.monotonic(), False

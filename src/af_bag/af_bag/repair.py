@@ -1,27 +1,26 @@
 """Complete a bag whose recorder died (SIGKILL, power loss): rebuild each file's summary and index, and
 ``metadata.yaml``, from whatever a streaming reader can still read.
 
-Complete files are kept as they are. A file without a valid summary is read record by record up to the first
-truncated or corrupt record; everything before it is written to a new, complete file that replaces it, and the
-original is kept beside it as ``<file>.orig``. ``metadata.yaml`` is then rebuilt from the files themselves.
+Complete files (summary, data and every chunk passing their CRCs) are kept as they are. Any other file is read
+record by record (:meth:`af_bag.mcap_file.McapFile.stream`): chunks that fail their CRC are skipped and counted,
+reading goes on past them, and stops at a truncated end; what was read is written to a new, complete file that
+replaces it, and the original is kept beside it as ``<file>.orig``. ``metadata.yaml`` is then rebuilt from the
+files themselves. A failure while writing (a full disk) removes the partial new file and changes nothing.
 """
 
 from __future__ import annotations
 
 import os
 import re
-import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from mcap.exceptions import McapError
-from mcap.reader import make_reader
-from mcap.records import Channel, Header, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Message, Schema
 from mcap.writer import CompressionType, Writer
 
 from af_bag import metadata as bag_metadata
 from af_bag.errors import BagError
+from af_bag.mcap_file import McapFile, Rejections
 from af_bag.metadata import BagMetadata, FileInfo, TopicInfo
 from af_bag.writer import DEFAULT_CHUNK_SIZE, LIBRARY, PROFILE
 
@@ -31,7 +30,8 @@ class FileReport:
     path: str
     status: str  # "complete" (kept) or "repaired" (rewritten from the readable part)
     message_count: int
-    problem: str = ""  # why the original was incomplete
+    problem: str = ""  # why the original was not complete
+    rejected: Rejections = field(default_factory=Rejections)  # what failed its checks and was left out
 
 
 @dataclass
@@ -75,66 +75,77 @@ class _Scan:
         return FileInfo(name, self.start if total else 0, self.end - self.start if total else 0, total)
 
 
-def _scan_complete(path: Path) -> _Scan | None:
-    """The scan of a complete file from its summary, or None when it has none (truncated)."""
-    try:
-        with open(path, "rb") as stream:
-            summary = make_reader(stream).get_summary()
-    except (McapError, OSError, ValueError, AssertionError, struct.error):
-        return None
-    if summary is None or summary.statistics is None:
-        return None
+def _scan_complete(mcap: McapFile) -> tuple[_Scan | None, str, Rejections]:
+    """The scan of a complete file from its summary after a full check (summary, data and chunk CRCs), or None
+    and why it is not complete."""
+    summary, rejected, problem = mcap.check()
+    if summary is None or summary.statistics is None or problem:
+        return None, problem or "no statistics in its summary", rejected
     scan = _Scan()
     scan.schemas, scan.channels = dict(summary.schemas), dict(summary.channels)
     stats = summary.statistics
     for channel_id, count in stats.channel_message_counts.items():
         scan.counts[channel_id] = count
     scan.start, scan.end = stats.message_start_time, stats.message_end_time
-    return scan
+    return scan, "", rejected
 
 
-def _salvage(path: Path, out: Path) -> tuple[_Scan, str]:
-    """Copy every readable record of ``path`` into a complete file ``out``; returns the scan and the problem."""
+def _salvage(mcap: McapFile, out: Path) -> tuple[_Scan, str, Rejections]:
+    """Copy every readable record of ``mcap`` into a complete file ``out``; returns the scan, the problem and what
+    was rejected on the way (chunks that failed their CRC are skipped and counted, reading goes on past them)."""
+    path = mcap.path
+    header = mcap.header()
+    if header.profile != PROFILE:
+        raise BagError(f"{path}: mcap profile is {header.profile!r}, expected {PROFILE!r}")
     scan = _Scan()
-    problem = "no footer"
-    with open(path, "rb") as source, open(out, "wb") as target:
-        writer = Writer(target, chunk_size=DEFAULT_CHUNK_SIZE, compression=CompressionType.NONE)
-        started = False
+    rejected = Rejections()
+    with open(out, "wb") as target:
+        writer = Writer(target, chunk_size=DEFAULT_CHUNK_SIZE, compression=CompressionType.NONE, enable_data_crcs=True)
+        writer.start(profile=PROFILE, library=LIBRARY)
         schema_ids: dict[int, int] = {}
         channel_ids: dict[int, int] = {}
-        try:
-            for record in StreamReader(source, validate_crcs=True).records:
-                if isinstance(record, Header):
-                    if record.profile != PROFILE:
-                        raise BagError(f"{path}: mcap profile is {record.profile!r}, expected {PROFILE!r}")
-                    writer.start(profile=PROFILE, library=LIBRARY)
-                    started = True
-                elif isinstance(record, Schema) and record.id not in schema_ids:
-                    scan.schemas[record.id] = record
-                    schema_ids[record.id] = writer.register_schema(record.name, record.encoding, record.data)
-                elif isinstance(record, Channel) and record.id not in channel_ids:
-                    scan.channels[record.id] = record
-                    channel_ids[record.id] = writer.register_channel(
-                        record.topic, record.message_encoding, schema_ids[record.schema_id], record.metadata
-                    )
-                elif isinstance(record, Message):
-                    writer.add_message(
-                        channel_ids[record.channel_id],
-                        record.log_time,
-                        record.data,
-                        record.publish_time,
-                        record.sequence,
-                    )
-                    scan.add(record.channel_id, record.log_time)
-        except BagError:
-            raise
-        except (McapError, EOFError, struct.error, ValueError, KeyError, AssertionError) as error:
-            kind = "truncated" if isinstance(error, EOFError) or type(error).__name__ == "EndOfFile" else "corrupt"
-            problem = f"{kind} ({type(error).__name__}{': ' + str(error) if str(error) else ''})"
-        if not started:
-            raise BagError(f"{path}: not an mcap file (no valid header; {problem})")
+        for record in mcap.stream(rejected):
+            if isinstance(record, Schema) and record.id not in schema_ids:
+                scan.schemas[record.id] = record
+                schema_ids[record.id] = writer.register_schema(record.name, record.encoding, record.data)
+            elif isinstance(record, Channel) and record.id not in channel_ids and record.schema_id in schema_ids:
+                scan.channels[record.id] = record
+                channel_ids[record.id] = writer.register_channel(
+                    record.topic, record.message_encoding, schema_ids[record.schema_id], record.metadata
+                )
+            elif isinstance(record, Message):
+                if record.channel_id not in channel_ids:  # its channel was in a chunk that failed
+                    rejected.messages += 1
+                    continue
+                writer.add_message(
+                    channel_ids[record.channel_id], record.log_time, record.data, record.publish_time, record.sequence
+                )
+                scan.add(record.channel_id, record.log_time)
         writer.finish()
-    return scan, problem
+    return scan, mcap.end_problem, rejected
+
+
+def _replace_with_salvage(mcap: McapFile, problem: str) -> tuple[_Scan, str, Rejections]:
+    """Salvage ``mcap`` into a new file that takes its place; the original stays beside it as ``.orig``.
+
+    On any failure (a full disk) the partial new file is removed and the original left untouched.
+    """
+    path = mcap.path
+    fixed = path.with_suffix(".mcap.repairing")
+    try:
+        scan, tail, rejected = _salvage(mcap, fixed)
+        os.replace(path, path.with_suffix(".mcap.orig"))
+        os.replace(fixed, path)
+    except OSError as error:
+        fixed.unlink(missing_ok=True)
+        why = error.strerror or error
+        raise BagError(f"{path}: repair failed writing {fixed.name} ({why}); nothing changed") from None
+    except BaseException:
+        fixed.unlink(missing_ok=True)
+        raise
+    if tail and tail != problem:
+        problem = tail if problem.startswith(("no footer", "no summary")) else f"{problem}; {tail}"
+    return scan, problem, rejected
 
 
 def repair(bag_dir: str | os.PathLike) -> RepairReport:
@@ -154,15 +165,15 @@ def repair(bag_dir: str | os.PathLike) -> RepairReport:
     topics: dict[str, TopicInfo] = {}
     result = BagMetadata(custom_data=old_custom)
     for path in paths:
-        scan = _scan_complete(path)
-        if scan is not None:
-            status, problem = "complete", ""
-        else:
-            fixed = path.with_suffix(".mcap.repairing")
-            scan, problem = _salvage(path, fixed)
-            os.replace(path, path.with_suffix(".mcap.orig"))
-            os.replace(fixed, path)
-            status = "repaired"
+        if not path.resolve().is_relative_to(bag_dir.resolve()):
+            raise BagError(f"{path}: leads outside the bag directory (a symlink?); refusing to repair it")
+        with McapFile(path) as mcap:
+            scan, problem, rejected = _scan_complete(mcap)
+            if scan is not None:
+                status = "complete"
+            else:
+                scan, problem, rejected = _replace_with_salvage(mcap, problem)
+                status = "repaired"
         for channel_id, channel in scan.channels.items():
             schema = scan.schemas.get(channel.schema_id)
             if schema is None:
@@ -180,6 +191,6 @@ def repair(bag_dir: str | os.PathLike) -> RepairReport:
             topic.message_count += scan.counts.get(channel_id, 0)
         info = scan.file_info(path.name)
         result.files.append(info)
-        reports.append(FileReport(path.name, status, info.message_count, problem))
+        reports.append(FileReport(path.name, status, info.message_count, problem, rejected))
     bag_metadata.write(bag_dir, result)
     return RepairReport(bag_dir, reports, result)

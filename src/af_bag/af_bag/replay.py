@@ -40,6 +40,7 @@ class ReplaySummary:
     wall_s: float = 0.0
     bag_duration_s: float = 0.0
     interrupted: bool = False
+    rejected: str = ""  # what failed its CRC and was not sent (the first pass's count), as one line
 
     @property
     def total(self) -> int:
@@ -127,7 +128,8 @@ class Replayer:
         pass_start = time.monotonic()
         first = None
         last_clock = None
-        for message in read_raw(self.bag_dir, names):
+        messages = read_raw(self.bag_dir, names)
+        for message in messages:
             if first is None:
                 first = message.log_time_ns
             if rate > 0:
@@ -145,6 +147,7 @@ class Replayer:
             if self._unacked[message.topic] >= DEPTH // 2:
                 self._wait_acked([message.topic])
             bar.update()
+        self.summary.rejected = self.summary.rejected or messages.rejected.describe()
 
     def _wait_acked(self, names: list[str]) -> None:
         from rclpy.duration import Duration
@@ -167,6 +170,8 @@ def format_summary(summary: ReplaySummary) -> str:
         lines.append(f"  {af_topics.CLOCK} [rosgraph_msgs/msg/Clock]: {summary.clock_messages}")
     if summary.without_subscribers:
         lines.append(f"no subscriber matched: {', '.join(summary.without_subscribers)}")
+    if summary.rejected:
+        lines.append(f"not sent: {summary.rejected}")
     if summary.ack_timeouts:
         lines.append(f"warning: {summary.ack_timeouts} waits for acknowledgement timed out (slow subscriber?)")
     return "\n".join(lines)

@@ -127,6 +127,16 @@ class BagWriter:
             bag_metadata.write(self.bag_dir, self.metadata)
         return self.metadata
 
+    def abandon(self) -> None:
+        """Close the current file without finishing it (after a write failed): what reached the disk stays, for
+        :func:`af_bag.repair.repair` to complete."""
+        current, self._file = self._file, None
+        if current is not None:
+            try:
+                current.stream.close()
+            except OSError:
+                pass  # the buffered tail that could not be written is lost either way
+
     def __enter__(self) -> BagWriter:
         return self
 
@@ -136,7 +146,7 @@ class BagWriter:
     def _open_next_file(self) -> None:
         path = self.bag_dir / f"{self.name}_{len(self.metadata.files)}.mcap"
         stream = open(path, "wb")
-        writer = Writer(stream, chunk_size=self.chunk_size, compression=CompressionType.NONE)
+        writer = Writer(stream, chunk_size=self.chunk_size, compression=CompressionType.NONE, enable_data_crcs=True)
         writer.start(profile=PROFILE, library=LIBRARY)
         info = FileInfo(path=path.name)
         self.metadata.files.append(info)

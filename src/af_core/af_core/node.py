@@ -47,7 +47,7 @@ def run(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> i
 
     Ctrl-C and ``SIGTERM``-style external shut-down end the spin quietly; a ``ValueError`` or an rclpy
     ``ParameterException`` (bad parameters, including an override of the wrong type) is printed as one line
-    and gives exit code 2.
+    and gives exit code 2. A node with an ``exit_code`` attribute sets the exit code after it was destroyed.
     """
     ros_env.configure()
     import rclpy
@@ -74,4 +74,4 @@ def run(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> i
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return int(getattr(node, "exit_code", 0))  # a node whose work failed (a recording) says so after its clean-up

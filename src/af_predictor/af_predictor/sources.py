@@ -34,27 +34,35 @@ class Source:
     dropped: Counter
     studies: set[str]
     settings: set[str]
+    rejected: str = ""  # what the bag reader rejected (chunks failing their CRC), as one line; "" for none
 
 
-def windows_and_events(bag_dirs: Sequence[str | Path]) -> tuple[list[Any], list[Any]]:
-    """Every af_msgs FrameWindow and TrialEvent message recorded in ``bag_dirs``."""
+def windows_and_events(bag_dirs: Sequence[str | Path], rejected: Any = None) -> tuple[list[Any], list[Any]]:
+    """Every af_msgs FrameWindow and TrialEvent message recorded in ``bag_dirs``; what failed its CRC is skipped
+    and added to ``rejected`` (an :class:`af_bag.mcap_file.Rejections`) when given."""
     from af_bag.reader import read_messages
 
     windows, events = [], []
     for bag_dir in bag_dirs:
-        for topic, message, _ in read_messages(bag_dir, [WINDOW_TOPICS, topics.TRIAL_EVENTS]):
+        messages = read_messages(bag_dir, [WINDOW_TOPICS, topics.TRIAL_EVENTS])
+        for topic, message, _ in messages:
             (events if topic == topics.TRIAL_EVENTS else windows).append(message)
+        if rejected is not None:
+            rejected.add(messages.rejected)
     return windows, events
 
 
 def records_from_bags(bag_dirs: Sequence[str | Path], frame: str, source: str) -> Source:
     """Records of frame kind ``frame`` from perception source ``source`` (sim|depth), from bags recorded with the
     transformer node's windows and trial events (a graph with both sources records both)."""
-    windows_seen, events = windows_and_events(bag_dirs)
+    from af_bag.mcap_file import Rejections
+
+    rejected = Rejections()
+    windows_seen, events = windows_and_events(bag_dirs, rejected)
     wanted = [w for w in windows_seen if w.frame_kind == frame and w.source == source]
     records, dropped = records_from_messages(wanted, events)
     ends = [e for e in events if e.event == 1]
-    return Source(records, dropped, {e.study for e in ends}, {e.setting for e in ends})
+    return Source(records, dropped, {e.study for e in ends}, {e.setting for e in ends}, rejected.describe())
 
 
 def read_trials(path: str | Path) -> list[dict[str, Any]]:

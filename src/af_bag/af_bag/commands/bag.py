@@ -38,7 +38,11 @@ def run(args: argparse.Namespace) -> int:
             for f in report.files:
                 why = f" (was: {f.problem})" if f.problem else ""
                 print(f"  {f.path}: {f.status}, {f.message_count} messages{why}")
-            print(f"{args.bag}: valid bag, {report.metadata.message_count} messages, metadata.yaml written")
+                if f.rejected:
+                    print(f"    {f.rejected.describe()}")
+            rejected = sum(f.rejected.messages for f in report.files)
+            left_out = f" ({rejected} rejected, left out)" if rejected else ""
+            print(f"{args.bag}: valid bag, {report.metadata.message_count} messages{left_out}, metadata.yaml written")
     except BagError as error:
         raise UsageError(str(error)) from None
     return 0
