@@ -69,7 +69,7 @@ def test_a_flipped_bit_in_a_window_is_rejected_and_counted_everywhere(bag):
     assert readable + everything.rejected.messages == 1500
 
     info = af("bag", "info", str(bag))
-    assert info.returncode == 0 and "rejected:  rejected" in info.stdout and "CRC mismatch" in info.stdout
+    assert info.returncode == 0 and "chunk(s) that failed their check" in info.stdout and "CRC mismatch" in info.stdout
 
     result = af("bag", "repair", str(bag))
     assert result.returncode == 0, result.stderr
@@ -83,7 +83,7 @@ def test_a_flipped_bit_in_a_window_is_rejected_and_counted_everywhere(bag):
 def test_the_data_set_reader_reports_what_it_rejected(tmp_path, bag):
     assert records_from_bags([bag], "af", "sim").rejected == ""
     flip_in_message(bag, WINDOWS)
-    assert "rejected" in records_from_bags([bag], "af", "sim").rejected
+    assert "1 chunk(s) that failed their check" in records_from_bags([bag], "af", "sim").rejected
 
 
 def test_a_clean_bag_is_complete_and_has_its_data_crc(bag):

@@ -92,10 +92,10 @@ class Rejections:
         self.problems += other.problems
 
     def describe(self) -> str:
-        """One line: ``rejected 12 messages in 1 chunk(s) ...`` (empty when nothing was rejected)."""
+        """One line: ``12 message(s) in 1 chunk(s) that failed their check ...`` (empty when nothing was rejected)."""
         if not self:
             return ""
-        parts = [f"rejected {self.messages} message(s) in {self.chunks} chunk(s) that failed their check"]
+        parts = [f"{self.messages} message(s) in {self.chunks} chunk(s) that failed their check"]
         if self.records:
             parts.append(f"{self.records} other corrupt record(s)")
         if self.skipped_bytes:

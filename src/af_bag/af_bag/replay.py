@@ -171,7 +171,7 @@ def format_summary(summary: ReplaySummary) -> str:
     if summary.without_subscribers:
         lines.append(f"no subscriber matched: {', '.join(summary.without_subscribers)}")
     if summary.rejected:
-        lines.append(f"not sent: {summary.rejected}")
+        lines.append(f"not sent, rejected: {summary.rejected}")
     if summary.ack_timeouts:
         lines.append(f"warning: {summary.ack_timeouts} waits for acknowledgement timed out (slow subscriber?)")
     return "\n".join(lines)

@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
                 why = f" (was: {f.problem})" if f.problem else ""
                 print(f"  {f.path}: {f.status}, {f.message_count} messages{why}")
                 if f.rejected:
-                    print(f"    {f.rejected.describe()}")
+                    print(f"    rejected {f.rejected.describe()}")
             rejected = sum(f.rejected.messages for f in report.files)
             left_out = f" ({rejected} rejected, left out)" if rejected else ""
             print(f"{args.bag}: valid bag, {report.metadata.message_count} messages{left_out}, metadata.yaml written")

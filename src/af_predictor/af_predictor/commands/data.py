@@ -49,7 +49,7 @@ def load_dataset(
         raise UsageError(f"--trials gives simulator-provided data (source 'sim'), not {source!r}: use --bags")
     found = _source(args, frame, source)
     if found.rejected:  # a corrupt chunk changes what is evaluated: never silently
-        print(f"bags: {found.rejected}", file=sys.stderr)
+        print(f"bags: rejected {found.rejected}", file=sys.stderr)
     if not found.records:
         raise UsageError(
             f"no {frame} windows from source {source} with ground truth in the input (dropped: {dict(found.dropped)})"
