@@ -108,6 +108,24 @@ def step(kind: str, rate: float, seconds: float, work: Path, env: dict) -> dict:
     return result
 
 
+DETECTORS_PER_OBSERVER = 2
+"""Detections per observer and tick in the graph with both perception sources (``af graph --source both``:
+a sim-source and a depth detector per observer, each publishing on the observer's detections topic)."""
+
+
+def graph_need() -> str:
+    """The Detection rate the recorder must take in the largest graph, from its topics and the fastest action."""
+    from af_core import topics
+    from af_sim.actions import ACTIONS
+
+    ticks = max(action.command_rate for action in ACTIONS.values())
+    rate = len(topics.VIEWPOINTS_DEG) * ticks * DETECTORS_PER_OBSERVER
+    return (
+        f"the graph needs {len(topics.VIEWPOINTS_DEG)} observers x {ticks:g} ticks/s x {DETECTORS_PER_OBSERVER} "
+        f"Detections per tick = {rate:g} Detection msgs/s"
+    )
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=3.0, help="seconds of publishing per rate step")
@@ -151,6 +169,8 @@ def main() -> int:
                     break
             if best:
                 print(f"{kind}: highest zero-drop rate {best[0]:.0f} msgs/s = {best[1]:.2f} MB/s")
+                if kind == "detection":
+                    print(f"{kind}: {graph_need()}")
             else:
                 print(f"{kind}: drops at the lowest rate tried")
     return 0
