@@ -5,7 +5,10 @@ publisher process sends at rising rates for a few seconds each to a recorder pro
 bag holds every message sent and the recorder reports no drop. Prints messages/s and MB/s per step and the
 highest passing rate. "Publisher limited" means the publisher itself could not reach the target rate.
 
-Run: .venv/bin/python bench/bench_bag.py [--seconds 3] [--kinds detection,images]
+Each kind runs once per recorder ``take_batch`` given (default ``0,64``: one message per executor round, as the
+recorder did before, then up to 64 more taken in the same callback), so before and after come from one run.
+
+Run: .venv/bin/python bench/bench_bag.py [--seconds 3] [--kinds detection,images] [--take-batch 0,64]
 """
 
 from __future__ import annotations
@@ -72,14 +75,14 @@ def publish(kind: str, rate: float, seconds: float) -> dict:
     return {"sent": sent * len(messages), "rounds": sent, "elapsed": elapsed, "round_bytes": size}
 
 
-def step(kind: str, rate: float, seconds: float, work: Path, env: dict) -> dict:
+def step(kind: str, rate: float, seconds: float, work: Path, env: dict, take_batch: int) -> dict:
     from af_bag import reader
     from af_core.processes import ProcessGroup
 
-    bag = work / f"{kind}_{int(rate)}"
-    out = work / f"{kind}_{int(rate)}.json"
+    bag = work / f"{kind}_{int(rate)}_{take_batch}"
+    out = work / f"{kind}_{int(rate)}_{take_batch}.json"
     recorder_args = [sys.executable, "-m", "af_bag.recorder_node", "--ros-args", "-p", f"output:={bag}"]
-    recorder_args += ["-p", f"images:={'true' if kind == 'images' else 'false'}"]
+    recorder_args += ["-p", f"images:={'true' if kind == 'images' else 'false'}", "-p", f"take_batch:={take_batch}"]
     with ProcessGroup(work / "logs", env=env) as group:
         recorder = group.start(f"recorder_{kind}_{int(rate)}", recorder_args)
         publisher = group.start(
@@ -126,10 +129,47 @@ def graph_need() -> str:
     )
 
 
+def bench_kind(kind: str, take_batch: int, seconds: float, work: Path, env: dict) -> None:
+    """Rising rates of ``kind`` until the first loss; prints one line per step and the highest passing rate."""
+    from tqdm import tqdm
+
+    unit = "msgs" if kind == "detection" else "pairs"
+    best = None
+    print(f"\n{kind}, take_batch {take_batch}: target {unit}/s | achieved msgs/s | MB/s | sent | recorded | result")
+    for rate in tqdm(RATES[kind], desc=kind, leave=False):
+        r = step(kind, rate, seconds, work, env, take_batch)
+        achieved = r["rounds"] / r["elapsed"]
+        msgs_per_s = r["sent"] / r["elapsed"]
+        mb_per_s = achieved * r["round_bytes"] / 1e6
+        lost = r["sent"] - r["recorded"]
+        limited = achieved < 0.9 * rate
+        verdict = f"{lost} lost" if lost else ("ok (publisher limited)" if limited else "ok")
+        tqdm.write(
+            f"  {rate:>8} | {msgs_per_s:>10.0f} | {mb_per_s:7.2f} | {r['sent']:>7} | {r['recorded']:>7} | {verdict}"
+        )
+        if lost:
+            tqdm.write("    recorder: " + r["log"].splitlines()[-1])
+            break
+        best = (msgs_per_s, mb_per_s)
+        if limited:
+            break
+    if best:
+        print(f"{kind}, take_batch {take_batch}: highest zero-drop rate {best[0]:.0f} msgs/s = {best[1]:.2f} MB/s")
+        if kind == "detection":
+            print(f"{kind}: {graph_need()}")
+    else:
+        print(f"{kind}, take_batch {take_batch}: drops at the lowest rate tried")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=3.0, help="seconds of publishing per rate step")
     parser.add_argument("--kinds", default="detection,images", help="comma-separated: detection, images")
+    parser.add_argument(
+        "--take-batch",
+        default="0,64",
+        help="comma-separated recorder take_batch values to compare (0: one message per executor round, as before)",
+    )
     parser.add_argument("--publish", help=argparse.SUPPRESS)
     parser.add_argument("--rate", type=float, help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
@@ -139,40 +179,13 @@ def main() -> int:
         Path(args.out).write_text(json.dumps(publish(args.publish, args.rate, args.seconds)))
         return 0
 
-    from tqdm import tqdm
-
     kinds = [k.strip() for k in args.kinds.split(",") if k.strip()]
     print(f"recorder benchmark, {os.cpu_count()} CPU cores, {args.seconds:g} s per step")
     with ros_env.reserve_domain() as domain, tempfile.TemporaryDirectory(prefix="bench_bag_") as tmp:
         env = ros_env.configure(dict(os.environ, ROS_DOMAIN_ID=str(domain)))
         for kind in kinds:
-            unit = "msgs" if kind == "detection" else "pairs"
-            best = None
-            print(f"\n{kind}: target {unit}/s | achieved msgs/s | MB/s | sent | recorded | result")
-            for rate in tqdm(RATES[kind], desc=kind, leave=False):
-                r = step(kind, rate, args.seconds, Path(tmp), env)
-                achieved = r["rounds"] / r["elapsed"]
-                msgs_per_s = r["sent"] / r["elapsed"]
-                mb_per_s = achieved * r["round_bytes"] / 1e6
-                lost = r["sent"] - r["recorded"]
-                limited = achieved < 0.9 * rate
-                verdict = f"{lost} lost" if lost else ("ok (publisher limited)" if limited else "ok")
-                tqdm.write(
-                    f"  {rate:>8} | {msgs_per_s:>10.0f} | {mb_per_s:7.2f} | {r['sent']:>7} | "
-                    f"{r['recorded']:>7} | {verdict}"
-                )
-                if lost:
-                    tqdm.write("    recorder: " + r["log"].splitlines()[-1])
-                    break
-                best = (msgs_per_s, mb_per_s)
-                if limited:
-                    break
-            if best:
-                print(f"{kind}: highest zero-drop rate {best[0]:.0f} msgs/s = {best[1]:.2f} MB/s")
-                if kind == "detection":
-                    print(f"{kind}: {graph_need()}")
-            else:
-                print(f"{kind}: drops at the lowest rate tried")
+            for take_batch in [int(b) for b in args.take_batch.split(",")]:
+                bench_kind(kind, take_batch, args.seconds, Path(tmp), env)
     return 0
 
 

@@ -65,8 +65,8 @@ def open_bag(bag_dir: str | os.PathLike) -> BagMetadata:
     return info
 
 
-class Messages(Iterable[T]):
-    """The messages of a read, iterated once; :attr:`rejected` counts what failed its checks so far (a chunk
+class Messages(Iterator[T]):
+    """The messages of a read, an iterator; :attr:`rejected` counts what failed its checks so far (a chunk
     whose CRC does not match is skipped, its messages counted, and reading goes on)."""
 
     def __init__(self, produce: Callable[[Rejections], Iterator[T]]):
@@ -74,7 +74,10 @@ class Messages(Iterable[T]):
         self._iterator = produce(self.rejected)
 
     def __iter__(self) -> Iterator[T]:
-        return self._iterator
+        return self
+
+    def __next__(self) -> T:
+        return next(self._iterator)
 
 
 def read_raw(bag_dir: str | os.PathLike, topics: Iterable[str] | str | None = None) -> Messages[RawMessage]:

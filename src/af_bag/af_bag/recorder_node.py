@@ -28,6 +28,9 @@ from af_bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
 from af_core import topics as af_topics
 from af_core.node import declare, run
 
+TAKE_BATCH = 64
+"""Messages a callback takes after its own from the same subscription (bounded, so timers and other topics
+still get their turn); parameter ``take_batch``."""
 IMAGE_TYPES = frozenset({"sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"})
 
 
@@ -63,6 +66,9 @@ class RecorderNode(Node):
         flush_period = declare(self, "flush_period", 0.5, "seconds between flushes to disk (what SIGKILL loses)")
         chunk_kb = declare(self, "chunk_size_kb", DEFAULT_CHUNK_SIZE // 1024, "mcap chunk size, KiB")
         duration = declare(self, "duration", 0.0, "stop after this many seconds (0: until SIGINT/SIGTERM)")
+        self.take_batch = declare(
+            self, "take_batch", TAKE_BATCH, "messages a callback also takes when more wait (0: one per executor round)"
+        )
         self._validate(period, max_bag_mb, queue_mb, flush_period, chunk_kb, duration)
 
         self.output = self.output or default_output()
@@ -104,6 +110,7 @@ class RecorderNode(Node):
                 ("flush_period", flush_period, flush_period > 0, "> 0"),
                 ("chunk_size_kb", chunk_kb, chunk_kb >= 1, ">= 1"),
                 ("duration", duration, duration >= 0, ">= 0"),
+                ("take_batch", self.take_batch, self.take_batch >= 0, ">= 0"),
                 ("topics", self.include, bool(self.include.strip()), "at least one pattern"),
             )
             if not ok
@@ -150,7 +157,7 @@ class RecorderNode(Node):
         submit, report_lost = self.recording.submit, self.recording.report_lost
         last_sequence = [0]
 
-        def callback(data: bytes, info: dict) -> None:
+        def record(data: bytes, info: dict) -> None:
             sequence = info["publication_sequence_number"]
             # A reliable reader whose history overflows loses samples without any middleware event; with one
             # publisher, the gap in its sequence numbers is the count (several publishers interleave theirs).
@@ -159,6 +166,20 @@ class RecorderNode(Node):
             last_sequence[0] = sequence
             # Log time is when DDS received it (rosbag2 logs receive time), publish time when it was sent.
             submit(topic, data, info["received_timestamp"], info["source_timestamp"], sequence)
+
+        def callback(data: bytes, info: dict) -> None:
+            record(data, info)
+            # Take what else is already waiting on this topic: one executor round per message (wait set, task)
+            # costs about ten times what recording it does, and bounds the rate the recorder takes.
+            if not self.take_batch:
+                return
+            subscription = self._recorded[topic]
+            with subscription.handle:
+                for _ in range(self.take_batch):
+                    taken = subscription.handle.take_message(subscription.msg_type, True)
+                    if taken is None:
+                        break
+                    record(*taken)
 
         return callback
 
