@@ -80,10 +80,18 @@ def test_a_flipped_bit_in_a_window_is_rejected_and_counted_everywhere(bag):
     assert sum(1 for _ in repaired) == readable and not repaired.rejected
 
 
-def test_the_data_set_reader_reports_what_it_rejected(tmp_path, bag):
+def test_the_data_set_reader_reports_what_it_rejected(tmp_path):
+    bag = tmp_path / "windows"
+    with BagWriter(bag) as writer:  # the topics af train and af eval read
+        writer.add_topic("/af/observer_0/window", "af_msgs/msg/FrameWindow")
+        writer.add_topic("/af/trial_events", "af_msgs/msg/TrialEvent")
+        for index in range(300):
+            messages = sample_messages(index, index)
+            writer.write("/af/observer_0/window", serialize_message(messages["window"]), 1_000 + index)
+            writer.write("/af/trial_events", serialize_message(messages["trial_event"]), 1_000 + index)
     assert records_from_bags([bag], "af", "sim").rejected == ""
-    flip_in_message(bag, WINDOWS)
-    assert "1 chunk(s) that failed their check" in records_from_bags([bag], "af", "sim").rejected
+    flip_in_message(bag, "/af/observer_0/window")
+    assert "in 1 chunk(s) that failed their check" in records_from_bags([bag], "af", "sim").rejected
 
 
 def test_a_clean_bag_is_complete_and_has_its_data_crc(bag):

@@ -95,7 +95,9 @@ class Rejections:
         """One line: ``12 message(s) in 1 chunk(s) that failed their check ...`` (empty when nothing was rejected)."""
         if not self:
             return ""
-        parts = [f"{self.messages} message(s) in {self.chunks} chunk(s) that failed their check"]
+        parts = [f"{self.messages} message(s) in {self.chunks} chunk(s) that failed their check"] if self.chunks else []
+        if self.messages and not self.chunks:
+            parts.append(f"{self.messages} message(s) rejected")
         if self.records:
             parts.append(f"{self.records} other corrupt record(s)")
         if self.skipped_bytes:
