@@ -223,7 +223,7 @@ def test_a_full_disk_while_recording_keeps_what_reached_it_and_says_so(tmp_path,
     assert summary.failed and "No space left on device" in summary.error
     assert "metadata.yaml written" in summary.error
     kept = reader.open_bag(tmp_path / "full").message_count
-    assert 0 < kept == summary.recorded and kept + summary.dropped["/af/detection"] <= 5_000
+    assert 0 < kept == summary.recorded and kept + summary.dropped["/af/detection"] == 5_000  # nothing uncounted
     assert sorted(p.name for p in (tmp_path / "full").iterdir()) == ["full_0.mcap", "full_0.mcap.orig", "metadata.yaml"]
 
 
@@ -273,7 +273,8 @@ def test_the_recorder_on_a_full_disk_exits_1_and_says_what_it_kept(processes, tm
     )
     assert recorder.popen.wait(timeout=60) == 1, recorder.log_tail()  # it stops itself: the recording failed
     log = recorder.log_tail()
-    assert "[Errno 27] File too large; stopping" in log and "dropped (writer queue full): " in log
+    assert "[Errno 27] File too large; stopping" in log
+    assert "dropped (writer queue full, or not on disk after the write failed): " in log
     assert not list(bag.glob("*.repairing")) and not list(bag.glob("*.tmp"))
     # The salvaged copy fits under the limit or not, by a few KB: either way the summary says which.
     if "metadata.yaml written" not in log:

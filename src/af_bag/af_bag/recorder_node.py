@@ -223,7 +223,8 @@ def format_summary(bag_dir: str, summary: RecordingSummary) -> str:
         lost = f", {losses} dropped" if losses else ""
         lines.append(f"  {name} [{topic.type}]: {topic.message_count}{lost}")
     dropped, lost = sum(summary.dropped.values()), sum(summary.lost_in_transport.values())
-    lines.append(f"dropped (writer queue full): {dropped}; lost before the recorder (sequence gaps): {lost}")
+    why = "writer queue full, or not on disk after the write failed" if summary.failed else "writer queue full"
+    lines.append(f"dropped ({why}): {dropped}; lost before the recorder (sequence gaps): {lost}")
     if summary.malformed:
         lines.append(f"dropped (malformed, not written): {sum(summary.malformed.values())}")
     if summary.error:

@@ -58,6 +58,7 @@ class Recording:
         self.is_trial_start = is_trial_start
         self.lost_in_transport: Counter[str] = Counter()
         self.malformed: Counter[str] = Counter()
+        self._handed_over: Counter[str] = Counter()  # given to the writer when it failed (beyond its own counts)
         self.error = ""
         self._thread = threading.Thread(target=self._write_loop, name="bag-writer", daemon=True)
         self._thread.start()
@@ -100,8 +101,24 @@ class Recording:
         except BagError as error:
             self.error += f"; metadata.yaml not written ({error}); run 'af bag repair {self.writer.bag_dir}' later"
             return self.writer.metadata
+        # What the writer took but did not get to the disk (the chunk in progress) is lost: count it.
+        self._handed_over.update({name: topic.message_count for name, topic in self.writer.topics.items()})
+        kept = {topic.name: topic.message_count for topic in metadata.topics}
+        for name, count in self._handed_over.items():
+            self.buffer.dropped[name] += max(count - kept.get(name, 0), 0)
         self.error += f"; kept {metadata.message_count} messages that reached the disk, metadata.yaml written"
         return metadata
+
+    def _fail(self, error: Exception, topic: str | None) -> None:
+        """Stop writing after ``error``: what is queued and what arrives from now on is dropped and counted; the
+        message being written (on ``topic``) and the chunk in progress are counted once the salvage shows what
+        reached the disk."""
+        self.error = f"writing {self.writer.bag_dir} failed: {error}"
+        self.buffer.close()
+        if topic is not None:
+            self._handed_over[topic] += 1
+        while (item := self.buffer.get(timeout=0)) is not None:
+            self.buffer.dropped[item[0]] += 1
 
     def _write_loop(self) -> None:
         last_flush = time.monotonic()
@@ -120,9 +137,7 @@ class Recording:
                         self.writer.split()
                     self.writer.write(topic, data, log_time, publish_time, sequence)
                 except Exception as error:  # disk full, file removed: stop writing, keep counting drops
-                    self.error = f"writing {self.writer.bag_dir} failed: {error}"
-                    self.buffer.close()
-                    self.buffer.dropped[topic] += 1 + len(self.buffer)
+                    self._fail(error, topic)
                     return
                 unflushed = True
             elif self.buffer.closed:
@@ -131,8 +146,6 @@ class Recording:
                 try:
                     self.writer.flush()
                 except Exception as error:
-                    self.error = f"writing {self.writer.bag_dir} failed: {error}"
-                    self.buffer.close()
-                    self.buffer.dropped["(all topics)"] += len(self.buffer)
+                    self._fail(error, None)
                     return
                 last_flush, unflushed = time.monotonic(), False
