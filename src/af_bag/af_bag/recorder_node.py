@@ -3,7 +3,9 @@
 Topics are chosen by name pattern (default: everything under /af/ except images) and discovered from the graph
 every ``discovery_period`` seconds; each is subscribed with the QoS its publishers offer (reliable and
 transient-local where they all are, so latched trial events arrive) and ``raw=True``: callbacks only queue the
-serialized bytes for the writer thread. SIGINT and SIGTERM finish the bag (summary, index, metadata.yaml).
+serialized bytes for the writer thread. SIGINT and SIGTERM finish the bag (summary, index, metadata.yaml). A
+write that fails (a full disk) stops the recording: what reached the disk is completed into a valid bag where
+that can still be written, and the process exits 1.
 
 Run: ``af record`` or ``ros2 run af_bag recorder_node --ros-args -p output:=bags/run1``.
 """
@@ -26,6 +28,9 @@ from af_bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
 from af_core import topics as af_topics
 from af_core.node import declare, run
 
+TAKE_BATCH = 64
+"""Messages a callback takes after its own from the same subscription (bounded, so timers and other topics
+still get their turn); parameter ``take_batch``."""
 IMAGE_TYPES = frozenset({"sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"})
 
 
@@ -61,6 +66,9 @@ class RecorderNode(Node):
         flush_period = declare(self, "flush_period", 0.5, "seconds between flushes to disk (what SIGKILL loses)")
         chunk_kb = declare(self, "chunk_size_kb", DEFAULT_CHUNK_SIZE // 1024, "mcap chunk size, KiB")
         duration = declare(self, "duration", 0.0, "stop after this many seconds (0: until SIGINT/SIGTERM)")
+        self.take_batch = declare(
+            self, "take_batch", TAKE_BATCH, "messages a callback also takes when more wait (0: one per executor round)"
+        )
         self._validate(period, max_bag_mb, queue_mb, flush_period, chunk_kb, duration)
 
         self.output = self.output or default_output()
@@ -84,6 +92,7 @@ class RecorderNode(Node):
         self._skipped: set[str] = set()
         self._reported_drops = 0
         self.summary: RecordingSummary | None = None
+        self.exit_code = 0  # what the process exits with (af_core.node.run): 1 when the recording failed
         self.discover()
         self.create_timer(period, self.discover)
         if duration > 0:
@@ -101,6 +110,7 @@ class RecorderNode(Node):
                 ("flush_period", flush_period, flush_period > 0, "> 0"),
                 ("chunk_size_kb", chunk_kb, chunk_kb >= 1, ">= 1"),
                 ("duration", duration, duration >= 0, ">= 0"),
+                ("take_batch", self.take_batch, self.take_batch >= 0, ">= 0"),
                 ("topics", self.include, bool(self.include.strip()), "at least one pattern"),
             )
             if not ok
@@ -147,7 +157,7 @@ class RecorderNode(Node):
         submit, report_lost = self.recording.submit, self.recording.report_lost
         last_sequence = [0]
 
-        def callback(data: bytes, info: dict) -> None:
+        def record(data: bytes, info: dict) -> None:
             sequence = info["publication_sequence_number"]
             # A reliable reader whose history overflows loses samples without any middleware event; with one
             # publisher, the gap in its sequence numbers is the count (several publishers interleave theirs).
@@ -156,6 +166,20 @@ class RecorderNode(Node):
             last_sequence[0] = sequence
             # Log time is when DDS received it (rosbag2 logs receive time), publish time when it was sent.
             submit(topic, data, info["received_timestamp"], info["source_timestamp"], sequence)
+
+        def callback(data: bytes, info: dict) -> None:
+            record(data, info)
+            # Take what else is already waiting on this topic: one executor round per message (wait set, task)
+            # costs about ten times what recording it does, and bounds the rate the recorder takes.
+            if not self.take_batch:
+                return
+            subscription = self._recorded[topic]
+            with subscription.handle:
+                for _ in range(self.take_batch):
+                    taken = subscription.handle.take_message(subscription.msg_type, True)
+                    if taken is None:
+                        break
+                    record(*taken)
 
         return callback
 
@@ -175,8 +199,9 @@ class RecorderNode(Node):
         if dropped > self._reported_drops:
             self.get_logger().warn(f"{dropped} messages dropped so far (writer queue full or lost before the recorder)")
             self._reported_drops = dropped
-        if self.recording.error:
-            self.get_logger().error(self.recording.error)
+        if self.recording.error:  # the disk is full or the file gone: a recording that failed ends now
+            self.get_logger().error(f"{self.recording.error}; stopping")
+            self.context.try_shutdown()
 
     def destroy_node(self) -> None:
         """Finish the bag before the node goes: this runs on SIGINT, SIGTERM and at the end of ``duration``."""
@@ -185,6 +210,7 @@ class RecorderNode(Node):
                 self.destroy_subscription(subscription)
             self.summary = self.recording.stop()
             print(format_summary(self.output, self.summary), flush=True)
+            self.exit_code = 1 if self.summary.failed else 0
         super().destroy_node()
 
 
@@ -192,11 +218,15 @@ def format_summary(bag_dir: str, summary: RecordingSummary) -> str:
     """The lines printed when a recording ends: counts per topic and every kind of loss."""
     lines = [f"bag {bag_dir}: {summary.recorded} messages in {len(summary.metadata.files)} file(s)"]
     for topic in summary.metadata.topics:
-        losses = summary.dropped[topic.name] + summary.lost_in_transport[topic.name]
+        name = topic.name
+        losses = summary.dropped[name] + summary.lost_in_transport[name] + summary.malformed[name]
         lost = f", {losses} dropped" if losses else ""
-        lines.append(f"  {topic.name} [{topic.type}]: {topic.message_count}{lost}")
+        lines.append(f"  {name} [{topic.type}]: {topic.message_count}{lost}")
     dropped, lost = sum(summary.dropped.values()), sum(summary.lost_in_transport.values())
-    lines.append(f"dropped (writer queue full): {dropped}; lost before the recorder (sequence gaps): {lost}")
+    why = "writer queue full, or not on disk after the write failed" if summary.failed else "writer queue full"
+    lines.append(f"dropped ({why}): {dropped}; lost before the recorder (sequence gaps): {lost}")
+    if summary.malformed:
+        lines.append(f"dropped (malformed, not written): {sum(summary.malformed.values())}")
     if summary.error:
         lines.append(f"error: {summary.error}")
     return "\n".join(lines)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from af_core.arguments import existing_dir, existing_file
 from af_core.cli import UsageError
@@ -38,6 +39,8 @@ def load_records(args: argparse.Namespace, frame: str, source: str):
         raise UsageError(f"--bags {' '.join(map(str, args.bags))}: unreadable text in a bag ({error})") from None
     except ValueError as error:  # af_bag's BagError and malformed trials are ValueErrors naming the input
         raise UsageError(str(error)) from None
+    if found.rejected:  # a corrupt chunk changes what is evaluated: never silently
+        print(f"bags: rejected {found.rejected}", file=sys.stderr)
     if not found.records:
         inputs = " ".join(map(str, args.bags or [args.trials]))
         raise UsageError(
