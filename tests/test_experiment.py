@@ -24,6 +24,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from af_core import launcher
+from af_core.processes import wait_until
 from af_core.topics import REPORT_AXIS_DEG, VIEWPOINTS_DEG, canonical_viewpoint
 from af_predictor.dataset import encode
 from af_predictor.experiment import (
@@ -123,6 +124,7 @@ class FakeStages:
     def __init__(self) -> None:
         self.calls: list[str] = []
         self.interrupt_next = False
+        self.fail_next = False
 
     def _output(self, argv: list[str]) -> Path:
         return Path(argv[argv.index("--record" if argv[0] == "up" else "--out") + 1])
@@ -136,6 +138,9 @@ class FakeStages:
             self.interrupt_next = False
             raise Interrupted("SIGINT during 'af up'")
         (bag / "bag_0.mcap").write_bytes(b"trials %d" % len(self.calls))
+        if self.fail_next:  # af up's exit code when its recorder failed (a full disk)
+            self.fail_next = False
+            return 1
         return 0
 
     def model(self, argv: list[str], log: Path) -> int:
@@ -208,6 +213,45 @@ def test_a_changed_output_is_not_trusted_and_a_re_recorded_bag_makes_its_models_
     assert fake_experiment.fakes.calls[0] == "multi-fixed-test-000"
     assert sum(call.startswith("train") for call in fake_experiment.fakes.calls) == 4
     assert any("redoing it: its settings or its inputs changed" in line for line in lines), lines
+
+
+def test_a_graph_whose_recording_failed_fails_the_run_and_is_recorded_again(fake_experiment):
+    # The recorder failed: af up exits 1 though the bag has its metadata.yaml and data; the stage is not taken as
+    # done, the run stops there (af experiment exits 1), and the next run discards that bag and records it again.
+    fake_experiment.fakes.fail_next = True
+    with pytest.raises(ExperimentError, match="'af up .*' failed with exit code 1"):
+        fake_experiment.run()
+    assert fake_experiment.fakes.calls == ["multi-fixed-train-000"], "nothing after the failed stage ran"
+    assert not (fake_experiment.out / "stages" / "multi-fixed-train-000.json").exists()
+    lines = fake_experiment.run()
+    assert fake_experiment.fakes.calls[0] == "multi-fixed-train-000"
+    assert any("discarding the unfinished bag" in line for line in lines), lines
+
+
+def test_a_sigkilled_experiment_takes_its_command_with_it(processes, tmp_path):
+    # af experiment runs each graph as 'af up' through run_command; here a cheaper command of the same kind, a
+    # recorder: SIGKILL the experiment's process and the command stops itself cleanly (its bag is complete).
+    import psutil
+
+    bag, log = tmp_path / "bag", tmp_path / "record.log"
+    driver = f"""
+from pathlib import Path
+from af_predictor.experiment import run_command
+run_command(["record", "-o", {str(bag)!r}], Path({str(log)!r}))
+"""
+    experiment = processes.start("experiment", [sys.executable, "-c", driver])
+    # The recorder made its bag's first file in its constructor; a moment later it spins.
+    assert wait_until(lambda: any(bag.glob("*.mcap")), timeout=90), experiment.log_tail()
+    time.sleep(2.0)
+    (command,) = psutil.Process(experiment.pid).children()
+    experiment.popen.send_signal(signal.SIGKILL)
+    experiment.popen.wait(timeout=10)
+    try:
+        command.wait(timeout=30)  # no longer our grandchild: its exit code is init's
+    finally:
+        if command.is_running():
+            command.kill()
+    assert (bag / "metadata.yaml").is_file(), "the command stopped itself cleanly: its bag is complete"
 
 
 def test_a_torn_marker_is_no_marker(fake_experiment):

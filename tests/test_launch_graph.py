@@ -57,14 +57,15 @@ def model(tmp_path_factory) -> Path:
     return path
 
 
-def write_config(path: Path, observers, on_node_exit: str, realtime: float = 1.0) -> Path:
+def write_config(path: Path, observers, on_node_exit: str, realtime: float = 1.0, **launcher) -> Path:
+    extra = "".join(f"    {key}: {value}\n" for key, value in launcher.items())
     path.write_text(
         f"""launcher:
   ros__parameters:
     observers: {list(observers)}
     on_node_exit: {on_node_exit}
     grace_s: 3.0
-sim_node:
+{extra}sim_node:
   ros__parameters:
     study: single
     actions: push,poke
@@ -95,6 +96,13 @@ def children(pid: int) -> dict[str, psutil.Process]:
 
 def output(launcher) -> str:
     return launcher.log_path.read_text(errors="replace")
+
+
+def gone(process: psutil.Process) -> bool:
+    try:
+        return not process.is_running() or process.status() == psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return True
 
 
 def assert_all_gone(seen: dict[int, psutil.Process]) -> None:
@@ -228,9 +236,8 @@ def test_stop_on_node_exit_stops_the_graph_and_names_the_node(tmp_path, processe
 def test_a_graph_that_does_not_come_up_stops_with_its_own_exit_code(tmp_path, processes):
     from af_core.launcher import EXIT_STARTUP
 
-    config = write_config(tmp_path / "graph.yaml", (0,), "stop")
     # No node is ready within 0.2 s: the sim is never started and the graph is stopped.
-    config.write_text(config.read_text().replace("    grace_s: 3.0\n", "    grace_s: 3.0\n    ready_timeout_s: 0.2\n"))
+    config = write_config(tmp_path / "graph.yaml", (0,), "stop", ready_timeout_s=0.2)
     launcher = processes.start("launcher", [AF, "up", str(config), "--log-dir", str(tmp_path)])
     code = launcher.popen.wait(timeout=60)
     text = output(launcher)
@@ -293,3 +300,83 @@ def test_depth_and_sim_detectors_in_lockstep_flow_end_to_end_to_predictions(tmp_
     }
     modelled = {(w.trial_id, w.viewpoint_deg) for w in seen["windows"] if (w.source, w.frame_kind) == ("sim", "af")}
     assert {(p.trial_id, p.viewpoint_deg) for p in seen["predictions"]} == modelled and len(modelled) == 4
+
+
+def test_a_hung_node_is_restarted_and_a_sigkilled_launcher_takes_its_nodes_with_it(tmp_path, processes):
+    config = write_config(tmp_path / "graph.yaml", (0,), "restart", heartbeat_timeout_s=3.0)
+    bag = tmp_path / "bag"
+    launcher = processes.start("launcher", [AF, "up", str(config), "--record", str(bag), "--log-dir", str(tmp_path)])
+    assert wait_until(lambda: "[live] observer_0: " in output(launcher), timeout=150), output(launcher)
+    nodes = children(launcher.pid)
+    assert set(nodes) == {"detector_0", "af_transformer", "af_recorder", "sim_node"}, nodes
+    seen = {p.pid: p for p in nodes.values()}
+    victim = nodes["detector_0"]
+    victim.send_signal(signal.SIGSTOP)  # hung: alive, but its executor no longer runs
+    try:
+        assert wait_until(lambda: "restarted detector_0 (pid " in output(launcher), timeout=30), output(launcher)
+    finally:
+        if not gone(victim):
+            victim.kill()
+    assert f"detector_0 (pid {victim.pid}) hung: no heartbeat for " in output(launcher)
+    assert gone(victim)
+    seen.update({p.pid: p for p in children(launcher.pid).values()})
+    assert len(seen) == 5
+
+    launcher.popen.send_signal(signal.SIGKILL)
+    launcher.popen.wait(timeout=10)
+    killed = time.monotonic()
+    try:
+        assert wait_until(lambda: all(gone(p) for p in seen.values()), timeout=30)
+        print(f"every node of the SIGKILLed launcher gone {time.monotonic() - killed:.1f} s later")
+    finally:
+        for process in seen.values():
+            if not gone(process):
+                process.kill()
+    assert (bag / "metadata.yaml").is_file(), "the recorder stopped itself cleanly: its bag is complete"
+
+
+FAKE_RECORDER = """#!{python}
+import os, signal, sys, threading, time
+from af_bag import recorder_node
+
+def fail_when_told():  # a recording that fails mid-run: the real recorder stops, then exits 1
+    while not os.path.exists(os.environ["AF_TEST_FAIL_RECORDING"]):
+        time.sleep(0.1)
+    os.kill(os.getpid(), signal.SIGINT)
+
+threading.Thread(target=fail_when_told, daemon=True).start()
+recorder_node.main()
+print("fake recorder: the recording failed", flush=True)
+sys.exit(1)
+"""
+
+WITH_FAKE_RECORDER = """
+import sys
+from pathlib import Path
+from af_core import cli, launcher
+fake, real = Path(sys.argv.pop(1)), launcher.NodeSpec.executable
+launcher.NodeSpec.executable = property(lambda node: fake if node.kind == "recorder" else real.fget(node))
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def test_a_recording_that_fails_stops_the_graph_with_exit_code_1(tmp_path, processes):
+    fake = tmp_path / "fake_recorder"
+    fake.write_text(FAKE_RECORDER.format(python=sys.executable))
+    fake.chmod(0o755)
+    trigger = tmp_path / "fail-now"
+    config = write_config(tmp_path / "graph.yaml", (0,), "restart")
+    argv = [sys.executable, "-c", WITH_FAKE_RECORDER, str(fake), "up", str(config), "--record", str(tmp_path / "bag")]
+    env = {"AF_TEST_FAIL_RECORDING": str(trigger)}
+    launcher = processes.start("launcher", [*argv, "--log-dir", str(tmp_path)], env=env)
+    assert wait_until(lambda: "[live] observer_0: " in output(launcher), timeout=150), output(launcher)
+    nodes = children(launcher.pid)
+    assert "af_recorder" in nodes, nodes
+    trigger.touch()
+    code = launcher.popen.wait(timeout=60)
+    text = output(launcher)
+    assert f"af_recorder (pid {nodes['af_recorder'].pid}) died: exit code 1" in text, text[-3000:]
+    assert "af_recorder is never restarted (a recording cannot be continued): stopping the graph" in text
+    assert "restarted af_recorder" not in text
+    assert code == 1, "a recording that failed fails the graph"
+    assert_all_gone({p.pid: p for p in nodes.values()})

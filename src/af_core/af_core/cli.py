@@ -16,6 +16,8 @@ from collections.abc import Sequence
 from importlib.metadata import entry_points
 from types import ModuleType
 
+from af_core import lifeline
+
 GROUP = "af.commands"
 
 
@@ -51,6 +53,7 @@ def build_parser(commands: dict[str, ModuleType], selected: str | None = None) -
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    lifeline.hold()  # started by af experiment or a test: stop when it is gone
     commands = load_commands()
     selected = next((arg for arg in argv if not arg.startswith("-")), None)
     args = build_parser(commands, selected if selected in commands else "").parse_args(argv)

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from af_core import topics
+from af_core.processes import Policy
 
 LAUNCHER_KEY = "launcher"
 COMMON_PARAMETERS = frozenset({"use_sim_time"})
@@ -139,6 +140,7 @@ LAUNCHER_DEFAULTS: dict[str, Any] = {
     "max_restarts": 3,
     "grace_s": 5.0,
     "ready_timeout_s": 120.0,
+    "heartbeat_timeout_s": 30.0,
     "random_seed": True,
     "log_dir": "out/up",
     "view_period_s": 1.0,
@@ -395,6 +397,9 @@ def _settings(sections: dict[str, dict[str, Any]], cli: dict[str, Any]) -> dict[
     for name in ("grace_s", "ready_timeout_s", "view_period_s"):
         if not isinstance(settings[name], (int, float)) or settings[name] <= 0:
             raise ConfigError(f"launcher parameter {name!r} must be a number > 0, got {settings[name]!r}")
+    beat = settings["heartbeat_timeout_s"]
+    if isinstance(beat, bool) or not isinstance(beat, (int, float)) or not 0 <= beat < float("inf"):
+        raise ConfigError(f"launcher parameter 'heartbeat_timeout_s' must be a number >= 0 (0: off), got {beat!r}")
     return settings
 
 
@@ -541,28 +546,42 @@ class Console:
             return  # in logs/<name>.log already (the process group tees it there)
         self.say(f"[{name}] {line}")
 
+    def _lost(self) -> None:
+        """The console went away (a pipe whose reader, ``af experiment``, was killed): the graph must still be
+        stopped, so what follows goes nowhere; the nodes' logs keep their lines."""
+        self.stream, self.tty, self.drawn = open(os.devnull, "w"), False, 0
+
     def say(self, text: str) -> None:
         with self.lock:
-            if self.tty:
-                self._erase()
-            self.stream.write(text + "\n")
-            if self.tty:
-                self._draw()
-            self.stream.flush()
+            try:
+                if self.tty:
+                    self._erase()
+                self.stream.write(text + "\n")
+                if self.tty:
+                    self._draw()
+                self.stream.flush()
+            except OSError:
+                self._lost()
 
     def show(self, table: list[str], plain: list[str]) -> None:
         """``table`` (header and a row per observer) on a TTY; otherwise ``plain``'s lines that changed."""
         with self.lock:
-            if self.tty:
-                self._erase()
-                self.table = table
-                self._draw()
-            else:
-                for row in plain:
-                    if row not in self.table:
-                        self.stream.write(f"[live] {row}\n")
-                self.table = plain
-            self.stream.flush()
+            try:
+                self._show(table, plain)
+            except OSError:
+                self._lost()
+
+    def _show(self, table: list[str], plain: list[str]) -> None:
+        if self.tty:
+            self._erase()
+            self.table = table
+            self._draw()
+        else:
+            for row in plain:
+                if row not in self.table:
+                    self.stream.write(f"[live] {row}\n")
+            self.table = plain
+        self.stream.flush()
 
 
 FRAME_ORDER = ("af", "ef")
@@ -751,19 +770,33 @@ def readiness(graph: Graph, started: list[NodeSpec], own: dict[str, int]) -> dic
     return dict(need)
 
 
-def _exit_reason(code: int) -> str:
-    if code < 0:
-        try:
-            return f"killed by {signal.Signals(-code).name}"
-        except ValueError:
-            return f"killed by signal {-code}"
-    return f"exit code {code}"
+def node_policy(node: NodeSpec, settings: dict[str, Any]) -> Policy:
+    """How the launcher supervises ``node``: restarted up to ``max_restarts`` times with ``on_node_exit: restart``
+    (never the recorder: its bag cannot be continued, so a recording that ended early fails the graph), killed as
+    hung after ``heartbeat_timeout_s`` without a heartbeat (the first one due within ``ready_timeout_s`` of its
+    start), and with ``trials`` the sim's exit code 0 is the graph's work done."""
+    restart = settings["on_node_exit"] == "restart" and node.kind != "recorder"
+    return Policy(
+        respawn=settings["max_restarts"] if restart else 0,
+        heartbeat_timeout_s=float(settings["heartbeat_timeout_s"]),
+        first_heartbeat_s=float(settings["ready_timeout_s"]),
+        done_on_success=node.kind == "sim" and bool(settings["trials"]),
+    )
+
+
+def why_not(process) -> str:
+    """Why ``process`` (a :class:`af_core.processes.ManagedProcess`) is not started again."""
+    if process.name == FIXED_NAMES["recorder"]:
+        return f"{process.name} is never restarted (a recording cannot be continued)"
+    if not process.policy.respawn:
+        return "on_node_exit=stop"
+    return f"max_restarts={process.policy.respawn} reached"
 
 
 def run_graph(graph: Graph, console: Console) -> int:
     """Start the graph, show it live, stop it on SIGINT/SIGTERM (or when the sim's schedule is done)."""
     from af_core import ros_env
-    from af_core.processes import ProcessGroup
+    from af_core.processes import ProcessGroup, exit_reason
 
     settings = graph.settings
     out = Path(settings["log_dir"])
@@ -777,10 +810,8 @@ def run_graph(graph: Graph, console: Console) -> int:
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     began = time.monotonic()
     unclean: list[str] = []
-    restarts: dict[str, int] = defaultdict(int)
     group = ProcessGroup(out / "logs", env=env, grace=float(settings["grace_s"]))
     watch = LiveWatch(graph.viewpoints, predictions=bool(settings["model"]))
-    by_name = {}
     try:
         console.say(f"[launcher] domain {env.get('ROS_DOMAIN_ID', '0')}, logs in {out / 'logs'}, pid {os.getpid()}")
         if console.tty:
@@ -811,9 +842,7 @@ def run_graph(graph: Graph, console: Console) -> int:
                     break
                 if not ok:
                     missing = [t for t, n in need.items() if watch.subscribers(t) < n]
-                    dead = [
-                        f"{p.name} ({_exit_reason(p.popen.returncode)})" for p in group.processes if not p.running()
-                    ]
+                    dead = [f"{p.name} ({exit_reason(p.popen.returncode)})" for p in group.processes if not p.running()]
                     console.say(
                         f"[launcher] the graph did not come up: missing subscribers on {missing[:4]}; dead {dead}"
                     )
@@ -826,10 +855,8 @@ def run_graph(graph: Graph, console: Console) -> int:
                     f"{t}={n}" for t, n in sorted(need.items()) if t in published and n > 0
                 )
             argv = node.argv(graph.config_path, write_overrides(node, out / "params"))
-            process = group.start(node.name, argv, echo=console.node_line)
-            by_name[node.name] = process
+            process = group.start(node.name, argv, echo=console.node_line, policy=node_policy(node, settings))
             console.say(f"[launcher] started {node.name} (pid {process.pid})")
-        sim_name = FIXED_NAMES["sim"]
         last_view = 0.0
         warned: set[str] = set()
         while not stop_requested and not unclean[-1:] == ["startup"]:
@@ -844,33 +871,26 @@ def run_graph(graph: Graph, console: Console) -> int:
                         "once (give one AF and one EF model to see them side by side)"
                     )
             finished = False
-            for process in list(group.processes):
-                if process.running():
-                    continue
-                code = process.popen.returncode
-                if process.name == sim_name and code == 0 and settings["trials"]:
+            for ended in group.supervise():
+                process = ended.process
+                if ended.done:
                     console.say("[launcher] the sim's schedule is done: stopping the graph")
                     # The last windows and predictions follow the last END by the transformer's grace period.
                     watch.spin(DRAIN_S)
                     finished = True
                     break
                 unclean.append(process.name)
-                if process.reader is not None:
-                    process.reader.join(timeout=2.0)
                 tail = "\n".join(f"    {line}" for line in process.log_tail(8).splitlines())
-                console.say(
-                    f"[launcher] {process.name} (pid {process.pid}) died: {_exit_reason(code)}; last lines:\n{tail}"
-                )
-                if settings["on_node_exit"] == "restart" and restarts[process.name] < settings["max_restarts"]:
-                    restarts[process.name] += 1
-                    fresh = group.restart(process)
-                    by_name[process.name] = fresh
+                how = ended.reason if ended.reason.startswith("hung") else f"died: {ended.reason}"
+                console.say(f"[launcher] {process.name} (pid {process.pid}) {how}; last lines:\n{tail}")
+                if ended.restarted is not None:
+                    fresh = ended.restarted
                     console.say(
-                        f"[launcher] restarted {process.name} (pid {fresh.pid}, restart {restarts[process.name]} "
-                        f"of {settings['max_restarts']})"
+                        f"[launcher] restarted {process.name} (pid {fresh.pid}, restart {fresh.restarts} "
+                        f"of {fresh.policy.respawn})"
                     )
                 else:
-                    console.say(f"[launcher] on_node_exit={settings['on_node_exit']}: stopping the graph")
+                    console.say(f"[launcher] {why_not(process)}: stopping the graph")
                     finished = True
                     break
             if finished:
@@ -892,7 +912,7 @@ def run_graph(graph: Graph, console: Console) -> int:
             signal.signal(s, handler)
     bad = {name: code for name, code in codes.items() if code != 0 and name not in unclean}
     for name, code in bad.items():
-        console.say(f"[launcher] {name} did not end cleanly: {_exit_reason(code)}")
+        console.say(f"[launcher] {name} did not end cleanly: {exit_reason(code)}")
     console.say(f"[launcher] stopped {len(codes)} nodes in {time.monotonic() - stopped_at:.1f} s")
     if "startup" in unclean:
         return EXIT_STARTUP

@@ -6,7 +6,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from af_core import ros_env
+from af_core import lifeline, ros_env
 
 MATCH_SETTLE_S = 1.0
 """Seconds a publisher waits after its subscriptions matched before it publishes what nobody may miss: a match is
@@ -47,8 +47,10 @@ def run(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> i
 
     Ctrl-C and ``SIGTERM``-style external shut-down end the spin quietly; a ``ValueError`` or an rclpy
     ``ParameterException`` (bad parameters, including an override of the wrong type) is printed as one line
-    and gives exit code 2.
+    and gives exit code 2. Started by a launcher (``af_core.lifeline``), the node stops when the launcher is gone
+    and beats every ``HEARTBEAT_PERIOD_S`` from its executor.
     """
+    held = lifeline.hold()  # first: a launcher gone during start-up stops us too
     ros_env.configure()
     import rclpy
     from rclpy.exceptions import ParameterException
@@ -58,6 +60,8 @@ def run(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> i
     node = None
     try:
         node = node_factory()
+        if held is not None:  # beats from the executor: a stopped or stuck executor stops beating
+            node.create_timer(lifeline.HEARTBEAT_PERIOD_S, held.beat)
         rclpy.spin(node)
     except (ValueError, ParameterException) as error:
         # Bad parameters (a wrong value, or an override of the wrong type) end start-up with one line.

@@ -1,7 +1,9 @@
-"""Child processes of a graph: start them with their own logs, stop them in reverse order, by PID.
+"""Child processes of a graph: start them with their own logs, supervise them, stop them in reverse order, by PID.
 
 Shared by ``af`` commands that start nodes, by the launcher and by the tests, so that every place that
-starts a node also stops it, even on failure: use :class:`ProcessGroup` as a context manager.
+starts a node also stops it, even on failure: use :class:`ProcessGroup` as a context manager. Every child gets a
+lifeline (``af_core.lifeline``): it stops itself when this process is gone, and beats. What the group does when
+a child ends or stops beating is a setting of that child, its :class:`Policy`.
 """
 
 from __future__ import annotations
@@ -15,6 +17,35 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from af_core.lifeline import Lifeline
+
+
+@dataclass(frozen=True)
+class Policy:
+    """What :meth:`ProcessGroup.supervise` does with one process (its settings, as ros2 launch's ``respawn``)."""
+
+    respawn: int = 0
+    """Times the process is started again after it ended or hung; past that the group should stop."""
+    heartbeat_timeout_s: float = 0.0
+    """Seconds without a heartbeat after which the process counts as hung and is killed; 0: not watched."""
+    first_heartbeat_s: float = 0.0
+    """Seconds from its start within which the first heartbeat must come (model loading, imports); 0: no limit."""
+    done_on_success: bool = False
+    """Exit code 0 means the group's work is done (the sim's finished schedule), not a failure."""
+
+
+@dataclass(frozen=True)
+class Ended:
+    """One process that ended or hung, as :meth:`ProcessGroup.supervise` found and handled it."""
+
+    process: ManagedProcess
+    reason: str
+    """``exit code 1``, ``killed by SIGKILL`` or ``hung: no heartbeat for 5.0 s (killed with SIGKILL)``."""
+    done: bool
+    """It ended with 0 and its policy says that is the work done."""
+    restarted: ManagedProcess | None
+    """The fresh process started in its place, or None: the policy allows no (further) restart."""
+
 
 @dataclass
 class ManagedProcess:
@@ -27,6 +58,10 @@ class ManagedProcess:
     reader: threading.Thread | None = field(default=None, repr=False)
     env: dict[str, str] | None = field(default=None, repr=False)
     echo: Callable[[str, str], None] | None = field(default=None, repr=False)
+    policy: Policy = field(default_factory=Policy)
+    lifeline: Lifeline | None = field(default=None, repr=False)
+    started_at: float = field(default_factory=time.monotonic)
+    restarts: int = 0
 
     @property
     def pid(self) -> int:
@@ -34,6 +69,19 @@ class ManagedProcess:
 
     def running(self) -> bool:
         return self.popen.poll() is None
+
+    def hung(self, now: float) -> float | None:
+        """Seconds since the last heartbeat (or since the start, before the first) when that is past the policy's
+        timeout; None while it beats in time or is not watched."""
+        policy = self.policy
+        if self.lifeline is None or not policy.heartbeat_timeout_s:
+            return None
+        last = self.lifeline.read_beats()
+        if last is None:
+            if policy.first_heartbeat_s and now - self.started_at > policy.first_heartbeat_s:
+                return now - self.started_at
+            return None
+        return now - last if now - last > policy.heartbeat_timeout_s else None
 
     def log_tail(self, lines: int = 20) -> str:
         try:
@@ -56,6 +104,7 @@ class ProcessGroup:
         self.env = dict(os.environ if env is None else env)
         self.grace = grace
         self.processes: list[ManagedProcess] = []
+        self._reported: set[int] = set()  # PIDs supervise() has handled
 
     def start(
         self,
@@ -63,56 +112,91 @@ class ProcessGroup:
         argv: Sequence[str],
         env: Mapping[str, str] | None = None,
         echo: Callable[[str, str], None] | None = None,
+        policy: Policy | None = None,
     ) -> ManagedProcess:
-        """Start ``argv`` as ``name``, its output in ``log_dir/<name>.log``.
+        """Start ``argv`` as ``name``, its output in ``log_dir/<name>.log``, supervised by ``policy``.
 
         With ``echo``, a reader thread tees every output line to the log file and to ``echo(name, line)``
         (the launcher prints it with a ``[name]`` prefix); without it the process writes straight to the file.
         """
-        process = self._spawn(name, list(argv), dict(env or {}), echo, "wb")
+        process = self._spawn(name, list(argv), dict(env or {}), echo, "wb", policy or Policy())
         self.processes.append(process)
         return process
 
     def restart(self, process: ManagedProcess) -> ManagedProcess:
         """Start ``process`` again (after it ended) in its place of the start order; its log is appended to."""
-        stop_process(process.popen, self.grace)
-        if process.reader is not None:
-            process.reader.join(timeout=self.grace)
-        fresh = self._spawn(process.name, process.argv, process.env or {}, process.echo, "ab")
+        self._finish(process)
+        fresh = self._spawn(process.name, process.argv, process.env or {}, process.echo, "ab", process.policy)
+        fresh.restarts = process.restarts + 1
         self.processes[self.processes.index(process)] = fresh
         return fresh
 
-    def _spawn(self, name, argv, env, echo, mode) -> ManagedProcess:
+    def supervise(self) -> list[Ended]:
+        """Handle every process that ended or stopped beating since the last call, each by its policy: a hung one
+        is killed (SIGKILL: a hung process answers no polite signal), then either is started again or reported
+        for the caller to stop the group. Call it from the loop that watches the group."""
+        found = []
+        now = time.monotonic()
+        for process in list(self.processes):
+            reason = None
+            if process.pid in self._reported:
+                continue
+            if process.running():
+                silent = process.hung(now)
+                if silent is None:
+                    continue
+                process.popen.kill()
+                process.popen.wait()
+                reason = f"hung: no heartbeat for {silent:.1f} s (killed with SIGKILL)"
+            code = process.popen.returncode
+            if process.reader is not None:
+                process.reader.join(timeout=2.0)  # its last lines, for the caller to show
+            self._reported.add(process.pid)
+            done = reason is None and code == 0 and process.policy.done_on_success
+            restarted = None
+            if not done and process.restarts < process.policy.respawn:
+                restarted = self.restart(process)
+            found.append(Ended(process, reason or exit_reason(code), done, restarted))
+        return found
+
+    def _spawn(self, name, argv, env, echo, mode, policy: Policy) -> ManagedProcess:
         log_path = self.log_dir / f"{name}.log"
         handle = open(log_path, mode)
+        lifeline = Lifeline(self.grace)
         try:
             popen = subprocess.Popen(
                 argv,
                 stdout=subprocess.PIPE if echo else handle,
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,
-                env={**self.env, **env},
+                env={**self.env, **env, **lifeline.env},
                 start_new_session=True,
+                pass_fds=lifeline.pass_fds,
             )
         except BaseException:
             handle.close()
+            lifeline.close()
             raise
+        lifeline.started()
         reader = None
         if echo:
             reader = threading.Thread(target=_tee, args=(popen.stdout, handle, name, echo), daemon=True)
             reader.start()
         else:
             handle.close()
-        return ManagedProcess(name, argv, log_path, popen, reader, env, echo)
+        return ManagedProcess(name, argv, log_path, popen, reader, env, echo, policy, lifeline)
+
+    def _finish(self, process: ManagedProcess) -> int:
+        code = stop_process(process.popen, self.grace)
+        if process.reader is not None:
+            process.reader.join(timeout=self.grace)
+        if process.lifeline is not None:
+            process.lifeline.close()  # after the process ended: closing it earlier would tell it to stop
+        return code
 
     def stop(self) -> dict[str, int]:
         """Stop every process, newest first; returns the exit code of each by name."""
-        codes = {}
-        for process in reversed(self.processes):
-            codes[process.name] = stop_process(process.popen, self.grace)
-            if process.reader is not None:
-                process.reader.join(timeout=self.grace)
-        return codes
+        return {process.name: self._finish(process) for process in reversed(self.processes)}
 
     def __enter__(self) -> ProcessGroup:
         return self
@@ -147,6 +231,16 @@ def stop_process(popen: subprocess.Popen, grace: float) -> int:
         except subprocess.TimeoutExpired:
             continue
     return popen.wait()
+
+
+def exit_reason(code: int) -> str:
+    """``exit code N`` or ``killed by SIGNAME`` for a ``Popen.returncode``."""
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
 
 
 def wait_until(predicate, timeout: float, interval: float = 0.05) -> bool:

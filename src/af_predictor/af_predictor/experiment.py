@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from af_core import launcher, ros_env, topics
+from af_core.lifeline import Lifeline
 
 ACTOR = topics.ACTOR_VIEWPOINT
 FRAMES = ("af", "ef")
@@ -313,12 +314,17 @@ def graph_config(profile: Profile, stage: GraphStage, log_dir: Path) -> str:
 
 
 Runner = Callable[[list[str], Path], int]
+COMMAND_GRACE_S = 30.0
+"""Seconds a command whose experiment is gone has for each step of stopping itself (SIGINT, SIGTERM, SIGKILL):
+``af up`` stops a whole graph in that time."""
 
 
 def run_command(argv: list[str], log: Path) -> int:
     """Run an ``af`` command, its output teed to the console and ``log``; SIGINT and SIGTERM are passed on
-    and end the run with :class:`Interrupted` once the command has stopped."""
+    and end the run with :class:`Interrupted` once the command has stopped. The command holds a lifeline to this
+    process (``af_core.lifeline``): killed, even with SIGKILL, the experiment takes its graph with it."""
     log.parent.mkdir(parents=True, exist_ok=True)
+    lifeline = Lifeline(grace_s=COMMAND_GRACE_S)
     received: list[int] = []
     started: list[subprocess.Popen] = []
 
@@ -338,7 +344,10 @@ def run_command(argv: list[str], log: Path) -> int:
                 text=True,
                 bufsize=1,
                 start_new_session=True,  # signals reach it from us only, once
+                env={**os.environ, **lifeline.env},
+                pass_fds=lifeline.pass_fds,
             )
+            lifeline.started()
             started.append(process)
             if received:
                 process.send_signal(signal.SIGINT)
@@ -347,6 +356,7 @@ def run_command(argv: list[str], log: Path) -> int:
                 sys.stdout.write(line)
             code = process.wait()
         finally:
+            lifeline.close()
             for s, handler in previous.items():
                 signal.signal(s, handler)
     if received:

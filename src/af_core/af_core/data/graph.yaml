@@ -7,10 +7,11 @@ launcher:  # the launcher's own settings (no node has this name; ROS ignores it)
   ros__parameters:
     observers: all          # 'all' or a list of viewpoints in degrees, like [0, 90, 180]
     source: sim             # sim: ground truth through each observer's frame; depth: cameras and colour blobs; both: one of each
-    on_node_exit: restart   # restart a node that dies (at most max_restarts times), or stop the graph
+    on_node_exit: restart   # restart a node that dies or hangs (at most max_restarts times), or stop the graph
     max_restarts: 3
     grace_s: 5.0            # SIGINT, then SIGTERM, then SIGKILL, each after this many seconds
     ready_timeout_s: 120.0  # give up when no further subscription came up for this long (a hung node)
+    heartbeat_timeout_s: 30.0  # a node silent for this long is hung: killed, then restarted or the graph stopped; 0: off
     random_seed: true       # draw the sim's seed at start-up (a new random sequence of trials every time)
     trials: 0               # trials per action and object, then stop the graph; 0: run until Ctrl-C
     log_dir: out/up         # logs/<node>.log and params/<node>.yaml
