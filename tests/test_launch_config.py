@@ -29,6 +29,10 @@ def _af(*args: str) -> subprocess.CompletedProcess:
         ("launcher:\n  ros__parameters:\n    on_exit: stop\n", "unknown parameter 'on_exit'"),
         ("/**:\n  ros__parameters:\n    no_such_parameter: 1\n", "unknown parameter 'no_such_parameter'"),
         ("sim_node:\n  study: multi\n", "'sim_node': expected exactly 'ros__parameters:'"),
+        (
+            "launcher:\n  ros__parameters:\n    heartbeat_timeout_s: -1.0\n",
+            "'heartbeat_timeout_s' must be a number >= 0",
+        ),
     ],
 )
 def test_bad_config_is_refused_before_anything_starts(tmp_path, yaml_text, message):
@@ -99,6 +103,21 @@ def _declared(source: Path) -> set[str]:
     text = source.read_text()
     names = set(re.findall(r"declare\(\s*self,\s*\"(\w+)\"", text))
     return names | set(re.findall(r"declare_parameter\(\s*\"(\w+)\"", text))
+
+
+def test_each_node_is_supervised_by_its_own_policy(tmp_path):
+    graph = launcher.build_graph(None, {"observers": "0", "record": str(tmp_path / "bag"), "trials": 1})
+    policies = {node.name: launcher.node_policy(node, graph.settings) for node in graph.nodes}
+    assert {name: p.respawn for name, p in policies.items()} == {
+        "detector_0": 3,
+        "af_transformer": 3,
+        "af_recorder": 0,  # a bag cannot be continued: a recording that ended early stops the graph
+        "sim_node": 3,
+    }
+    assert {name for name, p in policies.items() if p.done_on_success} == {"sim_node"}
+    assert {(p.heartbeat_timeout_s, p.first_heartbeat_s) for p in policies.values()} == {(30.0, 120.0)}
+    stop = launcher.build_graph(None, {"observers": "0", "on_node_exit": "stop"})
+    assert {launcher.node_policy(node, stop.settings).respawn for node in stop.nodes} == {0}
 
 
 @pytest.mark.parametrize("kind", sorted(launcher.NODE_KINDS))

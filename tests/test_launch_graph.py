@@ -233,6 +233,20 @@ def test_stop_on_node_exit_stops_the_graph_and_names_the_node(tmp_path, processe
     assert_all_gone({p.pid: p for p in nodes.values()})
 
 
+def test_sigterm_stops_a_running_graph_cleanly_with_exit_code_0(tmp_path, processes):
+    config = write_config(tmp_path / "graph.yaml", (0,), "stop")
+    launcher = processes.start("launcher", [AF, "up", str(config), "--log-dir", str(tmp_path)])
+    windows = re.compile(r"\[live\] observer_0: [1-9]\d* windows")
+    assert wait_until(lambda: windows.search(output(launcher)), timeout=150), output(launcher)
+    nodes = children(launcher.pid)
+    launcher.popen.send_signal(signal.SIGTERM)
+    code = launcher.popen.wait(timeout=60)
+    text = output(launcher)
+    assert "SIGTERM: stopping the graph" in text and "did not end cleanly" not in text, text[-3000:]
+    assert code == 0, text[-3000:]
+    assert_all_gone({p.pid: p for p in nodes.values()})
+
+
 def test_a_graph_that_does_not_come_up_stops_with_its_own_exit_code(tmp_path, processes):
     from af_core.launcher import EXIT_STARTUP
 

@@ -5,6 +5,7 @@ functions of what arrived."""
 from __future__ import annotations
 
 import io
+import os
 
 import pytest
 
@@ -89,3 +90,16 @@ def test_model_option_takes_two_files_twice_or_as_a_pair(tmp_path):
         launcher.build_graph(None, {"model": [str(af), str(ef), str(af)]})
     with pytest.raises(launcher.ConfigError, match="does not exist"):
         launcher.build_graph(None, {"model": [str(af), str(tmp_path / "none.afm")]})
+
+
+def test_a_console_that_is_gone_does_not_stop_the_launcher():
+    # af up's console is a pipe to af experiment; killed, the pipe breaks, and the launcher must still stop its graph.
+    class Gone(io.StringIO):
+        def write(self, text: str) -> int:
+            raise BrokenPipeError(32, "Broken pipe")
+
+    console = Console(Gone())
+    console.say("[launcher] stopping sim_node (pid 1)")
+    console.show(["observer  windows"], ["observer_0: 1 windows"])
+    console.node_line("sim_node", "[WARN] late")
+    assert not console.tty and console.stream.name == os.devnull

@@ -7,9 +7,11 @@ node's subscriptions are up. Node output goes to out/up/logs/<node>.log and to t
 the terminal shows a live table per observer (predictions with --model, AF beside EF with two models; windows
 otherwise), and the nodes' [INFO] lines go to their log files only while it does.
 
-A node that dies is named with its exit code and last log lines and restarted or the graph stopped
-(``on_node_exit`` under ``launcher:``). SIGINT/SIGTERM stop the nodes newest first (SIGINT, SIGTERM, SIGKILL
-after ``grace_s``). Exit code 0 when every node ended cleanly, 1 otherwise, 2 for a bad configuration.
+A node that dies, or hangs (no heartbeat for ``heartbeat_timeout_s``), is named with how it ended and its last log
+lines and restarted or the graph stopped (``on_node_exit`` under ``launcher:``; the recorder is never restarted).
+The nodes stop themselves when ``af up`` is gone, SIGKILL included (their lifeline). SIGINT/SIGTERM stop the
+nodes newest first (SIGINT, SIGTERM, SIGKILL after ``grace_s``). Exit code 0 when every node ended cleanly, 1
+otherwise, 2 for a bad configuration, 3 when the graph did not come up.
 
 Examples::
 
