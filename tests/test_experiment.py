@@ -254,6 +254,29 @@ run_command(["record", "-o", {str(bag)!r}], Path({str(log)!r}))
     assert (bag / "metadata.yaml").is_file(), "the command stopped itself cleanly: its bag is complete"
 
 
+def test_sigterm_of_the_experiment_is_passed_on_to_its_command(processes, tmp_path):
+    # SIGTERM reaches the command as SIGINT; once it has stopped (its bag complete) the run ends with Interrupted,
+    # which af experiment turns into exit code 130, finished stages kept.
+    bag, log = tmp_path / "bag", tmp_path / "record.log"
+    driver = f"""
+import sys
+from pathlib import Path
+from af_predictor.experiment import Interrupted, run_command
+try:
+    run_command(["record", "-o", {str(bag)!r}], Path({str(log)!r}))
+except Interrupted as stop:
+    print("interrupted:", stop, flush=True)
+    sys.exit(130)
+"""
+    experiment = processes.start("experiment", [sys.executable, "-c", driver])
+    assert wait_until(lambda: any(bag.glob("*.mcap")), timeout=90), experiment.log_tail()
+    time.sleep(2.0)
+    experiment.popen.send_signal(signal.SIGTERM)
+    assert experiment.popen.wait(timeout=60) == 130, experiment.log_tail()
+    assert "interrupted: SIGTERM during 'af record'" in experiment.log_tail()
+    assert (bag / "metadata.yaml").is_file(), "the command was stopped cleanly: its bag is complete"
+
+
 def test_a_torn_marker_is_no_marker(fake_experiment):
     fake_experiment.run()
     (fake_experiment.out / "stages" / "multi-fixed-sim-af.json").write_bytes(b'{"settings": {"stu')
