@@ -20,6 +20,8 @@ from collections.abc import Sequence
 from importlib.metadata import entry_points
 from types import ModuleType
 
+from af_core import lifeline
+
 GROUP = "af.commands"
 
 
@@ -64,6 +66,7 @@ def build_parser(commands: dict[str, ModuleType]) -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    lifeline.hold()  # started by af experiment or a test: stop when it is gone
     parser = build_parser(load_commands())
     if "_ARGCOMPLETE" in os.environ:  # the shell asks for completions (docs/development.md): answer and exit
         import argcomplete
