@@ -109,7 +109,7 @@ NODE_KINDS: dict[str, NodeKind] = {
             "recorder_node",
             frozenset(
                 "output topics exclude images discovery_period depth max_bag_size_mb split_on_trial max_queue_mb "
-                "flush_period chunk_size_kb duration".split()
+                "flush_period chunk_size_kb duration take_batch".split()
             ),
             "af_bag/af_bag/recorder_node.py",
         ),
