@@ -15,6 +15,8 @@ from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = sorted(p.name for p in (ROOT / "src").iterdir() if (p / "package.xml").exists())
 PYTHON_PACKAGES = [p for p in PACKAGES if (ROOT / "src" / p / "setup.py").exists()]
+INTERFACE_PACKAGES = ("af_msgs", "tf2_msgs")
+"""Message packages built by rosidl (tf2_msgs: the standard TF message, which has no PyPI wheel)."""
 VENV_BIN = Path(sys.prefix) / "bin"
 
 
@@ -29,7 +31,7 @@ def declared_dependencies(name: str) -> set[str]:
 
 
 def test_layout_has_the_design_packages():
-    for name in ("af_msgs", "af_sim", "af_perception", "af_frame", "af_predictor"):
+    for name in ("af_msgs", "tf2_msgs", "af_sim", "af_perception", "af_frame", "af_predictor"):
         assert name in PACKAGES
     assert (ROOT / "ros2_ws" / "src").resolve() == (ROOT / "src").resolve()
 
@@ -40,7 +42,7 @@ def test_package_xml_is_format_3_with_a_build_type(name):
     assert root.get("format") == "3"
     assert root.findtext("name") == name
     build_type = root.find("export/build_type").text
-    assert build_type == ("ament_cmake" if name == "af_msgs" else "ament_python")
+    assert build_type == ("ament_cmake" if name in INTERFACE_PACKAGES else "ament_python")
 
 
 def test_colcon_finds_every_package_with_its_type():
@@ -49,7 +51,7 @@ def test_colcon_finds_every_package_with_its_type():
     ).stdout
     found = dict(line.split("\t")[0::2] for line in listing.splitlines())
     assert set(found) == set(PACKAGES)
-    assert found["af_msgs"] == "(ros.ament_cmake)"
+    assert all(found[name] == "(ros.ament_cmake)" for name in INTERFACE_PACKAGES)
     assert all(found[name] == "(ros.ament_python)" for name in PYTHON_PACKAGES)
 
 
@@ -83,7 +85,7 @@ def test_declared_ros_dependencies_are_installed(name):
 
 
 def test_packages_import_without_sourcing():
-    code = "import af_msgs.msg, af_core, af_bag, af_sim, af_perception, af_frame, af_predictor"
+    code = "import af_msgs.msg, tf2_msgs.msg, af_core, af_bag, af_sim, af_perception, af_frame, af_predictor"
     env = {"PATH": "/usr/bin:/bin", "HOME": str(Path.home())}  # nothing sourced, no ROS variables
     subprocess.run([sys.executable, "-c", code], env=env, check=True)
 
