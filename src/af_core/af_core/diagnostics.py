@@ -14,8 +14,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from af_core.node import reliable_qos
-
-DIAGNOSTICS = "/diagnostics"
+from af_core.topics import DIAGNOSTICS
 
 
 class CountReport:

@@ -14,6 +14,12 @@ CLOCK = "/clock"
 TRIAL_EVENTS = f"{NAMESPACE}/trial_events"
 WORLD_STATE = f"{NAMESPACE}/world_state"
 JOINT_STATES = f"{NAMESPACE}/joint_states"
+TF = "/tf"
+TF_STATIC = "/tf_static"
+ROBOT_DESCRIPTION = "/robot_description"
+DIAGNOSTICS = "/diagnostics"
+RECORDED_BY_DEFAULT = f"{NAMESPACE}/*,{TF},{TF_STATIC},{ROBOT_DESCRIPTION},{CLOCK},{DIAGNOSTICS}"
+"""The recorder's default topic patterns: the graph's own topics, TF, the robot model, the clock, diagnostics."""
 
 VIEWPOINTS_DEG: tuple[int, ...] = (0, 30, 60, 90, 120, 150, 180, -150, -120, -90, -60, -30)
 """The twelve canonical viewpoints, the actor first."""

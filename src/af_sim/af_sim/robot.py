@@ -96,6 +96,8 @@ def gripper_link(side: str) -> str:
     return f"{side}_gripper_center"
 
 
+BASE_LINK = "base_link"
+"""The root link, at the world origin."""
 HEAD_CAMERA_LINK = "head_camera"
 HEAD_CAMERA_OPTICAL_LINK = "head_camera_optical"
 
@@ -272,7 +274,7 @@ def urdf() -> str:
     parts = [
         '<?xml version="1.0"?>',
         '<robot name="torobo_like">',
-        _link("base_link", _Shape("box", (0.30, 0.40, PEDESTAL_HEIGHT - 0.02), (-0.03, 0, (PEDESTAL_HEIGHT - 0.02) / 2),
+        _link(BASE_LINK, _Shape("box", (0.30, 0.40, PEDESTAL_HEIGHT - 0.02), (-0.03, 0, (PEDESTAL_HEIGHT - 0.02) / 2),
                                   DARK_GREY_RGBA), 40.0),
         _link("torso_yaw_link", _Shape("cylinder", (0.09, 0.02), (0, 0, -0.01), LIGHT_GREY_RGBA), 2.0),
         _joint("torso_yaw", "revolute", "base_link", "torso_yaw_link", xyz=(0, 0, PEDESTAL_HEIGHT),

@@ -7,7 +7,11 @@ Publishes (all stamped with simulation time, frame ``world``):
   ``/af/gripper_pose`` and ``/af/object_pose`` (geometry_msgs/PoseStamped) at every tick (one recorded
   sample: 16 Hz for push and poke, 10 Hz otherwise);
 - ``/af/trial_events`` (af_msgs/TrialEvent, reliable, transient local, keep last 100): START before a
-  trial's first tick, END with the ground truth (final pose, effect, grasped) after the object settled.
+  trial's first tick, END with the ground truth (final pose, effect, grasped) after the object settled;
+- ``/robot_description`` (std_msgs/String, transient local): the URDF of :func:`af_sim.robot.urdf`, once;
+- ``/tf_static`` (tf2_msgs/TFMessage, transient local): ``world`` -> ``base_link`` and every fixed joint, once;
+- ``/tf``: every revolute and prismatic joint (parent link -> child link) and ``world`` -> ``object`` at every
+  tick, with the tick's stamp (:mod:`af_sim.tf_tree`; what robot_state_publisher would publish from the joints).
 
 Simulation time runs on across trials: each trial starts where the previous one ended (settling included).
 
@@ -44,11 +48,15 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, JointState
+from std_msgs.msg import String
 
 from af_core import node as af_node
 from af_core import topics
+from af_core.tf import LATCHED_QOS, TF_QOS, transform_stamped
 from af_msgs.msg import Detection, TrialEvent, WorldState
+from af_sim import robot, tf_tree
 from af_sim import trial as trials
+from tf2_msgs.msg import TFMessage
 
 GRIPPER_POSE = f"{topics.NAMESPACE}/gripper_pose"
 OBJECT_POSE = f"{topics.NAMESPACE}/object_pose"
@@ -221,6 +229,7 @@ class SimNode(Node):
         self.gripper_pub = self.create_publisher(PoseStamped, GRIPPER_POSE, STATE_QOS)
         self.object_pub = self.create_publisher(PoseStamped, OBJECT_POSE, STATE_QOS)
         self.event_pub = self.create_publisher(TrialEvent, topics.TRIAL_EVENTS, EVENT_QOS)
+        self.tf_pub = self.create_publisher(TFMessage, topics.TF, TF_QOS)
         by_topic = {p.topic_name: p for p in (self.clock_pub, self.state_pub, self.joint_pub, self.gripper_pub)}
         by_topic.update({p.topic_name: p for p in (self.object_pub, self.event_pub)})
         self.awaited = [(by_topic[t], n) for t, n in subscriber_counts(awaited, tuple(by_topic)).items()]
@@ -248,9 +257,25 @@ class SimNode(Node):
         self.wall_start: float | None = None if self.awaited else self.created + start_delay
         self.sim_time = 0.0
         self.finished = False
+        self._publish_robot_model()
         mode = f"lockstep with cameras {self.cameras}" if self.cameras else "free run"
         self.get_logger().info(f"{len(self.schedule)} trials, {mode}")
         self.timer = self.create_timer(POLL_PERIOD, self.on_timer)
+
+    def _publish_robot_model(self) -> None:
+        """The URDF on ``/robot_description`` and the transforms that never change on ``/tf_static``, both
+        transient local so that Foxglove, RViz and the recorder get them whenever they join."""
+        description = robot.urdf()
+        self.tree = tf_tree.joints(description)
+        self.description_pub = self.create_publisher(String, topics.ROBOT_DESCRIPTION, LATCHED_QOS)
+        self.description_pub.publish(String(data=description))
+        now = stamp(self.sim_time)
+        static = [
+            tf_tree.Transform(tf_tree.WORLD_FRAME, tf_tree.root_link(self.tree), np.zeros(3), np.array([0.0, 0, 0, 1]))
+        ]
+        static += tf_tree.joint_transforms(self.tree, self.runner.world.link_poses(), moving=False)
+        self.tf_static_pub = self.create_publisher(TFMessage, topics.TF_STATIC, LATCHED_QOS)
+        self.tf_static_pub.publish(TFMessage(transforms=[_transform(t, now) for t in static]))
 
     def _on_ack(self, viewpoint: int, msg: CameraInfo | Detection) -> None:
         if getattr(msg, "source", "depth") != "sim":
@@ -366,6 +391,13 @@ class SimNode(Node):
             msg = PoseStamped(pose=value)
             msg.header = state.header
             publisher.publish(msg)
+        moving = tf_tree.joint_transforms(self.tree, sample.link_poses, moving=True)
+        moving.append(
+            tf_tree.Transform(
+                tf_tree.WORLD_FRAME, tf_tree.OBJECT_FRAME, sample.object_position, sample.object_orientation
+            )
+        )
+        self.tf_pub.publish(TFMessage(transforms=[_transform(t, now) for t in moving]))
 
     def _event(self, kind: int, spec: trials.TrialSpec, result: trials.TrialResult | None = None) -> TrialEvent:
         initial = pose(spec.object_position, (0.0, 0.0, 0.0, 1.0))
@@ -403,6 +435,10 @@ class SimNode(Node):
             # Give reliable subscribers a moment to take the last END before the process ends.
             time.sleep(1.0)
             rclpy.try_shutdown(context=self.context)
+
+
+def _transform(value: tf_tree.Transform, when: Time):
+    return transform_stamped(value.parent, value.child, value.translation, value.rotation, when)
 
 
 def main() -> int:

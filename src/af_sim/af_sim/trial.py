@@ -168,7 +168,8 @@ def make_trial_spec(
 @dataclass(frozen=True)
 class Sample:
     """One recorded tick: ``time`` since the trial started (s), gripper centre and object poses (position (3,)
-    m, quaternion (4,) x y z w, world frame) and all joint positions (J,)."""
+    m, quaternion (4,) x y z w, world frame), all joint positions (J,) and the world pose of every robot link
+    (link name -> position, quaternion), from which the sim node publishes TF."""
 
     index: int
     time: float
@@ -177,6 +178,7 @@ class Sample:
     object_position: np.ndarray
     object_orientation: np.ndarray
     joint_positions: np.ndarray
+    link_poses: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
 
 @dataclass
@@ -335,6 +337,7 @@ class TrialExecution:
             object_position,
             object_orientation,
             self.world.joint_positions(),
+            self.world.link_poses(),
         )
 
     def __iter__(self):

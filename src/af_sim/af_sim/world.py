@@ -265,6 +265,15 @@ class World:
         state = self._p.getLinkState(self.robot, self.link_index[link], computeForwardKinematics=True)
         return np.array(state[4]), np.array(state[5])
 
+    def link_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """World pose (position (3,), quaternion (4,) x, y, z, w) of every robot link's URDF frame, the root
+        ``base_link`` included (the robot stands at the world origin)."""
+        poses = {robot.BASE_LINK: (np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]))}
+        states = self._p.getLinkStates(self.robot, list(self.link_index.values()), computeForwardKinematics=True)
+        for link, state in zip(self.link_index, states, strict=True):
+            poses[link] = (np.array(state[4]), np.array(state[5]))
+        return poses
+
     def body_pose(self, body: int) -> tuple[np.ndarray, np.ndarray]:
         """World position (3,) and orientation quaternion (4,) x, y, z, w of a body's base."""
         position, orientation = self._p.getBasePositionAndOrientation(body)
