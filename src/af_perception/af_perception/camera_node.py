@@ -6,25 +6,36 @@ stamped with the world state's stamp. Viewpoint 0 is the actor's own head camera
 (:mod:`af_perception.sensor`; ``kinect`` by default, ``ideal`` for the exact rendered depth), its noise seeded by
 ``sensor_seed``, the trial, the tick and the viewpoint.
 
+TF: the camera knows where it stands, so it publishes its frames (REP 103; the optical frame z forward, x right,
+y down): ``world`` -> ``observer_<k>`` (the levelled observer frame the detections use) and ``observer_<k>`` ->
+``observer_<k>_optical`` (what ``camera_pose`` says) on ``/tf_static``, transient local. The actor's head camera
+(viewpoint 0 with ``follow_head``) moves, so its ``observer_0`` -> ``observer_0_optical`` goes on ``/tf`` with every
+rendered frame instead.
+
 Lockstep contract with the sim node: ``camera_info`` is published last, after both images and the pose of a
 tick, with exactly the world state's stamp; a sim node in lockstep mode waits for it before the next tick.
 """
 
 from __future__ import annotations
 
+import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import CameraInfo, Image
 
 from af_core import node as af_node
 from af_core import topics
+from af_core.tf import LATCHED_QOS, TF_QOS, transform_stamped
 from af_msgs.msg import WorldState
 from af_perception import camera as camera_model
+from af_perception.geometry import Pose
 from af_perception.messages import camera_info, numpy_to_image, pose_message, pose_tuple
 from af_perception.render import Renderer
 from af_perception.scene import SimScene
 from af_perception.sensor import DEFAULT_SENSOR, check_sensor, measure, sensor_rng
+from tf2_msgs.msg import TFMessage
 
 
 class CameraNode(Node):
@@ -67,12 +78,29 @@ class CameraNode(Node):
                                               qos_profile_sensor_data)  # fmt: skip
         self.info_pub = self.create_publisher(CameraInfo, topics.observer_topic(viewpoint, "camera_info"),
                                               qos_profile_sensor_data)  # fmt: skip
+        self.moving = self.follow_head and viewpoint == topics.ACTOR_VIEWPOINT
+        self.tf_pub = self.create_publisher(TFMessage, topics.TF, TF_QOS) if self.moving else None
+        self._publish_static_frames()
         self.create_subscription(WorldState, world_topic, self.on_world_state, QoSProfile(depth=10))
-        moving = " (on the actor's head)" if self.follow_head and viewpoint == topics.ACTOR_VIEWPOINT else ""
+        moving = " (on the actor's head)" if self.moving else ""
         self.get_logger().info(
             f"viewpoint {viewpoint} deg{moving}, {self.camera.width}x{self.camera.height}, {self.sensor} sensor, "
             f"listening on {world_topic}"
         )
+
+    def _transform(self, parent: str, child: str, pose: Pose, stamp):
+        quaternion = Rotation.from_matrix(np.asarray(pose.rotation)).as_quat()
+        return transform_stamped(parent, child, pose.position, quaternion, stamp)
+
+    def _publish_static_frames(self) -> None:
+        observer = topics.observer_name(self.viewpoint)
+        now = self.get_clock().now().to_msg()
+        frames = [self._transform("world", observer, self.scene.geometry.observer_pose(self.viewpoint), now)]
+        if not self.moving:
+            _, in_observer = self.scene.camera_poses(self.viewpoint, self.follow_head)
+            frames.append(self._transform(observer, self.frame_id, in_observer, now))
+        self.tf_static_pub = self.create_publisher(TFMessage, topics.TF_STATIC, LATCHED_QOS)
+        self.tf_static_pub.publish(TFMessage(transforms=frames))
 
     def on_world_state(self, msg: WorldState) -> None:
         try:
@@ -91,6 +119,9 @@ class CameraNode(Node):
         self.color_pub.publish(numpy_to_image(image.rgb, "rgb8", stamp, self.frame_id))
         self.depth_pub.publish(numpy_to_image(depth, "32FC1", stamp, self.frame_id))
         self.pose_pub.publish(pose_message(in_observer, stamp, topics.observer_name(self.viewpoint)))
+        if self.tf_pub is not None:
+            observer = topics.observer_name(self.viewpoint)
+            self.tf_pub.publish(TFMessage(transforms=[self._transform(observer, self.frame_id, in_observer, stamp)]))
         self.info_pub.publish(camera_info(self.camera, stamp, self.frame_id))
 
     def destroy_node(self):

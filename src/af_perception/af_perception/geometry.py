@@ -70,6 +70,13 @@ class ObserverGeometry:
     pivot: np.ndarray
     """The fixed object position (3,), world m; only its x and y matter (the rotation axis is vertical)."""
 
+    def observer_pose(self, viewpoint_deg: float) -> Pose:
+        """World pose of the observer frame ``observer_<k>`` at ``viewpoint_deg``: the world frame turned by
+        ``viewpoint_deg`` about the vertical through the pivot (the inverse of :meth:`world_to_observer`)."""
+        rotation = rotation_z(viewpoint_deg)
+        pivot = np.asarray(self.pivot, dtype=float)
+        return Pose(pivot - rotation @ pivot, rotation)
+
     def camera_pose(self, viewpoint_deg: float) -> Pose:
         """World pose of the optical frame of the observer camera at ``viewpoint_deg`` (where to render from)."""
         rotation = rotation_z(viewpoint_deg)
