@@ -230,8 +230,11 @@ class SimNode(Node):
         self.object_pub = self.create_publisher(PoseStamped, OBJECT_POSE, STATE_QOS)
         self.event_pub = self.create_publisher(TrialEvent, topics.TRIAL_EVENTS, EVENT_QOS)
         self.tf_pub = self.create_publisher(TFMessage, topics.TF, TF_QOS)
+        self.tf_static_pub = self.create_publisher(TFMessage, topics.TF_STATIC, LATCHED_QOS)
+        self.description_pub = self.create_publisher(String, topics.ROBOT_DESCRIPTION, LATCHED_QOS)
         by_topic = {p.topic_name: p for p in (self.clock_pub, self.state_pub, self.joint_pub, self.gripper_pub)}
-        by_topic.update({p.topic_name: p for p in (self.object_pub, self.event_pub)})
+        by_topic.update({p.topic_name: p for p in (self.object_pub, self.event_pub, self.tf_pub)})
+        by_topic.update({p.topic_name: p for p in (self.tf_static_pub, self.description_pub)})
         self.awaited = [(by_topic[t], n) for t, n in subscriber_counts(awaited, tuple(by_topic)).items()]
         self.acknowledged: dict[int, set[int]] = {k: set() for k in self.cameras}
         for viewpoint in self.cameras:
@@ -267,14 +270,12 @@ class SimNode(Node):
         transient local so that Foxglove, RViz and the recorder get them whenever they join."""
         description = robot.urdf()
         self.tree = tf_tree.joints(description)
-        self.description_pub = self.create_publisher(String, topics.ROBOT_DESCRIPTION, LATCHED_QOS)
         self.description_pub.publish(String(data=description))
         now = stamp(self.sim_time)
         static = [
             tf_tree.Transform(tf_tree.WORLD_FRAME, tf_tree.root_link(self.tree), np.zeros(3), np.array([0.0, 0, 0, 1]))
         ]
         static += tf_tree.joint_transforms(self.tree, self.runner.world.link_poses(), moving=False)
-        self.tf_static_pub = self.create_publisher(TFMessage, topics.TF_STATIC, LATCHED_QOS)
         self.tf_static_pub.publish(TFMessage(transforms=[_transform(t, now) for t in static]))
 
     def _on_ack(self, viewpoint: int, msg: CameraInfo | Detection) -> None:
