@@ -1,6 +1,7 @@
 """The recorder node: records topics of the running graph into a rosbag2-compatible mcap bag.
 
-Topics are chosen by name pattern (default: everything under /af/ except images) and discovered from the graph
+Topics are chosen by name pattern (default: everything under /af/ except images, and /tf, /tf_static,
+/robot_description, /clock, /diagnostics) and discovered from the graph
 every ``discovery_period`` seconds; each is subscribed with the QoS its publishers offer (reliable and
 transient-local where they all are, so latched trial events arrive) and ``raw=True``: callbacks only queue the
 serialized bytes for the writer thread. SIGINT and SIGTERM finish the bag (summary, index, metadata.yaml).
@@ -50,7 +51,7 @@ class RecorderNode(Node):
     def __init__(self, overrides: Sequence[Parameter] = ()):
         super().__init__("af_recorder", parameter_overrides=list(overrides))
         self.output = declare(self, "output", "", "bag directory to create (default: af_<date>-<time>)")
-        self.include = declare(self, "topics", f"{af_topics.NAMESPACE}/*", "comma-separated topic patterns")
+        self.include = declare(self, "topics", af_topics.RECORDED_BY_DEFAULT, "comma-separated topic patterns")
         self.exclude = declare(self, "exclude", "", "comma-separated topic patterns never recorded")
         self.images = declare(self, "images", False, "also record sensor_msgs Image topics that match")
         period = declare(self, "discovery_period", 0.5, "seconds between looks for new topics")

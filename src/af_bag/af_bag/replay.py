@@ -62,7 +62,8 @@ class Replayer:
         self.bag_dir = Path(bag_dir)
         self.info = open_bag(self.bag_dir)
         wanted = topic_matcher(topics)
-        self.topics = [t for t in self.info.topics if wanted(t.name)]
+        # With ``clock`` the generated /clock takes the place of a recorded one: two clocks would fight.
+        self.topics = [t for t in self.info.topics if wanted(t.name) and not (clock and t.name == af_topics.CLOCK)]
         if not self.topics:
             names = ", ".join(t.name for t in self.info.topics) or "none"
             raise BagError(f"{self.bag_dir}: no recorded topic matches {topics!r} (topics: {names})")

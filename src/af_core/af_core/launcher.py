@@ -146,6 +146,7 @@ LAUNCHER_DEFAULTS: dict[str, Any] = {
 """The launcher's settings (``launcher: {ros__parameters: ...}``); the ``af up`` options override them."""
 
 IMAGE = "sensor_msgs/msg/Image"
+TF_TYPE = "tf2_msgs/msg/TFMessage"
 SOURCES = ("sim", "depth", "both")
 """Detector sources of a graph: ground truth, depth cameras, or both side by side (one detector of each)."""
 EXIT_STARTUP = 3
@@ -174,6 +175,9 @@ def topic_table(kind: str, viewpoint: int | None, params: dict, viewpoints: list
             (f"{topics.NAMESPACE}/gripper_pose", "geometry_msgs/msg/PoseStamped"),
             (f"{topics.NAMESPACE}/object_pose", "geometry_msgs/msg/PoseStamped"),
             (topics.TRIAL_EVENTS, "af_msgs/msg/TrialEvent"),
+            (topics.ROBOT_DESCRIPTION, "std_msgs/msg/String"),
+            (topics.TF, TF_TYPE),
+            (topics.TF_STATIC, TF_TYPE),
         ]
         cameras = params.get("lockstep_cameras", "")
         cameras = topics.parse_viewpoints(cameras) if isinstance(cameras, str) and cameras.strip() else cameras
@@ -185,6 +189,9 @@ def topic_table(kind: str, viewpoint: int | None, params: dict, viewpoints: list
         pubs = [(ot(viewpoint, "color/image_raw"), IMAGE), (ot(viewpoint, "depth/image_raw"), IMAGE)]
         pubs.append((ot(viewpoint, "camera_pose"), "geometry_msgs/msg/PoseStamped"))
         pubs.append((ot(viewpoint, "camera_info"), "sensor_msgs/msg/CameraInfo"))
+        pubs.append((topics.TF_STATIC, TF_TYPE))
+        if viewpoint == topics.ACTOR_VIEWPOINT and params.get("follow_head", True):
+            pubs.append((topics.TF, TF_TYPE))
         return pubs, [(params.get("world_state_topic", topics.WORLD_STATE), "af_msgs/msg/WorldState")]
     if kind == "detector":
         source = params.get("source", "depth")
@@ -213,7 +220,7 @@ def topic_table(kind: str, viewpoint: int | None, params: dict, viewpoints: list
         pubs.append(("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"))
         return pubs, [(ot(k, "window"), "af_msgs/msg/FrameWindow") for k in views]
     if kind == "recorder":
-        patterns = params.get("topics", f"{topics.NAMESPACE}/*")
+        patterns = params.get("topics", topics.RECORDED_BY_DEFAULT)
         images = " (images too)" if params.get("images") else " (no images)"
         return [], [(patterns, "every type, as topics appear" + images)]
     raise KeyError(kind)
@@ -742,7 +749,8 @@ def readiness(graph: Graph, started: list[NodeSpec], own: dict[str, int]) -> dic
                 need[topic] += 1
         published.update(pubs)
     if recorder is not None:
-        patterns = [p.strip() for p in str(recorder.parameters.get("topics", "/af/*")).split(",") if p.strip()]
+        chosen = str(recorder.parameters.get("topics", topics.RECORDED_BY_DEFAULT))
+        patterns = [p.strip() for p in chosen.split(",") if p.strip()]
         for topic, kind in published.items():
             if kind == IMAGE and not recorder.parameters.get("images"):
                 continue

@@ -1,6 +1,7 @@
 """Record topics of the running graph into a rosbag2-compatible mcap bag (runs the recorder node).
 
-By default everything under /af/ except images is recorded; --images adds sensor_msgs/Image topics.
+By default everything under /af/ except images is recorded, with /tf, /tf_static, /robot_description, /clock and
+/diagnostics; --images adds sensor_msgs/Image topics.
 Ctrl-C (SIGINT) or SIGTERM finishes the bag; after a SIGKILL, 'af bag repair BAG' completes it."""
 
 from __future__ import annotations
@@ -8,13 +9,18 @@ from __future__ import annotations
 import argparse
 
 from af_core.cli import UsageError
+from af_core.topics import RECORDED_BY_DEFAULT
 
 HELP = "record /af/ topics of the running graph into a rosbag2 mcap bag"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", default="", help="bag directory to create (default: af_<date>-<time>)")
-    parser.add_argument("--topics", default="/af/*", help="comma-separated topic patterns (default '/af/*')")
+    parser.add_argument(
+        "--topics",
+        default=RECORDED_BY_DEFAULT,
+        help=f"comma-separated topic patterns (default '{RECORDED_BY_DEFAULT}')",
+    )
     parser.add_argument("--exclude", default="", help="comma-separated topic patterns not to record")
     parser.add_argument("--images", action="store_true", help="also record sensor_msgs/Image topics")
     parser.add_argument("--max-bag-size", type=float, default=0.0, metavar="MB", help="split files past this size")
