@@ -64,27 +64,29 @@ def test_replay_selects_topics_and_publishes_the_recorded_clock(tmp_path):
     assert "trial_event" not in result.stdout
 
 
-def test_replay_with_clock_leaves_the_recorded_clock_out(rclpy_context, tmp_path):
-    """A default recording holds /clock; with --clock the replayer's own clock replaces it (never two)."""
+def test_replay_with_clock_publishes_the_recorded_sim_clock(rclpy_context, tmp_path):
+    """A default recording holds the sim's /clock: --clock replays it, even when --topics leaves it out, and makes
+    no second clock from the log times; a bag without /clock gets one made from them."""
     import rclpy
     from builtin_interfaces.msg import Time
     from rosgraph_msgs.msg import Clock
 
     from af_bag.replay import Replayer
 
+    detections = f"{SMOKE_TOPIC_PREFIX}/detection"
     with BagWriter(tmp_path / "with_clock") as writer:
         writer.add_topic("/clock", "rosgraph_msgs/msg/Clock")
-        writer.add_topic(f"{SMOKE_TOPIC_PREFIX}/detection", "af_msgs/msg/Detection")
+        writer.add_topic(detections, "af_msgs/msg/Detection")
         for index in range(3):
             log_time = 1_700_000_000_000_000_000 + index
             writer.write("/clock", serialize_message(Clock(clock=Time(sec=index))), log_time)
-            detection = sample_messages(index, log_time)["detection"]
-            writer.write(f"{SMOKE_TOPIC_PREFIX}/detection", serialize_message(detection), log_time)
+            writer.write(detections, serialize_message(sample_messages(index, log_time)["detection"]), log_time)
+    write_smoke_bag(tmp_path / "without_clock", 2)
     node = rclpy.create_node("replay_probe", context=rclpy_context)
     try:
-        plain = Replayer(node, tmp_path / "with_clock")
-        clocked = Replayer(node, tmp_path / "with_clock", clock=True)
-        assert "/clock" in plain.publishers and clocked.clock_publisher is not None
-        assert set(clocked.publishers) == {f"{SMOKE_TOPIC_PREFIX}/detection"}
+        clocked = Replayer(node, tmp_path / "with_clock", topics=detections, clock=True)
+        assert set(clocked.publishers) == {"/clock", detections} and clocked.clock_publisher is None
+        assert set(Replayer(node, tmp_path / "with_clock", topics=detections).publishers) == {detections}
+        assert Replayer(node, tmp_path / "without_clock", clock=True).clock_publisher is not None
     finally:
         node.destroy_node()

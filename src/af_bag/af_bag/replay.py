@@ -1,6 +1,7 @@
 """Replay a bag into the graph: every recorded message is published again, as its serialized bytes, on its
 topic with its type, keeping the recorded relative timing scaled by ``rate`` (0: as fast as subscribers take
-them), optionally with ``/clock`` driven by the recorded log time.
+them), optionally with ``/clock``: the recorded one (the sim's time, as a default recording holds it) or, in a
+bag without one, the recorded log time.
 
 Nothing is lost to the RELIABLE + KEEP_LAST overwrite (a writer's history replacing samples not yet
 acknowledged): every publisher waits for its subscribers' acknowledgements before it has published half its
@@ -62,8 +63,10 @@ class Replayer:
         self.bag_dir = Path(bag_dir)
         self.info = open_bag(self.bag_dir)
         wanted = topic_matcher(topics)
-        # With ``clock`` the generated /clock takes the place of a recorded one: two clocks would fight.
-        self.topics = [t for t in self.info.topics if wanted(t.name) and not (clock and t.name == af_topics.CLOCK)]
+        # With ``clock``, a recorded /clock (the sim's time) is replayed whatever ``topics`` selects; only a bag
+        # without one gets a /clock made from its log times. Never two clocks.
+        recorded_clock = clock and any(t.name == af_topics.CLOCK for t in self.info.topics)
+        self.topics = [t for t in self.info.topics if wanted(t.name) or (recorded_clock and t.name == af_topics.CLOCK)]
         if not self.topics:
             names = ", ".join(t.name for t in self.info.topics) or "none"
             raise BagError(f"{self.bag_dir}: no recorded topic matches {topics!r} (topics: {names})")
@@ -78,7 +81,7 @@ class Replayer:
             for t in self.topics
         }
         self.clock_publisher = None
-        if clock:
+        if clock and not recorded_clock:
             from rosgraph_msgs.msg import Clock
 
             self.clock_publisher = node.create_publisher(Clock, af_topics.CLOCK, qos.replay_profile([], DEPTH))
