@@ -56,18 +56,14 @@ def root_link(tree: list[Joint]) -> str:
     return roots.pop()
 
 
-def relative(parent: str, child: str, parent_pose, child_pose) -> Transform:
-    """``child``'s pose in ``parent`` from both world poses ``(position (3,), quaternion (4,) xyzw)``."""
-    parent_rotation = Rotation.from_quat(parent_pose[1])
-    inverse = parent_rotation.inv()
-    translation = inverse.apply(np.asarray(child_pose[0], dtype=float) - np.asarray(parent_pose[0], dtype=float))
-    return Transform(parent, child, translation, (inverse * Rotation.from_quat(child_pose[1])).as_quat())
-
-
 def joint_transforms(tree: list[Joint], link_poses: dict[str, tuple], moving: bool) -> list[Transform]:
-    """Parent-to-child transforms of the moving (revolute, prismatic) or the fixed joints, from world link poses."""
-    return [
-        relative(j.parent, j.child, link_poses[j.parent], link_poses[j.child])
-        for j in tree
-        if (j.kind != "fixed") == moving
-    ]
+    """Parent-to-child transforms of the moving (revolute, prismatic) or the fixed joints, from the world pose
+    ``(position (3,), quaternion (4,) x, y, z, w)`` of every link; one batched rotation for all joints (a
+    rotation object per joint cost 9 ms a tick)."""
+    chosen = [j for j in tree if (j.kind != "fixed") == moving]
+    parent_position = np.array([link_poses[j.parent][0] for j in chosen], dtype=float)  # (N, 3)
+    child_position = np.array([link_poses[j.child][0] for j in chosen], dtype=float)  # (N, 3)
+    inverse = Rotation.from_quat(np.array([link_poses[j.parent][1] for j in chosen], dtype=float)).inv()
+    translation = inverse.apply(child_position - parent_position)  # (N, 3)
+    rotation = (inverse * Rotation.from_quat(np.array([link_poses[j.child][1] for j in chosen]))).as_quat()
+    return [Transform(j.parent, j.child, translation[k], rotation[k]) for k, j in enumerate(chosen)]
