@@ -828,10 +828,13 @@ def run_graph(graph: Graph, console: Console) -> int:
                     unclean.append("startup")
                     break
                 console.say(f"[launcher] graph ready in {time.monotonic() - began:.1f} s; starting the sim")
-                # The launcher's view of the graph is not the sim's: the sim also waits for its own matches.
+                # The launcher's view of the graph is not the sim's: the sim also waits for its own matches,
+                # the recorder's on the topics only the sim publishes included (/clock, /tf, the poses), so a
+                # bag holds them from the first tick.
                 published = {topic for topic, _ in node.topics(graph.viewpoints)[0]}
+                awaited = readiness(graph, graph.nodes, own)
                 node.overrides["wait_for_subscribers"] = ",".join(
-                    f"{t}={n}" for t, n in sorted(need.items()) if t in published and n > 0
+                    f"{t}={n}" for t, n in sorted(awaited.items()) if t in published and n > 0
                 )
             argv = node.argv(graph.config_path, write_overrides(node, out / "params"))
             process = group.start(node.name, argv, echo=console.node_line)
