@@ -246,7 +246,8 @@ def test_headline_counts_the_180_degree_observer_once_and_shortfalls_name_the_pe
         each["n_samples"] = {"sphere": {"push": [made.get(canonical_viewpoint(v), 0) for v in REPORT_AXIS_DEG]}}
     assert headline(run)["windows"] == 6  # -180 is 180's observer: counted once
     table = headline_table([sim, run])
-    assert table[-2].endswith("| 9 |") and table[-1].endswith("| 6 (67 %) |"), table
+    # Runs written before the trials were counted: windows, no trials, no coverage.
+    assert table[-2].endswith("| 9 | - | - |") and table[-1].endswith("| 6 | - | - |"), table
     cell = {k: [None] * 13 for k in ("mean", "std", "unseen")}
     cell["samples"] = [0] * 13
     i = REPORT_AXIS_DEG.index(90)
@@ -341,7 +342,9 @@ def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
     test_windows = _windows([out / "bags" / "multi-fixed-test-000"])
     for run in results["runs"]:
         assert (run["study"], run["setting"], run["seeds"]) == ("multi", "fixed", [7])
-        for metric in ("accuracy", "angle_rmse_deg", "effect_rmse_cm"):
+        expected = ("model", "ideal") if run["source"] == "depth" else ("simulator", "none")
+        assert (run["perception"], run["sensor"]) == expected
+        for metric in ("accuracy", "angle_rmse_deg", "effect_rmse_cm", "accuracy_all_trials", "coverage"):
             for obj in run["objects"]:
                 for action in run["actions"]:
                     cell = run[metric][obj][action]
@@ -358,6 +361,10 @@ def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
                 ]
                 i = REPORT_AXIS_DEG.index(viewpoint)
                 assert run["n_samples"]["sphere"][action][i] == len(mine)
+                # Every test trial of the cell counts, its window made or not.
+                ran = {end.trial_id for _, end in test_windows if (end.action, end.object_type) == (action, "sphere")}
+                assert run["n_trials"]["sphere"][action][i] == len(ran) >= len(mine)
+                assert math.isclose(run["coverage"]["sphere"][action]["mean"][i], len(mine) / len(ran))
                 if not mine:
                     continue
                 X = np.stack(
@@ -366,11 +373,14 @@ def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
                 outputs = member_outputs(model, X)[0][:, model.layout.action]
                 accuracy = float(np.mean(np.array(model.layout.actions)[outputs.argmax(axis=1)] == action))
                 assert math.isclose(run["accuracy"]["sphere"][action]["mean"][i], accuracy), (run["source"], action)
+                every = run["accuracy_all_trials"]["sphere"][action]["mean"][i]
+                assert math.isclose(every, accuracy * len(mine) / len(ran)), (run["source"], action)
     errors = results["perception_error_cm"]["multi-fixed"]["sphere"]
     assert set(errors) == {"gripper", "object"} and len(errors["object"]["push"]["mean"]) == 13
     assert errors["object"]["push"]["samples"][REPORT_AXIS_DEG.index(180)] == 21  # every tick of the test trial
     report = (out / "report.md").read_text()
     assert "## Against the thesis" in report and "figures/multi-fixed-frames.png" in report
+    assert "| study | frame | source | perception | sensor | all trials: min over viewpoints |" in report
     assert (out / "report.html").read_text().startswith("<!DOCTYPE html>")
     assert (out / "figures" / "multi-fixed-trajectories.png").stat().st_size > 10_000
 

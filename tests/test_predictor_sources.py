@@ -72,6 +72,10 @@ def test_bag_and_trial_file_give_the_same_records(tmp_path, frame):
     write_bag(tmp_path / "bag", trials)
     from_file, from_bag = records_from_trials(path, frame), records_from_bags([tmp_path / "bag"], frame, "sim")
     assert from_bag.studies == {"single"} and from_bag.settings == {"fixed"} and not from_bag.dropped
+    # Every trial that ran and every observer that watched, what an accuracy over all trials counts against.
+    ran = {i: (t["action"], t["object"]) for i, t in enumerate(trials, start=1)}
+    assert from_bag.trials == from_file.trials == ran
+    assert from_bag.observers == {int(r.viewpoint_deg) for r in from_bag.records} and len(from_bag.observers) > 1
     key = lambda r: (r.trial_id, r.viewpoint_deg)  # noqa: E731
     expected, got = sorted(from_file.records, key=key), sorted(from_bag.records, key=key)
     assert [key(r) for r in got] == [key(r) for r in expected] and len(got) == 24

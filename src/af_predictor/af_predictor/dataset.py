@@ -12,7 +12,7 @@ from __future__ import annotations
 import hashlib
 from collections import Counter, defaultdict
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -53,7 +53,9 @@ class Record:
 class Dataset:
     """Network inputs ``X`` (N, n_inputs) and targets ``Y`` (N, n_outputs), float32, with per-sample metadata.
 
-    ``trial_id``, ``viewpoint_deg`` (N,) int64; ``action``, ``object``, ``split`` (N,) str arrays.
+    ``trial_id``, ``viewpoint_deg`` (N,) int64; ``action``, ``object``, ``split`` (N,) str arrays. ``trials``
+    holds every trial the input ran, its window made or not, as {trial_id: (action, object, split)}, and
+    ``observers`` the viewpoints (degrees) it was watched from: what an accuracy over all trials counts against.
     """
 
     layout: Layout
@@ -66,6 +68,8 @@ class Dataset:
     action: np.ndarray
     object: np.ndarray
     split: np.ndarray
+    trials: Mapping[int, tuple[str, str, str]] = field(default_factory=dict)
+    observers: tuple[int, ...] = ()
 
     def __len__(self) -> int:
         return len(self.X)
@@ -73,7 +77,8 @@ class Dataset:
     def subset(self, mask: np.ndarray) -> Dataset:
         """The samples where ``mask`` (N,) bool is true."""
         fields = ("X", "Y", "trial_id", "viewpoint_deg", "action", "object", "split")
-        return Dataset(self.layout, self.frame, self.source, **{name: getattr(self, name)[mask] for name in fields})
+        arrays = {name: getattr(self, name)[mask] for name in fields}
+        return Dataset(self.layout, self.frame, self.source, **arrays, trials=self.trials, observers=self.observers)
 
     def training(self) -> Dataset:
         """Self-observation training data: the training split as the actor (0 degrees) saw it."""
@@ -160,11 +165,21 @@ def assign_splits(
 
 
 def build_dataset(
-    records: Iterable[Record], layout: Layout, frame: str, source: str, split_seed: int = 0, split: str = STUDY_SPLIT
+    records: Iterable[Record],
+    layout: Layout,
+    frame: str,
+    source: str,
+    split_seed: int = 0,
+    split: str = STUDY_SPLIT,
+    ran: Mapping[int, tuple[str, str]] | None = None,
+    observers: Iterable[int] = (),
 ) -> Dataset:
     """Arrays of every record of frame kind ``frame``, split per trial as the layout's study prescribes
     (``split`` "study"), or all in one split (``split`` "train" or "test": separate training and test inputs).
 
+    ``ran`` {trial_id: (action, object)}: every trial the input ran, also those without a record (their window
+    could not be made); the split is drawn over them all, and the data set keeps them (``Dataset.trials``) with
+    ``observers``, the viewpoints that watched them. None: the records' trials.
     Raises ``ValueError`` naming the trial for a record of another frame kind, source or an unknown name.
     """
     if frame not in FRAME_KINDS:
@@ -172,7 +187,7 @@ def build_dataset(
     records = sorted(records, key=lambda r: (r.trial_id, r.viewpoint_deg))
     if not records:
         raise ValueError(f"no records of frame kind {frame!r} to build a data set from")
-    trials: dict[int, tuple[str, str]] = {}
+    trials: dict[int, tuple[str, str]] = {int(t): (str(a), str(o)) for t, (a, o) in (ran or {}).items()}
     for r in records:
         if r.frame_kind != frame or r.source != source:
             raise ValueError(
@@ -197,6 +212,8 @@ def build_dataset(
         action=np.array([r.action for r in records]),
         object=np.array([r.object_type for r in records]),
         split=np.array([splits[r.trial_id] for r in records]),
+        trials={t: (action, obj, splits[t]) for t, (action, obj) in trials.items()},
+        observers=tuple(sorted({int(v) for v in observers} | {r.viewpoint_deg for r in records})),
     )
 
 

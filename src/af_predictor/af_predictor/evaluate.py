@@ -5,11 +5,16 @@ standard deviation). Accuracy is the fraction of samples whose action-block argm
 angle RMSE (degrees) and the effect RMSE (Euclidean distance, centimetres) count only the samples that member
 recognised correctly. A member that recognised none of a group's samples has no error for it and is left
 out of that group's error mean; a group no member recognised reports ``None``.
+
+Accuracy comes in two forms: ``accuracy`` over the windows made, and ``accuracy_all_trials`` over every test
+trial the observer watched, a trial whose window could not be made counting as not recognised; ``coverage`` is
+the share of those trials with a window (``n_samples`` / ``n_trials``).
 """
 
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +27,21 @@ from af_predictor.modelfile import PredictorModel
 from af_predictor.predict import member_outputs
 
 METRICS = ("accuracy", "angle_rmse_deg", "effect_rmse_cm")
+ACCOUNTING = ("accuracy_all_trials", "coverage")
+"""The metrics counted against every test trial (in the shape of ``accuracy``; coverage's std is 0)."""
+Z_95 = 1.959963984540054
+"""The standard normal quantile of 0.975: a two-sided 95 % interval."""
+
+
+def wilson_interval(p: float, n: int, z: float = Z_95) -> tuple[float, float] | None:
+    """The Wilson score interval (lower, upper) of a proportion ``p`` observed over ``n`` trials (Wilson 1927);
+    None for ``n`` 0. ``p`` may be a mean over seeds of the same trials: the seeds share the trials, so the
+    interval rests on ``n`` trials, not on trials times seeds."""
+    if n <= 0:
+        return None
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def sample_scores(layout: Layout, outputs: np.ndarray, Y: np.ndarray) -> dict[str, np.ndarray]:
@@ -52,13 +72,32 @@ def _mean_std(values: np.ndarray) -> tuple[float | None, float | None]:
     return float(values.mean()), float(values.std())
 
 
+def trial_counts(data: Dataset) -> dict[tuple[str, str, int], int]:
+    """How many trials of ``data``'s splits each observer watched, by (object, action, canonical viewpoint):
+    from ``data.trials`` and ``data.observers`` (a trial without a window counts), or, where the data set does
+    not know the trials that ran, its samples."""
+    counts: dict[tuple[str, str, int], int] = {}
+    if not data.trials:
+        for obj, action, viewpoint in zip(data.object, data.action, data.viewpoint_deg, strict=True):
+            key = (str(obj), str(action), canonical_viewpoint(viewpoint))
+            counts[key] = counts.get(key, 0) + 1
+        return counts
+    splits = set(data.split.tolist())
+    for action, obj, split in data.trials.values():
+        if split in splits:
+            for viewpoint in {canonical_viewpoint(v) for v in data.observers}:
+                counts[(obj, action, viewpoint)] = counts.get((obj, action, viewpoint), 0) + 1
+    return counts
+
+
 def evaluate(model: PredictorModel, data: Dataset, setting: str = "") -> dict[str, Any]:
     """Results of ``model`` on ``data`` (normally the test split from all viewpoints).
 
     Shape: ``{"study", "setting", "source", "frame", "seeds", "objects", "actions", "viewpoints_deg",
-    "n_samples", metric: {object: {action: {"mean": [13], "std": [13]}}}}`` for each metric in ``METRICS``, on
-    ``REPORT_AXIS_DEG`` (-180 and 180 are the same observer and carry the same value; ``None`` where there is
-    no sample or no correct recognition).
+    "n_samples", "n_trials", metric: {object: {action: {"mean": [13], "std": [13]}}}}`` for each metric in
+    ``METRICS`` and ``ACCOUNTING``, on ``REPORT_AXIS_DEG`` (-180 and 180 are the same observer and carry the
+    same value; ``None`` where there is no sample or no correct recognition, or no trial). ``n_samples``
+    counts the windows made, ``n_trials`` the trials watched (:func:`trial_counts`).
     """
     layout = model.layout
     if data.frame != model.frame:
@@ -75,17 +114,31 @@ def evaluate(model: PredictorModel, data: Dataset, setting: str = "") -> dict[st
         "actions": list(layout.actions),
         "viewpoints_deg": list(REPORT_AXIS_DEG),
     }
-    for metric in METRICS:
+    for metric in (*METRICS, *ACCOUNTING):
         results[metric] = {o: {a: {"mean": [], "std": []} for a in layout.actions} for o in layout.objects}
-    results["n_samples"] = {o: {a: [] for a in layout.actions} for o in layout.objects}
+    for count in ("n_samples", "n_trials"):
+        results[count] = {o: {a: [] for a in layout.actions} for o in layout.objects}
+    trials = trial_counts(data)
     for obj in layout.objects:
         for action in layout.actions:
             for axis_deg in REPORT_AXIS_DEG:
                 mask = (data.object == obj) & (data.action == action) & (viewpoints == canonical_viewpoint(axis_deg))
-                results["n_samples"][obj][action].append(int(mask.sum()))
+                made = int(mask.sum())
+                # A window is made for a trial that ran: more windows than trials would be a wrong trial list.
+                n_trials = max(trials.get((obj, action, canonical_viewpoint(axis_deg)), 0), made)
+                results["n_samples"][obj][action].append(made)
+                results["n_trials"][obj][action].append(n_trials)
                 group = member_metrics({key: value[:, mask] for key, value in scores.items()}) if mask.any() else None
                 for metric in METRICS:
                     mean, std = _mean_std(group[metric]) if group is not None else (None, None)
+                    results[metric][obj][action]["mean"].append(mean)
+                    results[metric][obj][action]["std"].append(std)
+                correct = scores["correct"][:, mask].sum(axis=1)  # (S,)
+                accounted = {
+                    "accuracy_all_trials": _mean_std(correct / n_trials) if n_trials else (None, None),
+                    "coverage": (made / n_trials, 0.0) if n_trials else (None, None),
+                }
+                for metric, (mean, std) in accounted.items():
                     results[metric][obj][action]["mean"].append(mean)
                     results[metric][obj][action]["std"].append(std)
     return results
@@ -97,13 +150,14 @@ def write_csv(results: dict[str, Any], path: str | Path) -> Path:
     with path.open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["frame", "source", "metric", "object", "action", "viewpoint_deg", "n", "mean", "std"])
-        for metric in METRICS:
+        for metric in (*METRICS, *ACCOUNTING):
             for obj in results["objects"]:
                 for action in results["actions"]:
                     cell = results[metric][obj][action]
                     for i, viewpoint in enumerate(results["viewpoints_deg"]):
                         row = [results["frame"], results["source"], metric, obj, action, viewpoint]
-                        n = results["n_samples"][obj][action][i]
+                        counts = results["n_trials" if metric in ACCOUNTING else "n_samples"]
+                        n = counts[obj][action][i]
                         writer.writerow([*row, n, _text(cell["mean"][i]), _text(cell["std"][i])])
     return path
 

@@ -274,6 +274,17 @@ def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES) -> floa
 
 
 # -- running stages -------------------------------------------------------------------------------------------
+DEPTH_PERCEPTION, DEPTH_SENSOR = "model", "ideal"
+"""The depth detectors' perception mode and the cameras' sensor profile: the experiment's figures were measured
+with the model detector on the exact rendered depth."""
+
+
+def perception_of(source: str) -> tuple[str, str]:
+    """(perception, sensor) of a perception source's windows as the experiment records them in results.json:
+    the depth detector's mode and sensor, or ``simulator`` positions with no sensor (``none``)."""
+    return (DEPTH_PERCEPTION, DEPTH_SENSOR) if source == "depth" else ("simulator", "none")
+
+
 def graph_config(profile: Profile, stage: GraphStage, log_dir: Path) -> str:
     """The ROS 2 parameter file of one graph run (docs/launch.md): reproducible, as fast as the cameras allow."""
     depth = "depth" in stage.sources
@@ -307,8 +318,8 @@ def graph_config(profile: Profile, stage: GraphStage, log_dir: Path) -> str:
     ]
     if depth:
         lines.append(f"    hand_model: {'true' if profile.hand_model else 'false'}")
-        # The experiment's figures were measured on the exact rendered depth: its cameras keep it.
-        lines.append("    sensor: ideal")
+        lines.append(f"    perception: {DEPTH_PERCEPTION}")
+        lines.append(f"    sensor: {DEPTH_SENSOR}")
     return "\n".join(lines) + "\n"
 
 

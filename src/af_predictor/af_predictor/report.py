@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from af_core import topics
-from af_predictor.experiment import Experiment, ModelStage, Study
+from af_predictor.experiment import Experiment, ModelStage, Study, perception_of
 
 TARGETS = {"sim": 0.98, "depth": 0.95}
 """The AF accuracy every viewpoint, action and object must reach (the quick profile's acceptance figures)."""
@@ -41,41 +41,92 @@ def _mean(values: list[float | None]) -> float | None:
     return float(np.mean(kept)) if kept else None
 
 
-def per_viewpoint_accuracy(run: dict[str, Any]) -> list[float | None]:
-    """Accuracy per report viewpoint (13), averaged over the run's objects and actions that have a value."""
-    cells = [run["accuracy"][o][a]["mean"] for o in run["objects"] for a in run["actions"]]
+ALL_TRIALS, MADE = "accuracy_all_trials", "accuracy"
+"""The two forms of accuracy: over every test trial (a window not made counts as a miss), over the windows made."""
+COUNTS = {ALL_TRIALS: "n_trials", MADE: "n_samples"}
+
+
+def _metric(run: dict[str, Any], metric: str) -> str:
+    """``metric``, or the windows-made accuracy for a run written before the all-trials form existed."""
+    return metric if metric in run else MADE
+
+
+def per_viewpoint_accuracy(run: dict[str, Any], metric: str = MADE) -> list[float | None]:
+    """Accuracy ``metric`` per report viewpoint (13), averaged over the run's objects and actions that have a value."""
+    metric = _metric(run, metric)
+    cells = [run[metric][o][a]["mean"] for o in run["objects"] for a in run["actions"]]
     return [_mean([cell[i] for cell in cells]) for i in range(len(topics.REPORT_AXIS_DEG))]
 
 
-def observed(run: dict[str, Any]) -> list[int]:
-    """Indices of the report axis with data, -180 left out (the same observer as 180)."""
-    views = per_viewpoint_accuracy(run)
+def per_viewpoint_count(run: dict[str, Any], metric: str = MADE) -> list[int] | None:
+    """The trials (``accuracy_all_trials``) or windows (``accuracy``) per report viewpoint (13) summed over the
+    run's objects and actions; None for a run without counts."""
+    count = COUNTS[_metric(run, metric)]
+    if count not in run:
+        return None
+    cells = [run[count][o][a] for o in run["objects"] for a in run["actions"]]
+    return [sum(cell[i] for cell in cells) for i in range(len(topics.REPORT_AXIS_DEG))]
+
+
+def observed(run: dict[str, Any], metric: str = MADE) -> list[int]:
+    """Indices of the report axis with data for accuracy ``metric``, -180 left out (the same observer as 180):
+    over all trials, also a viewpoint that watched trials but made no window."""
+    views = per_viewpoint_accuracy(run, metric)
     return [i for i, v in enumerate(topics.REPORT_AXIS_DEG) if v != -180 and views[i] is not None]
 
 
+def accuracy_figures(run: dict[str, Any], metric: str) -> dict[str, tuple[float | None, int | None]]:
+    """``min``, ``mean``, ``at_0`` and ``at_180`` over viewpoints of accuracy ``metric``, each with the trials or
+    windows it rests on (None without counts)."""
+    views, counts = per_viewpoint_accuracy(run, metric), per_viewpoint_count(run, metric)
+    seen = observed(run, metric)
+
+    def at(i: int) -> tuple[float | None, int | None]:
+        return views[i], None if counts is None else counts[i]
+
+    lowest = min(seen, key=lambda i: views[i] if views[i] is not None else np.inf) if seen else None
+    return {
+        "min": at(lowest) if lowest is not None else (None, None),
+        "mean": (_mean([views[i] for i in seen]), None if counts is None else sum(counts[i] for i in seen)),
+        "at_0": at(topics.REPORT_AXIS_DEG.index(0)),
+        "at_180": at(topics.REPORT_AXIS_DEG.index(180)),
+    }
+
+
 def headline(run: dict[str, Any]) -> dict[str, Any]:
-    """Minimum and mean over viewpoints of the per-viewpoint accuracy, accuracy at 0 and 180 degrees, the
-    worst single cell (object, action, viewpoint) and ``windows``, the test windows the accuracies come from
-    (every observer once; None for a run without counts)."""
-    views = per_viewpoint_accuracy(run)
-    seen = observed(run)
+    """Minimum and mean over viewpoints of the per-viewpoint accuracy over the windows made, accuracy at 0 and
+    180 degrees, the worst single cell (object, action, viewpoint), ``windows``, the test windows the accuracies
+    come from, and ``trials``, the test trials the observers watched (every observer once; None for a run
+    without counts); ``all_trials`` and ``made``: :func:`accuracy_figures` of both forms of accuracy."""
+    made, every = accuracy_figures(run, MADE), accuracy_figures(run, ALL_TRIALS)
     worst = None
     for obj in run["objects"]:
         for action in run["actions"]:
             means = run["accuracy"][obj][action]["mean"]
-            for i in seen:
+            for i in observed(run):
                 if means[i] is not None and (worst is None or means[i] < worst[0]):
                     worst = (means[i], obj, action, topics.REPORT_AXIS_DEG[i])
     return {
-        "min": min(views[i] for i in seen) if seen else None,
-        "mean": _mean([views[i] for i in seen]),
-        "at_0": views[topics.REPORT_AXIS_DEG.index(0)],
-        "at_180": views[topics.REPORT_AXIS_DEG.index(180)],
+        **{key: value[0] for key, value in made.items()},
         "worst": worst,
-        "windows": sum(run["n_samples"][o][a][i] for o in run["objects"] for a in run["actions"] for i in seen)
-        if "n_samples" in run
-        else None,
+        "windows": made["mean"][1],
+        "trials": every["mean"][1] if "n_trials" in run else None,
+        "all_trials": every,
+        "made": made,
     }
+
+
+def interval_text(value: float | None, n: int | None, digits: int = 3) -> str:
+    """``value (lower-upper, n)``: a proportion with its 95 % Wilson interval over the ``n`` trials or windows
+    it rests on (the value alone when ``n`` is unknown)."""
+    from af_predictor.evaluate import wilson_interval
+
+    if value is None:
+        return "-"
+    bounds = wilson_interval(value, n) if n else None
+    if bounds is None:
+        return f"{value:.{digits}f}"
+    return f"{value:.{digits}f} ({bounds[0]:.2f}-{bounds[1]:.2f}, {n})"
 
 
 def window_deviations(windows: Iterable[Any], trial_events: Iterable[Any]) -> dict[tuple[str, str, int], dict]:
@@ -102,24 +153,37 @@ def window_deviations(windows: Iterable[Any], trial_events: Iterable[Any]) -> di
     return found
 
 
+def _cell_text(run: dict[str, Any], metric: str, obj: str, action: str, i: int) -> str:
+    """One cell's accuracy ``metric`` at report index ``i`` with its interval and count (:func:`interval_text`)."""
+    counts = run.get(COUNTS[metric], {}).get(obj, {}).get(action)
+    return interval_text(run[metric][obj][action]["mean"][i], counts[i] if counts else None, 2)
+
+
 def shortfalls(
     run: dict[str, Any], perception: dict[str, Any] | None, deviations: dict[tuple[str, str, int], dict] | None = None
 ) -> list[str]:
-    """One line per AF cell below its target, with the depth-perception figures of that object, action and
-    viewpoint (the usual reason) and, from :func:`window_deviations`, how far its depth windows lie from the
-    simulator's; empty for EF runs and when every cell reaches the target."""
+    """One line per AF cell whose accuracy over all test trials is below its target, with both forms of the
+    accuracy (each with its 95 % Wilson interval and the trials or windows it rests on) and the seeds, the
+    depth-perception figures of that object, action and viewpoint (the usual reason) and, from
+    :func:`window_deviations`, how far its depth windows lie from the simulator's; empty for EF runs and when
+    every cell reaches the target."""
     if run["frame"] != "af":
         return []
     target = TARGETS[run["source"]]
+    metric = _metric(run, ALL_TRIALS)
+    seeds = f", {len(run['seeds'])} seeds" if run.get("seeds") else ""
     lines = []
     for obj in run["objects"]:
         for action in run["actions"]:
-            means = run["accuracy"][obj][action]["mean"]
-            for i in observed(run):
+            means = run[metric][obj][action]["mean"]
+            for i in observed(run, metric):
                 if means[i] is None or means[i] >= target:
                     continue
                 viewpoint = topics.REPORT_AXIS_DEG[i]
-                line = f"{obj} {action} at {viewpoint} deg: {means[i]:.2f} (target {target:.2f})"
+                line = f"{obj} {action} at {viewpoint} deg: {_cell_text(run, metric, obj, action, i)}"
+                if metric == ALL_TRIALS:
+                    line += f" over all trials, {_cell_text(run, MADE, obj, action, i)} over the windows made"
+                line += f"{seeds} (target {target:.2f})"
                 cells = (perception or {}).get(obj, {})
                 why = []
                 for name in ("gripper", "object"):
@@ -145,54 +209,62 @@ def _table(rows: list[list[str]], header: list[str], align: str) -> list[str]:
     return ["| " + " | ".join(header) + " |", "|" + "|".join(align) + "|"] + ["| " + " | ".join(r) + " |" for r in rows]
 
 
-def _number(value: float | None, digits: int = 3) -> str:
-    return "-" if value is None else f"{value:.{digits}f}"
-
-
 def headline_table(runs: list[dict[str, Any]]) -> list[str]:
-    """The headline as a markdown table; ``windows`` of a depth run also as a share of the simulator run's of
-    the same study and frame (the trials whose depth window was not made do not enter its accuracy)."""
-
-    def key(run: dict[str, Any], source: str) -> tuple[str, str, str, str]:
-        return run["study"], run["setting"], run["frame"], source
-
-    heads = {key(run, run["source"]): headline(run) for run in runs}
+    """The headline as a markdown table, led by the accuracy over all test trials (a window not made counts as
+    not recognised), then over the windows made. Every figure carries its 95 % Wilson interval and the trials or
+    windows it rests on; ``windows`` also as a share of the trials (the coverage), ``seeds`` the ensemble's."""
     rows = []
     for run in runs:
-        h = heads[key(run, run["source"])]
+        h = headline(run)
         worst = h["worst"]
         cell = "-" if worst is None else f"{worst[0]:.2f} ({worst[1]}, {worst[2]}, {worst[3]} deg)"
         windows = "-" if h["windows"] is None else str(h["windows"])
-        sim = heads.get(key(run, "sim"))
-        if run["source"] != "sim" and h["windows"] is not None and sim and sim["windows"]:
-            windows += f" ({100 * h['windows'] / sim['windows']:.0f} %)"
+        if h["windows"] is not None and h["trials"]:
+            windows += f" ({100 * h['windows'] / h['trials']:.0f} %)"
+        every = [interval_text(*h["all_trials"][key]) for key in ("min", "mean")] if "n_trials" in run else ["-"] * 2
         rows.append(
             [
                 f"{run['study']}-{run['setting']}",
                 run["frame"].upper(),
                 run["source"],
-                _number(h["min"]),
-                _number(h["mean"]),
-                _number(h["at_0"]),
-                _number(h["at_180"]),
+                run.get("perception", "-"),
+                run.get("sensor", "-"),
+                *every,
+                *[interval_text(*h["made"][key]) for key in ("min", "mean", "at_0", "at_180")],
                 cell,
                 windows,
+                "-" if h["trials"] is None else str(h["trials"]),
+                str(len(run["seeds"])) if run.get("seeds") else "-",
             ]
         )
     header = [
-        "study", "frame", "source", "min over viewpoints", "mean", "at 0 deg", "at 180 deg", "worst cell", "windows"
+        "study", "frame", "source", "perception", "sensor", "all trials: min over viewpoints", "all trials: mean",
+        "min over viewpoints", "mean", "at 0 deg", "at 180 deg", "worst cell", "windows", "trials", "seeds",
     ]  # fmt: skip
-    return _table(rows, header, ["---", "---", "---", "---:", "---:", "---:", "---:", "---", "---:"])
+    align = ["---"] * 5 + ["---:"] * 6 + ["---"] + ["---:"] * 3
+    return _table(rows, header, align)
+
+
+HEADLINE_NOTE = (
+    "Each accuracy is the mean over the seeds, averaged over actions and objects per viewpoint, with in brackets "
+    "its 95 % Wilson interval and the trials (all-trials columns) or windows (the others) it rests on; the seeds "
+    "share those trials, so the interval counts each trial once. `all trials` counts every test trial an observer "
+    "watched, a trial whose window could not be made as not recognised; the other columns count only the windows "
+    "made; `windows` in brackets: the coverage, the share of the trials with a window."
+)
 
 
 def thesis_table(runs: list[dict[str, Any]]) -> list[str]:
     rows = []
     for run in runs:
         text = THESIS[(run["frame"], run["source"])]
-        h = headline(run)
-        ours = f"min {_number(h['min'], 2)}, mean {_number(h['mean'], 2)}, 0 deg {_number(h['at_0'], 2)}, " + (
-            f"180 deg {_number(h['at_180'], 2)}"
+        h = headline(run)["all_trials"] if "n_trials" in run else headline(run)["made"]
+        form = "all trials" if "n_trials" in run else "windows made"
+        ours = f"{form}: " + ", ".join(
+            f"{name} {interval_text(*h[key], 2)}"
+            for name, key in (("min", "min"), ("mean", "mean"), ("0 deg", "at_0"), ("180 deg", "at_180"))
         )
+        ours += f"; {len(run.get('seeds', []))} seeds"
         rows.append([f"{run['study']}-{run['setting']}", run["frame"].upper(), run["source"], text, ours])
     return _table(rows, ["study", "frame", "source", "thesis (text)", "this run"], ["---"] * 5)
 
@@ -287,6 +359,7 @@ def collect_runs(experiment: Experiment) -> list[dict[str, Any]]:
             continue
         run = json.loads(results.read_text())
         run["setting"] = stage.study.setting
+        run["perception"], run["sensor"] = perception_of(stage.source)
         run["model"] = str(experiment.model(stage).relative_to(experiment.out))
         run["train_bags"] = [f"bags/{name}" for name in stage.train_bags]
         run["test_bags"] = [f"bags/{name}" for name in stage.test_bags]
@@ -393,7 +466,9 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
             short += [f"- {run['frame'].upper()}, {run['source']} data, {name}:"]
             short += [f"    - {line}" for line in found]  # four spaces: a nested list in Markdown
     if not short:
-        short = ["Every AF cell reaches its target (0.98 with simulator data, 0.95 with depth data)."]
+        short = [
+            "Every AF cell reaches its target over all test trials (0.98 with simulator data, 0.95 with depth data)."
+        ]
     seeds = ", ".join(map(str, profile.seeds))
     epochs = profile.epochs or "the thesis's"
     text = [
@@ -404,7 +479,9 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
         f"trials, tested on other trials from observers {list(profile.observers)}; seeds {seeds}, {epochs} epochs; "
         f"gripper model fit {'on' if profile.hand_model else 'off'}; {minutes:.1f} minutes of graph runs and training.",
         "",
-        "## Headline: action accuracy (mean over seeds, averaged over actions and objects per viewpoint)",
+        "## Headline: action accuracy over all test trials and over the windows made",
+        "",
+        HEADLINE_NOTE,
         "",
         *headline_table(runs),
         "",

@@ -28,12 +28,15 @@ TRIAL_KEYS = ("hand", "object_initial", "object_final", "action", "object", "ang
 
 @dataclass
 class Source:
-    """Records of one frame kind, the drops by reason, and the study and setting the trials declare."""
+    """Records of one frame kind, the drops by reason, the study and setting the trials declare, every trial that
+    ran {trial_id: (action, object)} (a window made for it or not) and the viewpoints (degrees) that watched them."""
 
     records: list[Record]
     dropped: Counter
     studies: set[str]
     settings: set[str]
+    trials: dict[int, tuple[str, str]]
+    observers: set[int]
 
 
 def windows_and_events(bag_dirs: Sequence[str | Path]) -> tuple[list[Any], list[Any]]:
@@ -49,12 +52,16 @@ def windows_and_events(bag_dirs: Sequence[str | Path]) -> tuple[list[Any], list[
 
 def records_from_bags(bag_dirs: Sequence[str | Path], frame: str, source: str) -> Source:
     """Records of frame kind ``frame`` from perception source ``source`` (sim|depth), from bags recorded with the
-    transformer node's windows and trial events (a graph with both sources records both)."""
+    transformer node's windows and trial events (a graph with both sources records both). The trials that ran are
+    those with an END event; the observers, every viewpoint with a window of any frame kind or source (the
+    simulator source makes one for every trial)."""
     windows_seen, events = windows_and_events(bag_dirs)
     wanted = [w for w in windows_seen if w.frame_kind == frame and w.source == source]
     records, dropped = records_from_messages(wanted, events)
     ends = [e for e in events if e.event == 1]
-    return Source(records, dropped, {e.study for e in ends}, {e.setting for e in ends})
+    ran = {int(e.trial_id): (str(e.action), str(e.object_type)) for e in ends}
+    observers = {int(w.viewpoint_deg) for w in windows_seen}
+    return Source(records, dropped, {e.study for e in ends}, {e.setting for e in ends}, ran, observers)
 
 
 def read_trials(path: str | Path) -> list[dict[str, Any]]:
@@ -130,14 +137,16 @@ def records_from_trials(
 ) -> Source:
     """Records of frame kind ``frame`` from a JSON-lines file of simulated trials (trial id: ``trial_id`` or
     the line's position). ``progress`` wraps the trial loop (a progress bar)."""
-    records, dropped, studies, settings = [], Counter(), set(), set()
+    records, dropped, studies, settings, ran = [], Counter(), set(), set(), {}
     for index, trial in enumerate(progress(read_trials(path)), start=1):
+        trial_id = int(trial.get("trial_id", index))
+        ran[trial_id] = (str(trial["action"]), str(trial["object"]))
         try:
-            more, lost = records_from_trial(trial, int(trial.get("trial_id", index)), frame)
+            more, lost = records_from_trial(trial, trial_id, frame)
         except ValueError as error:
             raise ValueError(f"{path}: trial {index}: {error}") from None
         records += more
         dropped += lost
         studies.add(str(trial.get("study", "")))
         settings.add(str(trial.get("setting", "")))
-    return Source(records, dropped, studies - {""}, settings - {""})
+    return Source(records, dropped, studies - {""}, settings - {""}, ran, set(topics.VIEWPOINTS_DEG))

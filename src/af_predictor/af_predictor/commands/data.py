@@ -59,7 +59,9 @@ def load_dataset(
     if found.dropped:
         print(f"dropped windows: {dict(found.dropped)}", file=sys.stderr)
     try:
-        data = build_dataset(found.records, study_layout(study), frame, source, split_seed, args.split)
+        data = build_dataset(
+            found.records, study_layout(study), frame, source, split_seed, args.split, found.trials, found.observers
+        )
     except ValueError as error:
         raise UsageError(str(error)) from None
     return data, ",".join(sorted(found.settings))

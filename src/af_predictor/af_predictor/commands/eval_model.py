@@ -18,6 +18,8 @@ from af_predictor.model import configure_torch
 from af_predictor.modelfile import ModelFileError, load_model
 from af_predictor.plots import plot_results
 
+FORMS = ("accuracy_all_trials", "accuracy", "coverage")
+"""What the summary shows per viewpoint: the accuracy over all test trials, over the windows made, the coverage."""
 HELP = "evaluate a model per viewpoint, action and object (JSON, CSV and figures)"
 
 
@@ -29,14 +31,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _summary(results: dict) -> str:
     shown = (0, 90, 180)
-    lines = [f"accuracy (mean over {len(results['seeds'])} seeds) at viewpoints {shown} deg:"]
+    lines = [
+        f"accuracy (mean over {len(results['seeds'])} seeds) at viewpoints {shown} deg, each as "
+        "all test trials / windows made (coverage):"
+    ]
     for obj in results["objects"]:
         for action in results["actions"]:
-            means = results["accuracy"][obj][action]["mean"]
-            cells = [means[REPORT_AXIS_DEG.index(v)] for v in shown]
-            text = "  ".join("  -  " if c is None else f"{c:5.3f}" for c in cells)
-            lines.append(f"  {obj:20s} {action:15s} {text}")
+            cells = []
+            for v in shown:
+                i = REPORT_AXIS_DEG.index(v)
+                every, made, coverage = (results[m][obj][action]["mean"][i] for m in FORMS)
+                text = "        -         " if every is None else f"{every:5.3f} / {_text(made)} ({coverage:4.0%})"
+                cells.append(text)
+            lines.append(f"  {obj:20s} {action:15s} " + "  ".join(cells))
     return "\n".join(lines)
+
+
+def _text(value: float | None) -> str:
+    return "  -  " if value is None else f"{value:5.3f}"
 
 
 def run(args: argparse.Namespace) -> int:
