@@ -41,9 +41,9 @@ def _summary(results: dict) -> str:
             for v in shown:
                 i = REPORT_AXIS_DEG.index(v)
                 every, made, coverage = (results[m][obj][action]["mean"][i] for m in FORMS)
-                text = "        -         " if every is None else f"{every:5.3f} / {_text(made)} ({coverage:4.0%})"
+                text = f"{'-':^20s}" if every is None else f"{every:5.3f} / {_text(made)} ({coverage:4.0%})"
                 cells.append(text)
-            lines.append(f"  {obj:20s} {action:15s} " + "  ".join(cells))
+            lines.append(f"  {obj:20s} {action:15s} " + "  ".join(cells).rstrip())
     return "\n".join(lines)
 
 
