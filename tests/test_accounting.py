@@ -130,3 +130,14 @@ def test_a_viewpoint_that_made_no_window_enters_the_all_trials_figures_as_zero()
     assert top["made"]["min"] == (1.0, 10) and top["trials"] == 20 and top["windows"] == 10
     (line,) = shortfalls(run, None)
     assert line.startswith("sphere push at 30 deg: 0.00 (0.00-0.28, 10) over all trials, - over the windows made")
+
+
+def test_af_eval_prints_both_forms_and_the_coverage(monkeypatch):
+    from af_predictor.commands.eval_model import _summary
+
+    ran = {t: ("push", "vertical_cylinder") for t in range(1, 6)}
+    records = [_record(t, 0) for t in range(1, 6)] + [_record(t, 90) for t in range(1, 4)]
+    data = build_dataset(records, study_layout("single"), "af", "depth", split=TEST, ran=ran, observers=(0, 90))
+    text = _summary(_evaluate_perfectly(monkeypatch, data.test()))
+    (push,) = [line for line in text.splitlines() if "push" in line]
+    assert push.split()[2:] == ["1.000", "/", "1.000", "(100%)", "0.600", "/", "1.000", "(", "60%)", "-"]
