@@ -153,6 +153,11 @@ def window_deviations(windows: Iterable[Any], trial_events: Iterable[Any]) -> di
     return found
 
 
+def _seeds(run: dict[str, Any]) -> str:
+    n = len(run.get("seeds", []))
+    return f"{n} seed" if n == 1 else f"{n} seeds"
+
+
 def _cell_text(run: dict[str, Any], metric: str, obj: str, action: str, i: int) -> str:
     """One cell's accuracy ``metric`` at report index ``i`` with its interval and count (:func:`interval_text`)."""
     counts = run.get(COUNTS[metric], {}).get(obj, {}).get(action)
@@ -171,7 +176,7 @@ def shortfalls(
         return []
     target = TARGETS[run["source"]]
     metric = _metric(run, ALL_TRIALS)
-    seeds = f", {len(run['seeds'])} seeds" if run.get("seeds") else ""
+    seeds = f", {_seeds(run)}" if run.get("seeds") else ""
     lines = []
     for obj in run["objects"]:
         for action in run["actions"]:
@@ -264,7 +269,7 @@ def thesis_table(runs: list[dict[str, Any]]) -> list[str]:
             f"{name} {interval_text(*h[key], 2)}"
             for name, key in (("min", "min"), ("mean", "mean"), ("0 deg", "at_0"), ("180 deg", "at_180"))
         )
-        ours += f"; {len(run.get('seeds', []))} seeds"
+        ours += f"; {_seeds(run)}"
         rows.append([f"{run['study']}-{run['setting']}", run["frame"].upper(), run["source"], text, ours])
     return _table(rows, ["study", "frame", "source", "thesis (text)", "this run"], ["---"] * 5)
 
