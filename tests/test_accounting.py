@@ -141,3 +141,36 @@ def test_af_eval_prints_both_forms_and_the_coverage(monkeypatch):
     text = _summary(_evaluate_perfectly(monkeypatch, data.test()))
     (push,) = [line for line in text.splitlines() if "push" in line]
     assert push.split()[2:] == ["1.000", "/", "1.000", "(100%)", "0.600", "/", "1.000", "(", "60%)", "-"]
+
+
+def test_depth_effect_targets_come_from_the_first_and_last_perceived_object_positions():
+    from af_predictor.dataset import perceived_effects, records_from_messages
+
+    ring = lambda x, y, z: {"x": x, "y": y, "z": z}  # noqa: E731
+
+    def seen(tick, x, visible=True, source="depth", viewpoint=90):
+        return {
+            "tick": tick, "trial_id": 4, "viewpoint_deg": viewpoint, "source": source,
+            "object": ring(x, 0.5, 0.0) if visible else ring(float("nan"), 0.0, 0.0), "object_visible": visible,
+        }  # fmt: skip
+
+    # Out of order, unseen at the end and a simulator detection: the last *seen* depth position counts.
+    detections = [seen(3, 0.30), seen(1, 0.10), seen(5, 0.0, visible=False), seen(2, 0.9, source="sim")]
+    effects = perceived_effects(detections)
+    np.testing.assert_allclose(effects[(4, 90)], [0.2, 0.0, 0.0])
+    window = {
+        "trial_id": 4, "viewpoint_deg": 90, "frame_kind": "af", "source": "depth",
+        "hand": [ring(0.1 * i, 0.0, 0.05) for i in range(5)],
+        "x_axis": ring(0.0, 1.0, 0.0), "y_axis": ring(-1.0, 0.0, 0.0), "z_axis": ring(0.0, 0.0, 1.0),
+    }  # fmt: skip
+    end = {
+        "event": 1, "trial_id": 4, "action": "push", "object_type": "vertical_cylinder", "action_angle_deg": -90.0,
+        "effect": ring(0.5, 0.0, 0.0), "object_initial_pose": {"position": ring(0.47, 0.0, 1.08)},
+    }  # fmt: skip
+    unseen = dict(window, viewpoint_deg=180)
+    records, dropped = records_from_messages([window, unseen], [end], effects=effects)
+    (record,) = records
+    np.testing.assert_allclose(record.effect, [0.0, -0.2, 0.0], atol=1e-12)  # the perceived 0.2, not the 0.5
+    assert dropped == {"object never seen": 1}
+    simulator, _ = records_from_messages([window], [end])
+    assert not np.allclose(simulator[0].effect, record.effect)

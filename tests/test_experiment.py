@@ -344,6 +344,7 @@ def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
         assert (run["study"], run["setting"], run["seeds"]) == ("multi", "fixed", [7])
         expected = ("model", "ideal") if run["source"] == "depth" else ("simulator", "none")
         assert (run["perception"], run["sensor"]) == expected
+        assert run["effect_targets"] == ("perception" if run["source"] == "depth" else "simulator")
         for metric in ("accuracy", "angle_rmse_deg", "effect_rmse_cm", "accuracy_all_trials", "coverage"):
             for obj in run["objects"]:
                 for action in run["actions"]:
@@ -381,6 +382,8 @@ def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
     report = (out / "report.md").read_text()
     assert "## Against the thesis" in report and "figures/multi-fixed-frames.png" in report
     assert "| study | frame | source | perception | sensor | all trials: min over viewpoints |" in report
+    assert "Effect targets: sim data: the simulator's" in report
+    assert "depth data: the first and last perceived object positions" in report
     assert (out / "report.html").read_text().startswith("<!DOCTYPE html>")
     assert (out / "figures" / "multi-fixed-trajectories.png").stat().st_size > 10_000
 

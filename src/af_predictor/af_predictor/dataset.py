@@ -70,6 +70,8 @@ class Dataset:
     split: np.ndarray
     trials: Mapping[int, tuple[str, str, str]] = field(default_factory=dict)
     observers: tuple[int, ...] = ()
+    effect_targets: str = "simulator"
+    """Where the effect targets come from: ``perception`` (perceived object positions) or ``simulator``."""
 
     def __len__(self) -> int:
         return len(self.X)
@@ -78,7 +80,8 @@ class Dataset:
         """The samples where ``mask`` (N,) bool is true."""
         fields = ("X", "Y", "trial_id", "viewpoint_deg", "action", "object", "split")
         arrays = {name: getattr(self, name)[mask] for name in fields}
-        return Dataset(self.layout, self.frame, self.source, **arrays, trials=self.trials, observers=self.observers)
+        kept = {"trials": self.trials, "observers": self.observers, "effect_targets": self.effect_targets}
+        return Dataset(self.layout, self.frame, self.source, **arrays, **kept)
 
     def training(self) -> Dataset:
         """Self-observation training data: the training split as the actor (0 degrees) saw it."""
@@ -173,13 +176,15 @@ def build_dataset(
     split: str = STUDY_SPLIT,
     ran: Mapping[int, tuple[str, str]] | None = None,
     observers: Iterable[int] = (),
+    effect_targets: str = "simulator",
 ) -> Dataset:
     """Arrays of every record of frame kind ``frame``, split per trial as the layout's study prescribes
     (``split`` "study"), or all in one split (``split`` "train" or "test": separate training and test inputs).
 
     ``ran`` {trial_id: (action, object)}: every trial the input ran, also those without a record (their window
     could not be made); the split is drawn over them all, and the data set keeps them (``Dataset.trials``) with
-    ``observers``, the viewpoints that watched them. None: the records' trials.
+    ``observers``, the viewpoints that watched them. None: the records' trials. ``effect_targets``: where the
+    records' effects came from (kept with the data set).
     Raises ``ValueError`` naming the trial for a record of another frame kind, source or an unknown name.
     """
     if frame not in FRAME_KINDS:
@@ -214,6 +219,7 @@ def build_dataset(
         split=np.array([splits[r.trial_id] for r in records]),
         trials={t: (action, obj, splits[t]) for t, (action, obj) in trials.items()},
         observers=tuple(sorted({int(v) for v in observers} | {r.viewpoint_deg for r in records})),
+        effect_targets=effect_targets,
     )
 
 
@@ -225,17 +231,37 @@ def _vector(obj: Any) -> np.ndarray:
     return np.array([float(_field(obj, axis)) for axis in "xyz"])
 
 
+def perceived_effects(detections: Iterable[Any]) -> dict[tuple[int, int], np.ndarray]:
+    """The effect each depth observer perceived of each trial, as thesis 6.2.3 takes it: the last minus the first
+    visible object position of the trial's depth detections (observer frame, (3,) metres), by (trial_id,
+    viewpoint_deg); a trial whose object that observer never saw has none."""
+    seen: dict[tuple[int, int], list[tuple[int, np.ndarray]]] = defaultdict(list)
+    for d in detections:
+        if str(_field(d, "source")) == "depth" and bool(_field(d, "object_visible")):
+            key = (int(_field(d, "trial_id")), int(_field(d, "viewpoint_deg")))
+            seen[key].append((int(_field(d, "tick")), _vector(_field(d, "object"))))
+    effects = {}
+    for key, samples in seen.items():
+        samples.sort(key=lambda sample: sample[0])
+        effects[key] = samples[-1][1] - samples[0][1]
+    return effects
+
+
 def records_from_messages(
     windows: Iterable[Any],
     trial_events: Iterable[Any],
     observer_rotation: Callable[[float], np.ndarray] = observers.observer_rotation,
+    effects: Mapping[tuple[int, int], np.ndarray] | None = None,
 ) -> tuple[list[Record], Counter]:
     """Join af_msgs ``FrameWindow`` windows with the ground truth of ``TrialEvent`` END events.
 
     Messages may be message objects or their dicts (``af_core.messages.to_dict``). The world-frame effect is
     rotated into each window's frame: ``observer_rotation(viewpoint_deg)`` (3, 3) world -> observer frame (the
     simulator-provided observers of :mod:`af_frame.observers`), then the window's axes (observer frame).
-    Returns the records and a count of dropped windows by reason (no END event for the trial, non-finite window).
+    ``effects`` (:func:`perceived_effects`): the observer-frame effects a depth window's target takes instead
+    (effect targets from perception); a depth window without one is dropped (its object never seen).
+    Returns the records and a count of dropped windows by reason (no END event for the trial, non-finite window,
+    object never seen).
     """
     truth = {}
     for event in trial_events:
@@ -254,7 +280,14 @@ def records_from_messages(
             continue
         viewpoint = int(_field(window, "viewpoint_deg"))
         axes = np.stack([_vector(_field(window, name)) for name in ("x_axis", "y_axis", "z_axis")])
-        effect = axes @ observer_rotation(viewpoint) @ _vector(_field(event, "effect"))
+        if effects is not None and str(_field(window, "source")) == "depth":
+            seen = effects.get((trial_id, viewpoint))
+            if seen is None:
+                dropped["object never seen"] += 1
+                continue
+            effect = axes @ seen
+        else:
+            effect = axes @ observer_rotation(viewpoint) @ _vector(_field(event, "effect"))
         records.append(
             Record(
                 trial_id=trial_id,

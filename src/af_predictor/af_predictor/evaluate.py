@@ -93,7 +93,7 @@ def trial_counts(data: Dataset) -> dict[tuple[str, str, int], int]:
 def evaluate(model: PredictorModel, data: Dataset, setting: str = "") -> dict[str, Any]:
     """Results of ``model`` on ``data`` (normally the test split from all viewpoints).
 
-    Shape: ``{"study", "setting", "source", "frame", "seeds", "objects", "actions", "viewpoints_deg",
+    Shape: ``{"study", "setting", "source", "frame", "effect_targets", "seeds", "objects", "actions", "viewpoints_deg",
     "n_samples", "n_trials", metric: {object: {action: {"mean": [13], "std": [13]}}}}`` for each metric in
     ``METRICS`` and ``ACCOUNTING``, on ``REPORT_AXIS_DEG`` (-180 and 180 are the same observer and carry the
     same value; ``None`` where there is no sample or no correct recognition, or no trial). ``n_samples``
@@ -109,6 +109,7 @@ def evaluate(model: PredictorModel, data: Dataset, setting: str = "") -> dict[st
         "setting": setting or model.setting,
         "source": data.source,
         "frame": model.frame,
+        "effect_targets": data.effect_targets,
         "seeds": list(model.config.seeds),
         "objects": list(layout.objects),
         "actions": list(layout.actions),

@@ -409,6 +409,22 @@ def _figure_lines(run: dict[str, Any]) -> list[str]:
     return lines
 
 
+EFFECT_TARGET_TEXT = {
+    "perception": "the first and last perceived object positions (thesis 6.2.3)",
+    "simulator": "the simulator's initial and final object poses",
+}
+
+
+def effect_targets_line(runs: list[dict[str, Any]]) -> str:
+    """Which effect targets each source's runs were trained and scored on (runs written before the choice
+    existed: the simulator's)."""
+    used: dict[str, set[str]] = defaultdict(set)
+    for run in runs:
+        used[run["source"]].add(run.get("effect_targets", "simulator"))
+    parts = [f"{source} data: " + " and ".join(EFFECT_TARGET_TEXT[t] for t in sorted(used[source])) for source in used]
+    return "Effect targets: " + "; ".join(parts) + "."
+
+
 def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: float) -> dict[str, Any]:
     """Write ``results.json``, ``report.md``, ``report.html`` and the figures from ``runs`` (the model stages'
     evaluations, :func:`collect_runs`) and the test bags; returns the results. ``minutes``: the wall time of the
@@ -483,6 +499,8 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
         f"detector per observer, transformer, recorder); trained on the actor's view (0 deg) of the training "
         f"trials, tested on other trials from observers {list(profile.observers)}; seeds {seeds}, {epochs} epochs; "
         f"gripper model fit {'on' if profile.hand_model else 'off'}; {minutes:.1f} minutes of graph runs and training.",
+        "",
+        effect_targets_line(runs),
         "",
         "## Headline: action accuracy over all test trials and over the windows made",
         "",

@@ -20,7 +20,7 @@ import numpy as np
 from af_core import topics
 from af_frame import errors as frame_errors
 from af_frame import frames, observers, windows
-from af_predictor.dataset import Record, records_from_messages
+from af_predictor.dataset import Record, perceived_effects, records_from_messages
 
 WINDOW_TOPICS = f"{topics.NAMESPACE}/observer_*/window"
 TRIAL_KEYS = ("hand", "object_initial", "object_final", "action", "object", "angle_deg")
@@ -37,6 +37,8 @@ class Source:
     settings: set[str]
     trials: dict[int, tuple[str, str]]
     observers: set[int]
+    effect_targets: str = "simulator"
+    """Where the records' effect targets come from (``EFFECT_TARGETS``)."""
 
 
 def windows_and_events(bag_dirs: Sequence[str | Path]) -> tuple[list[Any], list[Any]]:
@@ -50,18 +52,43 @@ def windows_and_events(bag_dirs: Sequence[str | Path]) -> tuple[list[Any], list[
     return windows, events
 
 
-def records_from_bags(bag_dirs: Sequence[str | Path], frame: str, source: str) -> Source:
+EFFECT_TARGETS = ("perception", "simulator")
+"""Where a depth window's effect target comes from: the perceived object positions (first and last, thesis
+6.2.3) or the simulator's final and initial poses."""
+
+
+def depth_detections(bag_dirs: Sequence[str | Path]) -> list[Any]:
+    """Every af_msgs Detection message of the depth source recorded in ``bag_dirs``."""
+    from af_bag.reader import read_messages
+
+    found = []
+    for bag_dir in bag_dirs:
+        for _, message, _ in read_messages(bag_dir, [f"{topics.NAMESPACE}/observer_*/detections"]):
+            if message.source == "depth":
+                found.append(message)
+    return found
+
+
+def records_from_bags(
+    bag_dirs: Sequence[str | Path], frame: str, source: str, effect_targets: str = EFFECT_TARGETS[0]
+) -> Source:
     """Records of frame kind ``frame`` from perception source ``source`` (sim|depth), from bags recorded with the
     transformer node's windows and trial events (a graph with both sources records both). The trials that ran are
     those with an END event; the observers, every viewpoint with a window of any frame kind or source (the
-    simulator source makes one for every trial)."""
+    simulator source makes one for every trial). ``effect_targets`` (one of ``EFFECT_TARGETS``) says where the
+    depth windows' effect targets come from (the simulator source always has the simulator's)."""
+    if effect_targets not in EFFECT_TARGETS:
+        raise ValueError(f"unknown effect targets {effect_targets!r}: expected one of {EFFECT_TARGETS}")
     windows_seen, events = windows_and_events(bag_dirs)
     wanted = [w for w in windows_seen if w.frame_kind == frame and w.source == source]
-    records, dropped = records_from_messages(wanted, events)
+    perceived = source == "depth" and effect_targets == "perception"
+    effects = perceived_effects(depth_detections(bag_dirs)) if perceived else None
+    records, dropped = records_from_messages(wanted, events, effects=effects)
     ends = [e for e in events if e.event == 1]
     ran = {int(e.trial_id): (str(e.action), str(e.object_type)) for e in ends}
     observers = {int(w.viewpoint_deg) for w in windows_seen}
-    return Source(records, dropped, {e.study for e in ends}, {e.setting for e in ends}, ran, observers)
+    targets = "perception" if perceived else "simulator"
+    return Source(records, dropped, {e.study for e in ends}, {e.setting for e in ends}, ran, observers, targets)
 
 
 def read_trials(path: str | Path) -> list[dict[str, Any]]:

@@ -11,13 +11,20 @@ from tqdm import tqdm
 from af_core.cli import UsageError
 from af_predictor.dataset import SPLITS, Dataset, build_dataset
 from af_predictor.layout import STUDIES, study_layout
-from af_predictor.sources import Source, records_from_bags, records_from_trials
+from af_predictor.sources import EFFECT_TARGETS, Source, records_from_bags, records_from_trials
 
 
 def add_input_arguments(parser: argparse.ArgumentParser) -> None:
     inputs = parser.add_mutually_exclusive_group(required=True)
     inputs.add_argument("--bags", nargs="+", metavar="BAG", help="bag directories with windows and trial events")
     inputs.add_argument("--trials", metavar="FILE", help="JSON lines of simulated trials ('af trial --json')")
+    parser.add_argument(
+        "--effect-targets",
+        choices=EFFECT_TARGETS,
+        default=EFFECT_TARGETS[0],
+        help="where depth windows' effect targets come from: the first and last perceived object positions "
+        "(default, as the thesis's 6.2.3) or the simulator's poses; simulator-source data always use the simulator's",
+    )
     parser.add_argument(
         "--split",
         choices=SPLITS,
@@ -34,7 +41,7 @@ def _source(args: argparse.Namespace, frame: str, source: str) -> Source:
             raise UsageError(f"no such {'bag directory' if args.bags else 'trials file'}: {path}")
     try:
         if args.bags:
-            return records_from_bags(args.bags, frame, source)
+            return records_from_bags(args.bags, frame, source, args.effect_targets)
         return records_from_trials(args.trials, frame, progress=lambda it: tqdm(it, desc="trials", unit="trial"))
     except ValueError as error:  # af_bag's BagError and malformed trials are ValueErrors naming the input
         raise UsageError(str(error)) from None
@@ -60,7 +67,15 @@ def load_dataset(
         print(f"dropped windows: {dict(found.dropped)}", file=sys.stderr)
     try:
         data = build_dataset(
-            found.records, study_layout(study), frame, source, split_seed, args.split, found.trials, found.observers
+            found.records,
+            study_layout(study),
+            frame,
+            source,
+            split_seed,
+            args.split,
+            found.trials,
+            found.observers,
+            found.effect_targets,
         )
     except ValueError as error:
         raise UsageError(str(error)) from None
