@@ -44,7 +44,8 @@ def results(trials_file, tmp_path_factory):
         assert cli.main(["eval", "--model", str(model), "--trials", str(trials_file), "--out", str(out / frame)]) == 0
         found[frame] = json.loads((out / frame / "results.json").read_text())
         assert (out / frame / "results.png").stat().st_size > 10_000
-        assert (out / frame / "results.csv").read_text().count("\n") == 1 + 3 * 4 * 13
+        # accuracy, angle and effect RMSE, accuracy over all trials and coverage; 4 actions; 13 viewpoints
+        assert (out / frame / "results.csv").read_text().count("\n") == 1 + 5 * 4 * 13
     return found
 
 
