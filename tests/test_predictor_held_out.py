@@ -86,3 +86,19 @@ def test_a_model_without_window_digests_falls_back_on_its_data_digest():
     assert len(select(dataset(own), Counter(), old, None).data) == 12
     whole = select(dataset(records(21, 3, seed=2)), Counter(), old, None)
     assert len(whole.data) == 18 and "does not list its training windows" in whole.split
+
+
+def test_the_trials_counted_against_are_the_held_out_trials_only():
+    # The model's own data set, with two trials whose window was never made (ids 40, 41): the accuracy over all
+    # trials must count the test trials that ran (windows made or not), never the model's training trials.
+    own = records(1, 10, seed=1)
+    ran = {r.trial_id: (r.action, r.object_type) for r in own} | {40: ("push", "sphere"), 41: ("move_away", "sphere")}
+    train = build_dataset(own, LAYOUT, "af", "sim", 0, "study", ran, VIEWPOINTS).training()
+    model = SimpleNamespace(extra={"train_windows": train.window_digests()}, data_sha256=train.sha256())
+    data = build_dataset(own, LAYOUT, "af", "sim", 0, "test", ran, VIEWPOINTS)
+    chosen = select(data, Counter(), model, None)
+    assert set(chosen.data.trials) == {1, 2, 11, 12, 40, 41}
+    study = select(build_dataset(own, LAYOUT, "af", "sim", 0, "test", ran, VIEWPOINTS), Counter(), model, "study")
+    tests_drawn = {t for t, (_, _, part) in build_dataset(own, LAYOUT, "af", "sim", 0, "study", ran).trials.items()
+                   if part == "test"}  # fmt: skip
+    assert set(study.data.trials) == tests_drawn

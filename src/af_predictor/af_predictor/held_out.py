@@ -18,7 +18,7 @@ Splits (``af eval --split``):
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -58,10 +58,17 @@ class Selection:
         return {"evaluated": len(self.data), "input": self.total, "split": self.split, "left_out": self.left_out}
 
 
+def study_splits(data: Dataset, split_seed: int) -> dict[int, str]:
+    """The study's split of every trial of ``data`` as ``af train --split study`` drew it (``split_seed``): over
+    every trial the input ran (``data.trials``), windows made or not, where the data set knows them."""
+    trials = {int(t): (str(a), str(o)) for t, a, o in zip(data.trial_id, data.action, data.object, strict=True)}
+    trials |= {int(t): (str(a), str(o)) for t, (a, o, _) in data.trials.items()}
+    return assign_splits(trials, data.layout.study, seed=split_seed)
+
+
 def study_test_mask(data: Dataset, split_seed: int) -> np.ndarray:
     """(N,) bool: the samples of ``data`` in the study's test split of its trials (``split_seed`` as trained)."""
-    trials = {int(t): (str(a), str(o)) for t, a, o in zip(data.trial_id, data.action, data.object, strict=True)}
-    splits = assign_splits(trials, data.layout.study, seed=split_seed)
+    splits = study_splits(data, split_seed)
     return np.array([splits[int(t)] == TEST for t in data.trial_id], dtype=bool)
 
 
@@ -130,4 +137,9 @@ def select(
         left_out[reason] = int((~keep).sum())
     if not keep.any():
         raise SelectionError(f"no test windows in the input ({label})")
-    return Selection(data.subset(keep), total, left_out, label)
+    # The trials that ran but are not test data leave the count of trials too (accuracy over all trials).
+    excluded = set(np.unique(data.trial_id[~keep]).tolist())
+    if split == "study":
+        excluded |= {t for t, part in study_splits(data, split_seed).items() if part != TEST}
+    held_out = replace(data.subset(keep), trials={t: v for t, v in data.trials.items() if t not in excluded})
+    return Selection(held_out, total, left_out, label)

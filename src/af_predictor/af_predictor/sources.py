@@ -20,7 +20,8 @@ import numpy as np
 from af_core import topics
 from af_frame import errors as frame_errors
 from af_frame import frames, observers, windows
-from af_predictor.dataset import Record, records_from_messages
+from af_predictor.dataset import Record, perceived_effects, records_from_messages
+from af_predictor.names import EFFECT_TARGETS
 
 WINDOW_TOPICS = f"{topics.NAMESPACE}/observer_*/window"
 TRIAL_KEYS = ("hand", "object_initial", "object_final", "action", "object", "angle_deg")
@@ -28,13 +29,18 @@ TRIAL_KEYS = ("hand", "object_initial", "object_final", "action", "object", "ang
 
 @dataclass
 class Source:
-    """Records of one frame kind, the drops by reason, and the study and setting the trials declare."""
+    """Records of one frame kind, the drops by reason, the study and setting the trials declare, every trial that
+    ran {trial_id: (action, object)} (a window made for it or not) and the viewpoints (degrees) that watched them."""
 
     records: list[Record]
     dropped: Counter
     studies: set[str]
     settings: set[str]
+    trials: dict[int, tuple[str, str]]
+    observers: set[int]
     rejected: str = ""  # what the bag reader rejected (chunks failing their CRC), as one line; "" for none
+    effect_targets: str = "simulator"
+    """Where the records' effect targets come from (``EFFECT_TARGETS``)."""
 
 
 def windows_and_events(bag_dirs: Sequence[str | Path], rejected: Any = None) -> tuple[list[Any], list[Any]]:
@@ -52,17 +58,42 @@ def windows_and_events(bag_dirs: Sequence[str | Path], rejected: Any = None) -> 
     return windows, events
 
 
-def records_from_bags(bag_dirs: Sequence[str | Path], frame: str, source: str) -> Source:
+def depth_detections(bag_dirs: Sequence[str | Path]) -> list[Any]:
+    """Every af_msgs Detection message of the depth source recorded in ``bag_dirs``."""
+    from af_bag.reader import read_messages
+
+    found = []
+    for bag_dir in bag_dirs:
+        for _, message, _ in read_messages(bag_dir, [f"{topics.NAMESPACE}/observer_*/detections"]):
+            if message.source == "depth":
+                found.append(message)
+    return found
+
+
+def records_from_bags(
+    bag_dirs: Sequence[str | Path], frame: str, source: str, effect_targets: str = EFFECT_TARGETS[0]
+) -> Source:
     """Records of frame kind ``frame`` from perception source ``source`` (sim|depth), from bags recorded with the
-    transformer node's windows and trial events (a graph with both sources records both)."""
+    transformer node's windows and trial events (a graph with both sources records both). The trials that ran are
+    those with an END event; the observers, every viewpoint with a window of any frame kind or source (the
+    simulator source makes one for every trial). ``effect_targets`` (one of ``EFFECT_TARGETS``) says where the
+    depth windows' effect targets come from (the simulator source always has the simulator's)."""
     from af_bag.mcap_file import Rejections
 
+    if effect_targets not in EFFECT_TARGETS:
+        raise ValueError(f"unknown effect targets {effect_targets!r}: expected one of {EFFECT_TARGETS}")
     rejected = Rejections()
     windows_seen, events = windows_and_events(bag_dirs, rejected)
     wanted = [w for w in windows_seen if w.frame_kind == frame and w.source == source]
-    records, dropped = records_from_messages(wanted, events)
+    perceived = source == "depth" and effect_targets == "perception"
+    effects = perceived_effects(depth_detections(bag_dirs)) if perceived else None
+    records, dropped = records_from_messages(wanted, events, effects=effects)
     ends = [e for e in events if e.event == 1]
-    return Source(records, dropped, {e.study for e in ends}, {e.setting for e in ends}, rejected.describe())
+    ran = {int(e.trial_id): (str(e.action), str(e.object_type)) for e in ends}
+    observers = {int(w.viewpoint_deg) for w in windows_seen}
+    targets = "perception" if perceived else "simulator"
+    studies, settings = {e.study for e in ends}, {e.setting for e in ends}
+    return Source(records, dropped, studies, settings, ran, observers, rejected.describe(), targets)
 
 
 def read_trials(path: str | Path) -> list[dict[str, Any]]:
@@ -138,14 +169,16 @@ def records_from_trials(
 ) -> Source:
     """Records of frame kind ``frame`` from a JSON-lines file of simulated trials (trial id: ``trial_id`` or
     the line's position). ``progress`` wraps the trial loop (a progress bar)."""
-    records, dropped, studies, settings = [], Counter(), set(), set()
+    records, dropped, studies, settings, ran = [], Counter(), set(), set(), {}
     for index, trial in enumerate(progress(read_trials(path)), start=1):
+        trial_id = int(trial.get("trial_id", index))
+        ran[trial_id] = (str(trial["action"]), str(trial["object"]))
         try:
-            more, lost = records_from_trial(trial, int(trial.get("trial_id", index)), frame)
+            more, lost = records_from_trial(trial, trial_id, frame)
         except ValueError as error:
             raise ValueError(f"{path}: trial {index}: {error}") from None
         records += more
         dropped += lost
         studies.add(str(trial.get("study", "")))
         settings.add(str(trial.get("setting", "")))
-    return Source(records, dropped, studies - {""}, settings - {""})
+    return Source(records, dropped, studies - {""}, settings - {""}, ran, set(topics.VIEWPOINTS_DEG))

@@ -7,6 +7,7 @@ import sys
 
 from af_core.arguments import existing_dir, existing_file
 from af_core.cli import UsageError
+from af_predictor.names import EFFECT_TARGETS
 
 
 def add_input_arguments(parser: argparse.ArgumentParser) -> None:
@@ -17,6 +18,13 @@ def add_input_arguments(parser: argparse.ArgumentParser) -> None:
     )
     inputs.add_argument(
         "--trials", type=existing_file, metavar="FILE", help="JSON lines of simulated trials ('af trial --json')"
+    )
+    parser.add_argument(
+        "--effect-targets",
+        choices=EFFECT_TARGETS,
+        default=EFFECT_TARGETS[0],
+        help="where depth windows' effect targets come from: the first and last perceived object positions "
+        "(default, as the thesis's 6.2.3) or the simulator's poses; simulator-source data always use the simulator's",
     )
 
 
@@ -30,7 +38,7 @@ def load_records(args: argparse.Namespace, frame: str, source: str):
         raise UsageError(f"--trials gives simulator-provided data (source 'sim'), not {source!r}: use --bags")
     try:
         if args.bags:
-            found = records_from_bags(args.bags, frame, source)
+            found = records_from_bags(args.bags, frame, source, args.effect_targets)
         else:
             found = records_from_trials(args.trials, frame, progress=lambda it: tqdm(it, desc="trials", unit="trial"))
     except UnicodeDecodeError as error:
@@ -62,7 +70,17 @@ def load_dataset(args: argparse.Namespace, frame: str, source: str, study: str |
             raise UsageError(f"the input declares studies {sorted(found.studies)}: pass --study {'|'.join(STUDIES)}")
         (study,) = found.studies
     try:
-        data = build_dataset(found.records, study_layout(study), frame, source, split_seed, split)
+        data = build_dataset(
+            found.records,
+            study_layout(study),
+            frame,
+            source,
+            split_seed,
+            split,
+            found.trials,
+            found.observers,
+            found.effect_targets,
+        )
     except ValueError as error:
         raise UsageError(str(error)) from None
     return data, ",".join(sorted(found.settings)), found.dropped

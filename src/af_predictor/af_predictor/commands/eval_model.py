@@ -25,6 +25,8 @@ from af_core.cli import UsageError
 from af_core.topics import REPORT_AXIS_DEG
 from af_predictor.commands.data import add_input_arguments, load_dataset
 
+FORMS = ("accuracy_all_trials", "accuracy", "coverage")
+"""What the summary shows per viewpoint: the accuracy over all test trials, over the windows made, the coverage."""
 HELP = "evaluate a model per viewpoint, action and object on its held-out windows (JSON, CSV and figures)"
 
 
@@ -43,14 +45,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _summary(results: dict) -> str:
     shown = (0, 90, 180)
-    lines = [f"accuracy (mean over {len(results['seeds'])} seeds) at viewpoints {shown} deg:"]
+    lines = [
+        f"accuracy (mean over {len(results['seeds'])} seeds) at viewpoints {shown} deg, each as "
+        "all test trials / windows made (coverage):"
+    ]
     for obj in results["objects"]:
         for action in results["actions"]:
-            means = results["accuracy"][obj][action]["mean"]
-            cells = [means[REPORT_AXIS_DEG.index(v)] for v in shown]
-            text = "  ".join("  -  " if c is None else f"{c:5.3f}" for c in cells)
-            lines.append(f"  {obj:20s} {action:15s} {text}")
+            cells = []
+            for v in shown:
+                i = REPORT_AXIS_DEG.index(v)
+                every, made, coverage = (results[m][obj][action]["mean"][i] for m in FORMS)
+                text = f"{'-':^20s}" if every is None else f"{every:5.3f} / {_text(made)} ({coverage:4.0%})"
+                cells.append(text)
+            lines.append(f"  {obj:20s} {action:15s} " + "  ".join(cells).rstrip())
     return "\n".join(lines)
+
+
+def _text(value: float | None) -> str:
+    return "  -  " if value is None else f"{value:5.3f}"
 
 
 def run(args: argparse.Namespace) -> int:

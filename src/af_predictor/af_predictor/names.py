@@ -1,0 +1,5 @@
+"""Names the predictor's commands offer as choices, kept free of heavy imports (``af X --help`` reads them)."""
+
+EFFECT_TARGETS = ("perception", "simulator")
+"""Where a depth window's effect target comes from: the perceived object positions (first and last, thesis
+6.2.3) or the simulator's final and initial poses. Simulator-source windows always have the simulator's."""
