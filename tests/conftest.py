@@ -22,6 +22,15 @@ def ros_domain(monkeypatch) -> int:
         yield domain
 
 
+@pytest.fixture(autouse=True)
+def no_flushed_denormals():
+    """Commands run in this process (``af_core.cli.main``) configure torch for themselves, and flushing denormal
+    floats to zero is process-wide CPU state: hypothesis refuses to draw floats under it. Undo it after each test."""
+    yield
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_flush_denormal(False)
+
+
 @pytest.fixture
 def processes(tmp_path, ros_domain):
     """A :class:`ProcessGroup` whose processes log under ``tmp_path/logs`` and are stopped at teardown."""

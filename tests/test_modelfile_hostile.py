@@ -195,6 +195,7 @@ def test_af_eval_exits_2_with_one_line_naming_a_hostile_file(valid, tmp_path, ca
     from af_core import cli
 
     hostile = corpus(valid, tmp_path)
+    (tmp_path / "t.jsonl").write_text("")  # the input must exist: the model file is what is refused
     paths = [Path("/dev/zero"), tmp_path]
     for name in ("hidden_16x4096", "header_of_2^64-1_bytes", "shape_10^9_squared", "nan_weights", "old_format"):
         paths.append(tmp_path / f"{name}.afmodel")

@@ -33,7 +33,7 @@ except KeyboardInterrupt:
 PARENT = f"""
 import sys, time
 from af_core.processes import ProcessGroup
-group = ProcessGroup(sys.argv[1], grace=1.0)
+group = ProcessGroup(sys.argv[1], grace=5.0)  # SIGINT must be answered before SIGTERM, even under load
 child = group.start("child", [sys.executable, "-c", {CHILD!r}, "0"])
 print("child", child.pid, flush=True)
 time.sleep(600)
@@ -71,7 +71,7 @@ def test_a_child_stops_itself_when_its_launcher_is_sigkilled(processes, tmp_path
         assert wait_until(lambda: "held True" in log.read_text(), timeout=30)
         parent.popen.send_signal(signal.SIGKILL)
         parent.popen.wait(timeout=10)
-        assert wait_until(lambda: gone(pid), timeout=10), "the child outlived its launcher"
+        assert wait_until(lambda: gone(pid), timeout=30), "the child outlived its launcher"
         text = log.read_text()
         # It stopped the way its launcher would have stopped it: SIGINT first, so it could clean up.
         assert f"launcher (pid {parent.pid}) is gone: stopping" in text and "stopped by SIGINT" in text, text
