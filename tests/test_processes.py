@@ -16,8 +16,10 @@ from af_core.lifeline import ENV
 from af_core.processes import Ended, Policy, ProcessGroup, wait_until
 
 CHILD = """
-import sys, time
+import signal, sys, time
 from af_core import lifeline
+# A background job of a non-interactive shell inherits SIGINT ignored; a node's rclpy installs its own handler.
+signal.signal(signal.SIGINT, signal.default_int_handler)
 held = lifeline.hold()
 print("held", held is not None, flush=True)
 period = float(sys.argv[1])
