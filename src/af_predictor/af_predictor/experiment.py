@@ -30,7 +30,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -402,16 +402,23 @@ class _Tee:
         return self.console.isatty()
 
 
+@contextlib.contextmanager
+def _teed_to(log: Path) -> Iterator[None]:
+    """This process's stdout and stderr copied to the console and appended to ``log`` while the block runs."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with log.open("a") as sink, contextlib.redirect_stdout(_Tee(sys.stdout, sink)):
+        with contextlib.redirect_stderr(_Tee(sys.stderr, sink)):
+            yield
+
+
 def run_in_process(argv: list[str], log: Path) -> int:
     """Run an ``af`` command in this process, its output teed to the console and ``log``: the model stages,
     which would otherwise start an interpreter and import torch twice each (3.5 s a command here).
     SIGINT ends the run with :class:`Interrupted`."""
     from af_core import cli
 
-    log.parent.mkdir(parents=True, exist_ok=True)
-    with log.open("a") as sink, contextlib.redirect_stdout(_Tee(sys.stdout, sink)):
-        with contextlib.redirect_stderr(_Tee(sys.stderr, sink)):
-            code = cli.main(argv)
+    with _teed_to(log):
+        code = cli.main(argv)
     if code == 130:  # the command's own report of a KeyboardInterrupt
         raise Interrupted(f"SIGINT during 'af {argv[0]}'")
     return code
@@ -427,16 +434,14 @@ def train_in_process(argvs: list[list[str]], log: Path) -> int:
     from af_core.cli import UsageError
     from af_predictor.commands.train_model import run_together
 
-    log.parent.mkdir(parents=True, exist_ok=True)
-    with log.open("a") as sink, contextlib.redirect_stdout(_Tee(sys.stdout, sink)):
-        with contextlib.redirect_stderr(_Tee(sys.stderr, sink)):
-            try:
-                return run_together([argv[1:] for argv in argvs])
-            except UsageError as error:
-                print(f"af train: error: {error}", file=sys.stderr)
-                return 2
-            except KeyboardInterrupt:
-                raise Interrupted("SIGINT during 'af train'") from None
+    with _teed_to(log):
+        try:
+            return run_together([argv[1:] for argv in argvs])
+        except UsageError as error:
+            print(f"af train: error: {error}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            raise Interrupted("SIGINT during 'af train'") from None
 
 
 def _check_exit(code: int, argv: list[str], log: Path, what: str, why: str = "") -> None:
