@@ -10,10 +10,10 @@ import pytest
 from scipy.stats import binomtest
 
 from af_core.topics import REPORT_AXIS_DEG
+from af_experiment.report import headline, headline_table, interval_text, shortfalls
 from af_predictor import evaluate as evaluation
 from af_predictor.dataset import TEST, Record, build_dataset
 from af_predictor.layout import study_layout
-from af_predictor.report import headline, headline_table, interval_text, shortfalls
 
 
 def _record(trial_id: int, viewpoint: int, action: str = "push") -> Record:

@@ -26,8 +26,7 @@ from rosbags.typesys import Stores, get_typestore
 from af_core import launcher
 from af_core.processes import wait_until
 from af_core.topics import REPORT_AXIS_DEG, VIEWPOINTS_DEG, canonical_viewpoint
-from af_predictor.dataset import encode
-from af_predictor.experiment import (
+from af_experiment.experiment import (
     PROFILES,
     SOURCES,
     Experiment,
@@ -38,9 +37,10 @@ from af_predictor.experiment import (
     plan,
     with_overrides,
 )
+from af_experiment.report import headline, headline_table, shortfalls, window_deviations
+from af_predictor.dataset import encode
 from af_predictor.modelfile import load_model
 from af_predictor.predict import member_outputs
-from af_predictor.report import headline, headline_table, shortfalls, window_deviations
 
 AF = str(Path(sys.prefix) / "bin" / "af")
 
@@ -252,7 +252,7 @@ def test_a_sigkilled_experiment_takes_its_command_with_it(processes, tmp_path):
     bag, log = tmp_path / "bag", tmp_path / "record.log"
     driver = f"""
 from pathlib import Path
-from af_predictor.experiment import run_command
+from af_experiment.experiment import run_command
 run_command(["record", "-o", {str(bag)!r}], Path({str(log)!r}))
 """
     experiment = processes.start("experiment", [sys.executable, "-c", driver])
@@ -277,7 +277,7 @@ def test_sigterm_of_the_experiment_is_passed_on_to_its_command(processes, tmp_pa
     driver = f"""
 import sys
 from pathlib import Path
-from af_predictor.experiment import Interrupted, run_command
+from af_experiment.experiment import Interrupted, run_command
 try:
     run_command(["record", "-o", {str(bag)!r}], Path({str(log)!r}))
 except Interrupted as stop:

@@ -31,7 +31,7 @@ def declared_dependencies(name: str) -> set[str]:
 
 
 def test_layout_has_the_design_packages():
-    for name in ("af_msgs", "tf2_msgs", "af_sim", "af_perception", "af_frame", "af_predictor"):
+    for name in ("af_msgs", "tf2_msgs", "af_sim", "af_perception", "af_frame", "af_predictor", "af_experiment"):
         assert name in PACKAGES
     assert (ROOT / "ros2_ws" / "src").resolve() == (ROOT / "src").resolve()
 
@@ -76,6 +76,24 @@ def test_imports_are_declared_dependencies(name):
     assert not missing, f"{name} imports {sorted(missing)} without declaring them in package.xml"
 
 
+FLOORS = (
+    ("af_msgs", "tf2_msgs"),
+    ("af_core",),
+    ("af_bag", "af_sim", "af_frame"),
+    ("af_perception", "af_predictor"),
+    ("af_experiment",),
+)
+"""The packages as floors: a package may depend only on packages of lower floors (docs/architecture.md)."""
+
+
+def test_packages_depend_only_on_lower_floors():
+    floor_of = {name: level for level, names in enumerate(FLOORS) for name in names}
+    assert set(floor_of) == set(PACKAGES), "every package has a floor"
+    for name in PACKAGES:
+        upward = sorted(d for d in declared_dependencies(name) if d in floor_of and floor_of[d] >= floor_of[name])
+        assert not upward, f"{name} (floor {floor_of[name]}) depends on {upward} on its own floor or above"
+
+
 @pytest.mark.parametrize("name", PACKAGES)
 def test_declared_ros_dependencies_are_installed(name):
     for dependency in declared_dependencies(name):
@@ -85,7 +103,8 @@ def test_declared_ros_dependencies_are_installed(name):
 
 
 def test_packages_import_without_sourcing():
-    code = "import af_msgs.msg, tf2_msgs.msg, af_core, af_bag, af_sim, af_perception, af_frame, af_predictor"
+    packages = "af_core, af_bag, af_sim, af_perception, af_frame, af_predictor, af_experiment"
+    code = f"import af_msgs.msg, tf2_msgs.msg, {packages}"
     env = {"PATH": "/usr/bin:/bin", "HOME": str(Path.home())}  # nothing sourced, no ROS variables
     subprocess.run([sys.executable, "-c", code], env=env, check=True)
 

@@ -21,9 +21,10 @@ import numpy as np
 import pytest
 
 from af_core import topics
-from af_predictor.experiment import PROFILES, Experiment, with_overrides
-from af_predictor.plots import PNG_DPI, results_figure, save_figure, trajectories_figure
-from af_predictor.report import collect_runs, embed_images, rmse_gaps, write_report
+from af_experiment.experiment import PROFILES, Experiment, with_overrides
+from af_experiment.figures import trajectories_figure
+from af_experiment.report import collect_runs, embed_images, rmse_gaps, write_report
+from af_predictor.plots import PNG_DPI, results_figure, save_figure
 
 AF = str(Path(sys.prefix) / "bin" / "af")
 AXIS = list(topics.REPORT_AXIS_DEG)

@@ -41,7 +41,7 @@ inputs_hash() {
 
 want="$(inputs_hash)"
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && \
-   "$venv/bin/python" -c 'import af_msgs.msg, tf2_msgs.msg, af_core, af_bag, af_sim, af_perception, af_frame, af_predictor' 2>/dev/null; then
+   "$venv/bin/python" -c 'import af_msgs.msg, tf2_msgs.msg, af_core, af_bag, af_sim, af_perception, af_frame, af_predictor, af_experiment' 2>/dev/null; then
   say "environment up to date ($venv)"
   exit 0
 fi
@@ -86,7 +86,7 @@ say "building ros2_ws (colcon, merged and symlinked into .venv)"
 site="$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
 cat ros2_ws/build/*/share/*/hook/pythonpath_develop.dsv 2>/dev/null | cut -d';' -f3 | sort -u >"$site/af_workspace.pth"
 
-"$venv/bin/python" -c 'import af_msgs.msg, tf2_msgs.msg, af_core, af_bag, af_sim, af_perception, af_frame, af_predictor'
+"$venv/bin/python" -c 'import af_msgs.msg, tf2_msgs.msg, af_core, af_bag, af_sim, af_perception, af_frame, af_predictor, af_experiment'
 say "compiling the detector's numba kernels (cached next to their source)"
 "$venv/bin/python" -c 'from af_perception import kernels; kernels.warm_up()'
 echo "$want" >"$stamp"

@@ -10,8 +10,6 @@
   <exec_depend>af_core</exec_depend>
   <exec_depend>af_bag</exec_depend>
   <exec_depend>af_frame</exec_depend>
-  <exec_depend>af_perception</exec_depend>
-  <exec_depend>af_sim</exec_depend>
   <exec_depend>af_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>

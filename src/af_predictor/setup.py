@@ -21,8 +21,6 @@ setup(
         "af.commands": [
             "train = af_predictor.commands.train_model",
             "eval = af_predictor.commands.eval_model",
-            "experiment = af_predictor.commands.experiment",
-            "report = af_predictor.commands.report",
         ],
     },
 )

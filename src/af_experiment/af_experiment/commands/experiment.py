@@ -28,7 +28,7 @@ HELP = "run the experiment through the live graph (profiles quick, single, multi
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from af_predictor.experiment import PROFILES, SOURCES
+    from af_experiment.experiment import PROFILES, SOURCES
 
     listing = "; ".join(f"{p.name}: {p.summary}" for p in PROFILES.values())
     parser.add_argument("--profile", choices=list(PROFILES), default="quick", help=f"what to run ({listing})")
@@ -55,7 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _profile(args: argparse.Namespace):
-    from af_predictor.experiment import PROFILES, SOURCES, with_overrides
+    from af_experiment.experiment import PROFILES, SOURCES, with_overrides
 
     bad = [s for s in args.sources if s not in SOURCES]
     if bad or not args.sources:
@@ -84,8 +84,8 @@ def _interrupt(_signum, _frame) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from af_predictor.experiment import SOURCES, Experiment, ExperimentError, Interrupted, estimate_seconds
-    from af_predictor.report import collect_runs, headline_table, write_report
+    from af_experiment.experiment import SOURCES, Experiment, ExperimentError, Interrupted, estimate_seconds
+    from af_experiment.report import collect_runs, headline_table, write_report
 
     profile = _profile(args)
     sources = tuple(s for s in SOURCES if s in args.sources)

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from af_core import topics
-from af_predictor.experiment import Experiment, ModelStage, Study, perception_of
+from af_experiment.experiment import Experiment, ModelStage, Study, perception_of
 
 TARGETS = {"sim": 0.98, "depth": 0.95}
 """The AF accuracy every viewpoint, action and object must reach (the quick profile's acceptance figures)."""
@@ -326,9 +326,9 @@ def camera_frames(bag: Path, study: Study, viewpoints: list[int], hand_model: bo
     """Render one recorded world state of ``bag`` (its first trial, 40 % of the way through) from every viewpoint
     with the camera node's renderer and draw the detector's blobs and estimates on it (thesis figure 25)."""
     from af_bag.reader import read_messages
+    from af_experiment.figures import plot_camera_frames
     from af_perception.overlay import annotated_views
     from af_perception.scene import SimScene
-    from af_predictor.plots import plot_camera_frames
 
     states = [m for _, m, _ in read_messages(bag, [topics.WORLD_STATE]) if m.trial_id]
     if not states:
@@ -429,7 +429,8 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
     """Write ``results.json``, ``report.md``, ``report.html`` and the figures from ``runs`` (the model stages'
     evaluations, :func:`collect_runs`) and the test bags; returns the results. ``minutes``: the wall time of the
     stages, over every invocation that ran them."""
-    from af_predictor.plots import plot_results, plot_trajectories
+    from af_experiment.figures import plot_trajectories
+    from af_predictor.plots import plot_results
 
     out, profile = experiment.out, experiment.profile
     figures = out / "figures"

@@ -26,8 +26,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from af_predictor.experiment import Experiment, profile_from_settings
-    from af_predictor.report import headline_table, missing_bags, rebuild_report
+    from af_experiment.experiment import Experiment, profile_from_settings
+    from af_experiment.report import headline_table, missing_bags, rebuild_report
 
     out = Path(args.dir)
     path = out / "results.json"

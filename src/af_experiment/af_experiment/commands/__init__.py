@@ -1,0 +1,1 @@
+"""``af`` subcommands of the experiment: ``af experiment`` and ``af report``."""

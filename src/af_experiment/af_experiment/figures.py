@@ -1,0 +1,71 @@
+"""The report's pictures of the recorded data (thesis figures 9-10 and camera frames), drawn with the style and
+file formats of :mod:`af_predictor.plots`."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
+
+from af_predictor.plots import save_figure
+
+
+def trajectories_figure(trials: list[dict[str, Any]], per_action: int = 6) -> Figure:
+    """Hand trajectories of recorded trials like thesis figures 9-10: top view (x forward, y left) and side view
+    (x, z) in the world frame, a colour per action, the object's initial position marked.
+
+    ``trials``: dicts with ``action``, ``object``, ``hand`` (T, 3) and ``object_initial`` (3,), metres.
+    """
+    actions = list(dict.fromkeys(t["action"] for t in trials))
+    fig, (top, side) = plt.subplots(1, 2, figsize=(11, 5.2), layout="constrained")
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for index, action in enumerate(actions):
+        colour = colours[index % len(colours)]
+        chosen = [t for t in trials if t["action"] == action][:per_action]
+        for n, trial in enumerate(chosen):
+            hand = np.asarray(trial["hand"], dtype=float)
+            label = action if n == 0 else None
+            top.plot(hand[:, 0], hand[:, 1], color=colour, linewidth=1, marker=".", markersize=3, label=label)
+            side.plot(hand[:, 0], hand[:, 2], color=colour, linewidth=1, marker=".", markersize=3)
+            obj = np.asarray(trial["object_initial"], dtype=float)
+            top.plot(obj[0], obj[1], "s", color="red", markersize=4)
+            side.plot(obj[0], obj[2], "s", color="red", markersize=4)
+    top.set(xlabel="x (m, forward)", ylabel="y (m, left)", title="top view", aspect="equal")
+    side.set(xlabel="x (m, forward)", ylabel="z (m, up)", title="side view", aspect="equal")
+    for ax in (top, side):
+        ax.grid(alpha=0.3)
+    fig.legend(loc="outside lower center", ncols=max(1, min(len(actions), 6)), fontsize=8, frameon=False)
+    fig.suptitle("recorded hand trajectories (world frame; red squares: the object at the start)")
+    return fig
+
+
+def plot_trajectories(trials: list[dict[str, Any]], path: str | Path, per_action: int = 6) -> Path:
+    """Draw :func:`trajectories_figure` into ``path`` (PNG, SVG and PDF); returns the PNG's path."""
+    return save_figure(trajectories_figure(trials, per_action), path)
+
+
+def plot_camera_frames(views: list[Any], path: str | Path, title: str) -> Path:
+    """A grid of annotated camera frames (:class:`af_perception.overlay.AnnotatedView`), one per viewpoint,
+    each titled with its viewpoint and the 3D errors of the object and gripper estimates."""
+    columns = 4
+    rows = math.ceil(len(views) / columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(3.4 * columns, 2.8 * rows), squeeze=False)
+    for ax in axes.flat:
+        ax.axis("off")
+    for ax, view in zip(axes.flat, views, strict=False):
+        ax.imshow(view.image)
+
+        def text(value: float) -> str:
+            return "unseen" if not np.isfinite(value) else f"{value:.1f} cm"
+
+        ax.set_title(
+            f"{view.viewpoint_deg} deg: object {text(view.object_error_cm)}, gripper {text(view.hand_error_cm)}",
+            fontsize=8,
+        )
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)
