@@ -154,3 +154,35 @@ def test_a_node_stops_cleanly_on_sigint_and_sigterm(processes, sig):
     assert wait_until(lambda: node.lifeline.read_beats() is not None, timeout=60), node.log_tail()
     node.popen.send_signal(sig)
     assert node.popen.wait(timeout=30) == 0, node.log_tail()
+
+
+SLOW_TO_STOP = """
+import signal, sys, time
+signal.signal(signal.SIGINT, signal.default_int_handler)
+print("ready", flush=True)
+try:
+    time.sleep(600)
+except KeyboardInterrupt:
+    print("SIGINT at", time.time(), flush=True)
+    time.sleep(1.0)  # like a ROS 2 process leaving its DDS participant
+    print("ended at", time.time(), flush=True)
+"""
+
+
+def test_a_group_is_stopped_at_once_not_one_process_after_another(tmp_path):
+    """Every process gets its SIGINT before the first has finished stopping, and all end cleanly, newest first in
+    the returned codes."""
+    group = ProcessGroup(tmp_path, grace=20.0)
+    started = [group.start(f"slow_{i}", [sys.executable, "-c", SLOW_TO_STOP]) for i in range(4)]
+    for process in started:
+        assert wait_until(lambda p=process: "ready" in p.log_tail(), timeout=30), process.log_tail()
+    codes = group.stop()
+    assert list(codes) == [f"slow_{i}" for i in reversed(range(4))]
+    assert set(codes.values()) == {0}
+    times = {}
+    for process in started:
+        lines = dict(line.rsplit(" ", 1) for line in process.log_tail().splitlines() if " at " in line)
+        times[process.name] = (float(lines["SIGINT at"]), float(lines["ended at"]))
+    last_signal = max(signalled for signalled, _ in times.values())
+    first_end = min(ended for _, ended in times.values())
+    assert last_signal < first_end, times

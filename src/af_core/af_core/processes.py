@@ -187,16 +187,21 @@ class ProcessGroup:
         return ManagedProcess(name, argv, log_path, popen, reader, env, echo, policy, lifeline)
 
     def _finish(self, process: ManagedProcess) -> int:
-        code = stop_process(process.popen, self.grace)
-        if process.reader is not None:
-            process.reader.join(timeout=self.grace)
-        if process.lifeline is not None:
-            process.lifeline.close()  # after the process ended: closing it earlier would tell it to stop
-        return code
+        return self._finish_all([process])[0]
+
+    def _finish_all(self, processes: Sequence[ManagedProcess]) -> list[int]:
+        codes = stop_processes([process.popen for process in processes], self.grace)
+        for process in processes:
+            if process.reader is not None:
+                process.reader.join(timeout=self.grace)
+            if process.lifeline is not None:
+                process.lifeline.close()  # after the process ended: closing it earlier would tell it to stop
+        return codes
 
     def stop(self) -> dict[str, int]:
-        """Stop every process, newest first; returns the exit code of each by name."""
-        return {process.name: self._finish(process) for process in reversed(self.processes)}
+        """Stop every process at once (signalled newest first); returns the exit code of each by name."""
+        newest_first = list(reversed(self.processes))
+        return dict(zip((p.name for p in newest_first), self._finish_all(newest_first), strict=True))
 
     def __enter__(self) -> ProcessGroup:
         return self
@@ -217,20 +222,24 @@ def _tee(stream, handle, name: str, echo: Callable[[str, str], None]) -> None:
                 pass
 
 
-def stop_process(popen: subprocess.Popen, grace: float) -> int:
-    """SIGINT, then SIGTERM, then SIGKILL to ``popen.pid``, each after ``grace`` seconds; returns the exit code."""
+def stop_processes(popens: Sequence[subprocess.Popen], grace: float) -> list[int]:
+    """Stop all of ``popens`` at once: SIGINT to every one still running, then after ``grace`` seconds SIGTERM
+    to those left, then SIGKILL; returns their exit codes in order. At once because a ROS 2 process spends a
+    second or more leaving its DDS participant: one after another, a 39-node graph took 72 s to stop."""
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-        if popen.poll() is not None:
-            break
-        try:
-            popen.send_signal(sig)
-        except ProcessLookupError:
-            break
-        try:
-            popen.wait(timeout=grace)
-        except subprocess.TimeoutExpired:
-            continue
-    return popen.wait()
+        running = [popen for popen in popens if popen.poll() is None]
+        for popen in running:
+            try:
+                popen.send_signal(sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + grace
+        for popen in running:
+            try:
+                popen.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                continue
+    return [popen.wait() for popen in popens]
 
 
 def exit_reason(code: int) -> str:

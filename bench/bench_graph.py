@@ -1,0 +1,180 @@
+"""Benchmark: the experiment's lockstep test graph against rendering and detecting the same frames without ROS.
+
+The graph is the one ``af experiment`` runs for a chunk of test trials (the parameter file of
+``af_experiment.experiment.graph_config``): the sim node in lockstep with twelve observer cameras, a depth and a
+simulator-source detector per observer, the transformer and the recorder, started by ``af up`` in a ROS domain of
+its own on the loopback profile. Its running rate is taken from the sim node's own log lines (the schedule's
+start and its "schedule done: N trials, T ticks, M missing frames"), so start-up is reported apart.
+
+Then the same recorded world states (the bag's ``/af/world_state``) are rendered and detected from every observer
+in plain processes, as many as this machine has cores (``--processes``): what the cameras and detectors cost
+without the graph. Printed: view-ticks per second for both, the graph's start-up and missing frames, and last
+their ratio (goal >= 0.75). With ``--json`` the last line is one JSON object with ``graph_view_ticks_per_s``,
+``bare_view_ticks_per_s`` and ``ratio``.
+
+    .venv/bin/python bench/bench_graph.py [--trials 1] [--objects sphere] [--processes 2] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from af_core import ros_env, topics
+from af_experiment.experiment import (
+    DEPTH_PERCEPTION,
+    DEPTH_SENSOR,
+    MULTI_FIXED,
+    PROFILES,
+    SOURCES,
+    GraphStage,
+    graph_config,
+    with_overrides,
+)
+
+AF = str(Path(sys.prefix) / "bin" / "af")
+_SIM_LINE = re.compile(r"\[sim_node\] \[INFO\] \[(?P<stamp>\d+\.\d+)\] \[sim_node\]: (?P<text>.*)")
+_DONE = re.compile(r"schedule done: (?P<trials>\d+) trials, (?P<ticks>\d+) ticks, (?P<missing>\d+) missing frames")
+START_DELAY_S = 2.0
+"""The sim node's wait between its schedule line and the first tick (``start_delay`` in graph_config)."""
+
+
+def run_graph(stage: GraphStage, profile, out: Path) -> dict[str, float]:
+    """Run ``stage``'s graph with ``af up --record``; returns its wall, start-up and running seconds, ticks and
+    missing frames, from the sim node's log lines."""
+    config = out / "graph.yaml"
+    config.write_text(graph_config(profile, stage, out / "logs"))
+    bag, log = out / "bag", out / "af_up.log"
+    with ros_env.reserve_domain() as domain, log.open("w") as sink:
+        env = ros_env.configure(dict(os.environ, ROS_DOMAIN_ID=str(domain)))
+        began = time.time()
+        code = subprocess.run([AF, "up", str(config), "--record", str(bag)], stdout=sink, stderr=subprocess.STDOUT,
+                              env=env, check=False).returncode  # fmt: skip
+        wall = time.time() - began
+    if code != 0:
+        raise SystemExit(f"bench_graph: 'af up' failed with exit code {code}; log: {log}")
+    lines = [m for m in map(_SIM_LINE.search, log.read_text().splitlines()) if m]
+    scheduled = next(float(m["stamp"]) for m in lines if "lockstep with cameras" in m["text"])
+    finished = next((float(m["stamp"]), _DONE.search(m["text"])) for m in lines if _DONE.search(m["text"]))
+    done_at, counts = finished
+    return {
+        "wall_s": wall,
+        "start_up_s": scheduled - began,
+        "running_s": done_at - scheduled - START_DELAY_S,
+        "ticks": int(counts["ticks"]),
+        "missing_frames": int(counts["missing"]),
+        "bag": str(bag),
+    }
+
+
+def world_states(bag: Path) -> list[tuple[list[str], list[float], str, tuple[np.ndarray, np.ndarray]]]:
+    """The trials' recorded world states of ``bag``: (joint names, joint positions, object type, object pose)."""
+    from af_bag.reader import read_messages
+
+    states = []
+    for _, m, _ in read_messages(bag, [topics.WORLD_STATE]):
+        if m.trial_id:
+            p, q = m.object_pose.position, m.object_pose.orientation
+            pose = (np.array([p.x, p.y, p.z]), np.array([q.x, q.y, q.z, q.w]))
+            states.append((list(m.joint_names), list(m.joint_positions), m.object_type, pose))
+    return states
+
+
+def render_and_detect(args: tuple[list, tuple[int, ...], str, str, bool]) -> tuple[int, float]:
+    """Render and detect ``states`` from every observer as the camera and depth detector nodes do; returns the
+    views done and the seconds they took (the scene's construction not counted, as the graph's start-up is not)."""
+    from af_perception import camera as camera_model
+    from af_perception.detector import ObjectMemory, detect
+    from af_perception.pipeline import detection_targets
+    from af_perception.render import Renderer
+    from af_perception.scene import SimScene
+    from af_perception.sensor import measure, sensor_rng
+
+    states, observers, study, setting, hand_model = args
+    with SimScene(study, setting) as scene:
+        camera = camera_model.kinect(camera_model.DEFAULT_DOWNSAMPLE)
+        renderer = Renderer(scene.client, camera)
+        targets = {}
+        memories = {vp: ObjectMemory() for vp in observers}
+        began = time.perf_counter()
+        for tick, (names, positions, object_type, pose) in enumerate(states):
+            scene.apply(names, positions, object_type, pose)
+            if object_type not in targets:
+                targets[object_type] = detection_targets(object_type, study, hand_model=hand_model)
+            for vp in observers:
+                in_world, in_observer = scene.camera_poses(vp)
+                image = renderer.render(in_world)
+                depth = measure(image.depth, camera, DEPTH_SENSOR, sensor_rng(0, 0, tick, vp))
+                found = detect(image.rgb, depth, camera, in_observer, targets[object_type],
+                               last_object=memories[vp].recall(0.1 * tick))  # fmt: skip
+                memories[vp].update(0.1 * tick, found["object"])
+        return len(states) * len(observers), time.perf_counter() - began
+
+
+def bare_rate(states: list, observers: tuple[int, ...], processes: int, hand_model: bool) -> float:
+    """View-ticks per second of :func:`render_and_detect` over ``states`` split among ``processes``, each the
+    processes' views over the longest of their times (they run at once)."""
+    shares = [states[i::processes] for i in range(processes)]
+    jobs = [(share, observers, MULTI_FIXED.study, MULTI_FIXED.node_setting, hand_model) for share in shares]
+    with multiprocessing.get_context("spawn").Pool(processes) as pool:
+        done = pool.map(render_and_detect, jobs)
+    return sum(views for views, _ in done) / max(seconds for _, seconds in done)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--trials", type=int, default=1, help="trials per action and object (default 1)")
+    parser.add_argument("--objects", default="sphere", help="comma-separated objects of the multi study")
+    parser.add_argument("--processes", type=int, default=os.cpu_count() or 1,
+                        help="processes for the bare render and detect (default: this machine's cores)")  # fmt: skip
+    parser.add_argument("--keep", type=Path, help="keep the graph's bag and log in this directory")
+    parser.add_argument("--json", action="store_true", help="end with one JSON object of the figures")
+    args = parser.parse_args()
+    if args.trials < 1 or args.processes < 1:
+        parser.error("--trials and --processes must be at least 1")
+    profile = with_overrides(PROFILES["quick"], objects=tuple(args.objects.split(",")), test_trials=args.trials)
+    observers = profile.observers
+    stage = GraphStage(MULTI_FIXED, "test", 0, observers, args.trials, 1, SOURCES)
+    trials = args.trials * profile.combinations(MULTI_FIXED)
+    print(f"graph: {trials} trials, {len(observers)} observers, sources {', '.join(SOURCES)}, "
+          f"{DEPTH_PERCEPTION} detector, {DEPTH_SENSOR} sensor; bare: {args.processes} processes")  # fmt: skip
+    with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
+        out = args.keep or Path(tmp)
+        out.mkdir(parents=True, exist_ok=True)
+        graph = run_graph(stage, profile, out)
+        states = world_states(Path(graph["bag"]))
+    if len(states) != graph["ticks"]:
+        print(f"warning: the bag holds {len(states)} world states of trials, the sim node counted {graph['ticks']}")
+    bare = bare_rate(states, observers, args.processes, profile.hand_model)
+    graph_rate = graph["ticks"] * len(observers) / graph["running_s"]
+    print(f"graph: {graph['ticks']} ticks x {len(observers)} views in {graph['running_s']:.1f} s running "
+          f"({graph['start_up_s']:.1f} s start-up, {graph['wall_s']:.1f} s wall): {graph_rate:.1f} view-ticks/s; "
+          f"missing frames {graph['missing_frames']}")  # fmt: skip
+    print(f"bare:  {len(states)} ticks x {len(observers)} views, {args.processes} processes: {bare:.1f} view-ticks/s")
+    print(f"ratio graph / bare: {graph_rate / bare:.2f} (goal >= 0.75)")
+    if args.json:
+        figures = {
+            "graph_view_ticks_per_s": round(graph_rate, 2),
+            "bare_view_ticks_per_s": round(bare, 2),
+            "ratio": round(graph_rate / bare, 3),
+            "graph_start_up_s": round(graph["start_up_s"], 1),
+            "missing_frames": graph["missing_frames"],
+            "trials": trials,
+            "processes": args.processes,
+        }
+        print(json.dumps(figures))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
