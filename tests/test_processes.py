@@ -186,3 +186,15 @@ def test_a_group_is_stopped_at_once_not_one_process_after_another(tmp_path):
     last_signal = max(signalled for signalled, _ in times.values())
     first_end = min(ended for _, ended in times.values())
     assert last_signal < first_end, times
+
+
+def test_stopping_waits_while_processes_keep_ending(tmp_path):
+    """Processes that end one after another, each within the grace but all together past it, are not killed."""
+    group = ProcessGroup(tmp_path, grace=3.0)
+    started = []
+    for i in range(3):
+        slow = SLOW_TO_STOP.replace("time.sleep(1.0)", f"time.sleep({2.0 * (i + 1)})")
+        started.append(group.start(f"slow_{i}", [sys.executable, "-c", slow]))
+    for process in started:
+        assert wait_until(lambda p=process: "ready" in p.log_tail(), timeout=30), process.log_tail()
+    assert set(group.stop().values()) == {0}

@@ -223,9 +223,10 @@ def _tee(stream, handle, name: str, echo: Callable[[str, str], None]) -> None:
 
 
 def stop_processes(popens: Sequence[subprocess.Popen], grace: float) -> list[int]:
-    """Stop all of ``popens`` at once: SIGINT to every one still running, then after ``grace`` seconds SIGTERM
-    to those left, then SIGKILL; returns their exit codes in order. At once because a ROS 2 process spends a
-    second or more leaving its DDS participant: one after another, a 39-node graph took 72 s to stop."""
+    """Stop all of ``popens`` at once: SIGINT to every one still running, then SIGTERM to those left, then SIGKILL;
+    returns their exit codes in order. A signal's turn ends when none of the processes has ended for ``grace``
+    seconds: as long as they keep ending, however loaded the machine, none is killed. At once because a ROS 2
+    process spends a second or more leaving its DDS participant: one after another, a 39-node graph took 72 s."""
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
         running = [popen for popen in popens if popen.poll() is None]
         for popen in running:
@@ -234,11 +235,12 @@ def stop_processes(popens: Sequence[subprocess.Popen], grace: float) -> list[int
             except ProcessLookupError:
                 pass
         deadline = time.monotonic() + grace
-        for popen in running:
-            try:
-                popen.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                continue
+        while running and time.monotonic() < deadline:
+            still = [popen for popen in running if popen.poll() is None]
+            if len(still) < len(running):
+                deadline = time.monotonic() + grace  # progress: the next one may take as long again
+            running = still
+            time.sleep(0.02)
     return [popen.wait() for popen in popens]
 
 
