@@ -169,32 +169,31 @@ except KeyboardInterrupt:
 """
 
 
-def test_a_group_is_stopped_at_once_not_one_process_after_another(tmp_path):
-    """Every process gets its SIGINT before the first has finished stopping, and all end cleanly, newest first in
-    the returned codes."""
-    group = ProcessGroup(tmp_path, grace=20.0)
-    started = [group.start(f"slow_{i}", [sys.executable, "-c", SLOW_TO_STOP]) for i in range(4)]
+def stop_times(group: ProcessGroup, count: int, at_once: int) -> dict[str, tuple[float, float]]:
+    """Start ``count`` processes that take a second to stop, stop the group ``at_once`` at a time; returns when
+    each got its SIGINT and when it ended, by name (asserting every one ended cleanly, newest first)."""
+    started = [group.start(f"slow_{i}", [sys.executable, "-c", SLOW_TO_STOP]) for i in range(count)]
     for process in started:
         assert wait_until(lambda p=process: "ready" in p.log_tail(), timeout=30), process.log_tail()
+    group.stop_at_once = at_once
     codes = group.stop()
-    assert list(codes) == [f"slow_{i}" for i in reversed(range(4))]
+    assert list(codes) == [f"slow_{i}" for i in reversed(range(count))]
     assert set(codes.values()) == {0}
     times = {}
     for process in started:
         lines = dict(line.rsplit(" ", 1) for line in process.log_tail().splitlines() if " at " in line)
         times[process.name] = (float(lines["SIGINT at"]), float(lines["ended at"]))
-    last_signal = max(signalled for signalled, _ in times.values())
-    first_end = min(ended for _, ended in times.values())
-    assert last_signal < first_end, times
+    return times
 
 
-def test_stopping_waits_while_processes_keep_ending(tmp_path):
-    """Processes that end one after another, each within the grace but all together past it, are not killed."""
-    group = ProcessGroup(tmp_path, grace=3.0)
-    started = []
-    for i in range(3):
-        slow = SLOW_TO_STOP.replace("time.sleep(1.0)", f"time.sleep({2.0 * (i + 1)})")
-        started.append(group.start(f"slow_{i}", [sys.executable, "-c", slow]))
-    for process in started:
-        assert wait_until(lambda p=process: "ready" in p.log_tail(), timeout=30), process.log_tail()
-    assert set(group.stop().values()) == {0}
+def test_a_group_stops_several_processes_at_a_time_not_one_after_another(tmp_path):
+    """With room for all, every process gets its SIGINT before the first has finished stopping."""
+    times = stop_times(ProcessGroup(tmp_path, grace=20.0), 4, at_once=4)
+    assert max(signalled for signalled, _ in times.values()) < min(ended for _, ended in times.values()), times
+
+
+def test_a_group_stops_no_more_processes_at_a_time_than_allowed(tmp_path):
+    """Two at a time: the newest two first, and each of the older two only after one of them has ended."""
+    times = stop_times(ProcessGroup(tmp_path, grace=20.0), 4, at_once=2)
+    newest_end = min(times["slow_3"][1], times["slow_2"][1])
+    assert times["slow_1"][0] >= newest_end and times["slow_0"][0] >= newest_end, times

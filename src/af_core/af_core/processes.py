@@ -13,6 +13,7 @@ import signal
 import subprocess
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -90,12 +91,17 @@ class ManagedProcess:
             return ""
 
 
+STOP_AT_ONCE = 2 * (os.cpu_count() or 1)
+"""Processes a group stops at the same time. Not all at once: forty ROS 2 processes leaving DDS together on two
+loaded cores took longer than their grace, and were killed; one after another, a 39-node graph took 72 s."""
+
+
 class ProcessGroup:
     """Processes started together and stopped together, newest first.
 
-    ``stop()`` sends SIGINT to each process that still runs, waits up to ``grace`` seconds, then sends
-    SIGTERM and finally SIGKILL, always to the PID it started (each child leads its own session, so a
-    terminal's Ctrl-C reaches the children only through this group, in order).
+    ``stop()`` sends SIGINT to each process that still runs, ``stop_at_once`` at a time, waits up to ``grace``
+    seconds for each, then sends SIGTERM and finally SIGKILL, always to the PID it started (each child leads its
+    own session, so a terminal's Ctrl-C reaches the children only through this group, in order).
     """
 
     def __init__(self, log_dir: str | os.PathLike, env: Mapping[str, str] | None = None, grace: float = 5.0):
@@ -103,6 +109,7 @@ class ProcessGroup:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.env = dict(os.environ if env is None else env)
         self.grace = grace
+        self.stop_at_once = STOP_AT_ONCE
         self.processes: list[ManagedProcess] = []
         self._reported: set[int] = set()  # PIDs supervise() has handled
 
@@ -190,7 +197,7 @@ class ProcessGroup:
         return self._finish_all([process])[0]
 
     def _finish_all(self, processes: Sequence[ManagedProcess]) -> list[int]:
-        codes = stop_processes([process.popen for process in processes], self.grace)
+        codes = stop_processes([process.popen for process in processes], self.grace, self.stop_at_once)
         for process in processes:
             if process.reader is not None:
                 process.reader.join(timeout=self.grace)
@@ -199,7 +206,7 @@ class ProcessGroup:
         return codes
 
     def stop(self) -> dict[str, int]:
-        """Stop every process at once (signalled newest first); returns the exit code of each by name."""
+        """Stop every process, newest first, ``stop_at_once`` at a time; returns the exit code of each by name."""
         newest_first = list(reversed(self.processes))
         return dict(zip((p.name for p in newest_first), self._finish_all(newest_first), strict=True))
 
@@ -222,25 +229,26 @@ def _tee(stream, handle, name: str, echo: Callable[[str, str], None]) -> None:
                 pass
 
 
-def stop_processes(popens: Sequence[subprocess.Popen], grace: float) -> list[int]:
-    """Stop all of ``popens`` at once: SIGINT to every one still running, then SIGTERM to those left, then SIGKILL;
-    returns their exit codes in order. A signal's turn ends when none of the processes has ended for ``grace``
-    seconds: as long as they keep ending, however loaded the machine, none is killed. At once because a ROS 2
-    process spends a second or more leaving its DDS participant: one after another, a 39-node graph took 72 s."""
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-        running = [popen for popen in popens if popen.poll() is None]
-        for popen in running:
-            try:
-                popen.send_signal(sig)
-            except ProcessLookupError:
-                pass
-        deadline = time.monotonic() + grace
-        while running and time.monotonic() < deadline:
-            still = [popen for popen in running if popen.poll() is None]
-            if len(still) < len(running):
-                deadline = time.monotonic() + grace  # progress: the next one may take as long again
-            running = still
-            time.sleep(0.02)
+def stop_processes(popens: Sequence[subprocess.Popen], grace: float, at_once: int = STOP_AT_ONCE) -> list[int]:
+    """Stop ``popens``, ``at_once`` of them at a time in their order: each gets SIGINT, then SIGTERM after ``grace``
+    seconds, then SIGKILL after ``grace`` more, as if it were stopped alone; returns their exit codes in order."""
+    pending = deque(popen for popen in popens if popen.poll() is None)
+    escalation = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
+    stopping: dict[subprocess.Popen, tuple[int, float]] = {}  # popen -> (signals sent, when the next is due)
+    while pending or stopping:
+        while pending and len(stopping) < at_once:
+            stopping[pending.popleft()] = (0, 0.0)
+        now = time.monotonic()
+        for popen, (sent, due) in list(stopping.items()):
+            if popen.poll() is not None:
+                del stopping[popen]
+            elif now >= due and sent < len(escalation):
+                try:
+                    popen.send_signal(escalation[sent])
+                except ProcessLookupError:
+                    pass
+                stopping[popen] = (sent + 1, now + grace)
+        time.sleep(0.02)
     return [popen.wait() for popen in popens]
 
 
