@@ -4,7 +4,9 @@ domain of its own, and every process a test starts is stopped when the test ends
 from __future__ import annotations
 
 import os
+import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -71,3 +73,27 @@ def rclpy_context(ros_domain):
 
 
 PYTHON = sys.executable
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A directory on a file system of its own, 4 MiB (tmpfs), to fill up: a full disk without filling the
+    machine's. Needs the right to mount (root, as in CI); skipped where there is none. Unmounted at teardown.
+    ``small_disk.fill(leave)`` fills it until about ``leave`` bytes are free."""
+    mount = tmp_path / "disk"
+    mount.mkdir()
+    made = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(mount)], capture_output=True)
+    if made.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here: {made.stderr.decode().strip()}")
+    try:
+        yield SmallDisk(mount)
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], check=False)
+
+
+class SmallDisk(type(Path())):
+    """The small disk's mount point, a path that can fill its own file system."""
+
+    def fill(self, leave: int) -> None:
+        stats = os.statvfs(self)
+        (self / "filler").write_bytes(b"\0" * max(0, stats.f_bavail * stats.f_frsize - leave))

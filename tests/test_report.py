@@ -283,3 +283,19 @@ def test_report_html_shows_every_figure_in_headless_chromium(report_dir, tmp_pat
     argv = [browser, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--window-size=1280,2400", f"--screenshot={shot}"]
     subprocess.run([*argv, alone.as_uri()], capture_output=True, timeout=120, check=True)
     assert shot.stat().st_size > 20_000
+
+
+def test_af_report_on_a_full_disk_names_the_file_and_keeps_what_was_there(report_dir, small_disk):
+    """A report rebuilt where the disk fills up: exit 1 with one line naming the file, no traceback; the old
+    results.json and report.md stay whole and no temporary file is left."""
+    copy = small_disk / "exp"
+    shutil.copytree(report_dir, copy)
+    before = {name: (copy / name).read_bytes() for name in ("results.json", "report.md")}
+    small_disk.fill(leave=8 * 1024)  # less than any figure
+    result = subprocess.run([AF, "report", str(copy)], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 1, result.stdout + result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "No space left on device" in lines[0] and str(copy) in lines[0], result.stderr
+    assert "Traceback" not in result.stderr
+    assert {name: (copy / name).read_bytes() for name in before} == before
+    assert not [p for p in copy.rglob("*.tmp")]

@@ -14,6 +14,7 @@ from pathlib import Path
 import yaml
 
 from af_bag.errors import BagError
+from af_core.files import write_atomic
 
 VERSION = 8
 STORAGE = "mcap"
@@ -121,15 +122,7 @@ def dump(metadata: BagMetadata) -> str:
 
 def write(bag_dir: str | os.PathLike, metadata: BagMetadata) -> Path:
     """Write ``metadata.yaml`` atomically (a crash leaves the old file or the new one, never half of one)."""
-    path = Path(bag_dir) / FILE_NAME
-    tmp = path.with_suffix(".yaml.tmp")
-    try:
-        tmp.write_text(dump(metadata))
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)  # a full disk must not leave a half-written temporary file behind
-        raise
-    return path
+    return write_atomic(Path(bag_dir) / FILE_NAME, dump(metadata))
 
 
 def read(bag_dir: str | os.PathLike) -> BagMetadata:

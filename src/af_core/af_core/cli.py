@@ -92,6 +92,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         # Point stdout at /dev/null so the interpreter's final flush does not raise again.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except OSError as error:
+        if error.filename is None:
+            raise
+        # A file the command could not read or write (a full disk, a directory without permission): its name and
+        # the reason, without a traceback; what the command finished before stays (af_core.files).
+        print(f"af {args.command}: error: {error.filename}: {error.strerror}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from af_core import launcher, ros_env, topics
+from af_core.files import write_atomic
 from af_core.lifeline import Lifeline
 from af_sim.names import STUDY_ACTIONS, STUDY_OBJECTS
 
@@ -531,9 +532,7 @@ class Experiment:
         marker = self._marker(name)
         marker.parent.mkdir(parents=True, exist_ok=True)
         record = {"settings": settings, "outputs": output_hashes(outputs, self.out), "seconds": round(seconds, 1)}
-        tmp = marker.with_suffix(".tmp")
-        tmp.write_text(json.dumps(record, indent=1, sort_keys=True))
-        tmp.replace(marker)
+        write_atomic(marker, json.dumps(record, indent=1, sort_keys=True))
 
     def bag_digest(self, name: str) -> str:
         """SHA-256 over the file hashes the graph stage ``name`` recorded for its bag: what a model depends on."""
@@ -561,7 +560,7 @@ class Experiment:
                 f"{self.out} holds an experiment with other settings ({recorded}): choose another --out to run this one"
             )
         self.out.mkdir(parents=True, exist_ok=True)
-        recorded.write_text(json.dumps(settings, indent=1, sort_keys=True))
+        write_atomic(recorded, json.dumps(settings, indent=1, sort_keys=True))
 
     def run_graphs(self, progress: Callable[[str], None] = print) -> None:
         for index, stage in enumerate(self.plan.graphs, start=1):

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from af_core import topics
+from af_core.files import write_atomic
 from af_experiment.experiment import Experiment, ModelStage, Study, perception_of
 
 TARGETS = {"sim": 0.98, "depth": 0.95}
@@ -479,7 +480,7 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
         "runs": runs,
         "perception_error_cm": perception,
     }
-    (out / "results.json").write_text(json.dumps(results, indent=1, allow_nan=False) + "\n")
+    write_atomic(out / "results.json", json.dumps(results, indent=1, allow_nan=False) + "\n")
     short = []
     for run in runs:
         name = f"{run['study']}-{run['setting']}"
@@ -530,8 +531,8 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
         "rebuilds this report from `results.json` and the bags.",
         "",
     ]
-    (out / "report.md").write_text("\n".join(text))
-    (out / "report.html").write_text(html_page(f"AF mirror experiment: {profile.name}", "\n".join(text), out))
+    write_atomic(out / "report.md", "\n".join(text))
+    write_atomic(out / "report.html", html_page(f"AF mirror experiment: {profile.name}", "\n".join(text), out))
     return results
 
 

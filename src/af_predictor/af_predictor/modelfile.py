@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from af_core.files import write_atomic
 from af_core.untrusted import read_regular_file
 from af_predictor.layout import Layout
 from af_predictor.model import Ensemble, MinMaxScaler
@@ -134,11 +135,7 @@ def save_model(model: PredictorModel, path: str | Path) -> Path:
     for name, scaler in (("x", model.x_scaler), ("y", model.y_scaler)):
         arrays[f"{name}_lo"] = np.ascontiguousarray(scaler.lo, dtype="<f8")
         arrays[f"{name}_hi"] = np.ascontiguousarray(scaler.hi, dtype="<f8")
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(save(arrays, metadata=_metadata(model, arrays)))
-    tmp.replace(path)
-    return path
+    return write_atomic(path, save(arrays, metadata=_metadata(model, arrays)))
 
 
 def _header(path: Path, raw: bytes) -> dict[str, Any]:

@@ -8,6 +8,7 @@ they cannot cover a curve.
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +19,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+
+from af_core.files import write_atomic
 
 ROWS = (("accuracy", "accuracy"), ("angle_rmse_deg", "angle RMSE (deg)"), ("effect_rmse_cm", "effect RMSE (cm)"))
 FORMATS = ("png", "svg", "pdf")
@@ -35,7 +38,9 @@ def save_figure(fig: Figure, path: str | Path) -> Path:
     png = Path(path).with_suffix(".png")
     with matplotlib.rc_context(STYLE):
         for suffix in FORMATS:
-            fig.savefig(png.with_suffix(f".{suffix}"), dpi=PNG_DPI, metadata=_METADATA[suffix])
+            drawn = io.BytesIO()  # drawn in memory, then written whole: a full disk leaves no half figure
+            fig.savefig(drawn, format=suffix, dpi=PNG_DPI, metadata=_METADATA[suffix])
+            write_atomic(png.with_suffix(f".{suffix}"), drawn.getvalue())
     plt.close(fig)
     return png
 

@@ -22,6 +22,7 @@ import argparse
 
 from af_core.arguments import existing_file, output_dir
 from af_core.cli import UsageError
+from af_core.files import write_atomic
 from af_core.topics import REPORT_AXIS_DEG
 from af_predictor.commands.data import add_input_arguments, load_dataset
 
@@ -92,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     print(selection.summary(), flush=True)
     results = evaluate(model, selection.data, setting)
     results["windows"] = selection.to_json()
-    (out / "results.json").write_text(json.dumps(results, indent=1, allow_nan=False) + "\n")
+    write_atomic(out / "results.json", json.dumps(results, indent=1, allow_nan=False) + "\n")
     write_csv(results, out / "results.csv")
     plot_results(results, out / "results.png")
     print(_summary(results))
