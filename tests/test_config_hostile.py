@@ -15,6 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from af_core import launcher
+from af_core.launcher import config
 
 AF = str(Path(sys.prefix) / "bin" / "af")
 FUZZ = settings(
@@ -62,7 +63,7 @@ def test_every_hostile_config_of_the_corpus_is_refused_with_a_message(tmp_path, 
 def test_paths_that_are_no_config_file_are_refused_unread(tmp_path, memory_limit):
     os.mkfifo(tmp_path / "fifo")
     with open(tmp_path / "huge.yaml", "wb") as sparse:
-        sparse.truncate(launcher.MAX_CONFIG_BYTES + 1)
+        sparse.truncate(config.MAX_CONFIG_BYTES + 1)
     for path, message in [
         (Path("/dev/zero"), "not a regular file"),
         (tmp_path / "fifo", "not a regular file"),
@@ -71,13 +72,13 @@ def test_paths_that_are_no_config_file_are_refused_unread(tmp_path, memory_limit
         (tmp_path / "absent.yaml", "does not exist"),
     ]:
         with pytest.raises(launcher.ConfigError, match=message):
-            launcher.load_config(path)
+            config.load_config(path)
 
 
 def test_plain_tags_and_anchors_without_aliases_still_load(tmp_path):
     path = tmp_path / "graph.yaml"
     path.write_text("launcher: &l\n  ros__parameters:\n    trials: !!int 2\n    model: !!str ''\n")
-    assert launcher.load_config(path) == {"launcher": {"trials": 2, "model": ""}}
+    assert config.load_config(path) == {"launcher": {"trials": 2, "model": ""}}
 
 
 @pytest.mark.parametrize("command", ["up", "graph"])

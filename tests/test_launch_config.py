@@ -10,9 +10,10 @@ from pathlib import Path
 import pytest
 
 from af_core import launcher
+from af_core.declaration import Topic
+from af_core.launcher import supervision
 
 AF = str(Path(sys.prefix) / "bin" / "af")
-SRC = Path(__file__).resolve().parents[1] / "src"
 
 
 def _af(*args: str) -> subprocess.CompletedProcess:
@@ -29,6 +30,10 @@ def _af(*args: str) -> subprocess.CompletedProcess:
         ("launcher:\n  ros__parameters:\n    on_exit: stop\n", "unknown parameter 'on_exit'"),
         ("/**:\n  ros__parameters:\n    no_such_parameter: 1\n", "unknown parameter 'no_such_parameter'"),
         ("sim_node:\n  study: multi\n", "'sim_node': expected exactly 'ros__parameters:'"),
+        # Values of the wrong type or outside their check, as the node itself would refuse them.
+        ("sim_node:\n  ros__parameters:\n    seed: '7'\n", "bad parameter 'seed': expected an integer, got '7'"),
+        ("/**:\n  ros__parameters:\n    study: mult\n", "bad parameter 'study': must be one of"),
+        ("sim_node:\n  ros__parameters:\n    realtime_factor: 1\n", "bad parameter 'realtime_factor'"),
         (
             "launcher:\n  ros__parameters:\n    heartbeat_timeout_s: -1.0\n",
             "'heartbeat_timeout_s' must be a number >= 0",
@@ -61,7 +66,7 @@ def test_af_graph_prints_nodes_parameters_topics_and_types():
     assert "pub   /af/observer_m90/detections  [af_msgs/msg/Detection]" in out
     assert "sub   /af/observer_m90/color/image_raw  [sensor_msgs/msg/Image]" in out
     assert "pub   /af/trial_events  [af_msgs/msg/TrialEvent]" in out
-    assert "param viewpoint_deg = -90" in out and "param lockstep_cameras = '0,-90'" in out
+    assert "param viewpoint_deg = -90" in out and "param lockstep_cameras = [0, -90]" in out
     assert "/lib/af_perception/detector_node" in out
     # In lockstep the depth detectors, the end of the perception pipeline, acknowledge each tick.
     assert "param lockstep_ack = 'detections'" in out
@@ -74,9 +79,8 @@ def test_source_both_runs_a_sim_and_a_depth_detector_per_observer_on_one_topic(t
     assert set(detectors) == {"detector_0", "sim_detector_0", "detector_90", "sim_detector_90"}
     assert detectors["sim_detector_90"]["source"] == "sim" and detectors["detector_90"]["source"] == "depth"
     assert [n.name for n in graph.nodes if n.kind == "camera"] == ["camera_0", "camera_90"]
-    publishers = [
-        n.name for n in graph.nodes if ("/af/observer_90/detections", "af_msgs/msg/Detection") in n.topics([0, 90])[0]
-    ]
+    detections = Topic("/af/observer_90/detections", "af_msgs/msg/Detection")
+    publishers = [n.name for n in graph.nodes if detections in n.topics().publishes]
     assert publishers == ["sim_detector_90", "detector_90"]
     model = tmp_path / "m.afm"
     model.write_bytes(b"x")
@@ -99,15 +103,9 @@ def test_the_default_config_is_valid_and_the_sim_node_starts_last(tmp_path):
     assert [n.name for n in graph.nodes] == ["detector_0", "af_transformer", "af_predictor", "af_recorder", "sim_node"]
 
 
-def _declared(source: Path) -> set[str]:
-    text = source.read_text()
-    names = set(re.findall(r"declare\(\s*self,\s*\"(\w+)\"", text))
-    return names | set(re.findall(r"declare_parameter\(\s*\"(\w+)\"", text))
-
-
 def test_each_node_is_supervised_by_its_own_policy(tmp_path):
     graph = launcher.build_graph(None, {"observers": "0", "record": str(tmp_path / "bag"), "trials": 1})
-    policies = {node.name: launcher.node_policy(node, graph.settings) for node in graph.nodes}
+    policies = {node.name: supervision.node_policy(node, graph.settings) for node in graph.nodes}
     assert {name: p.respawn for name, p in policies.items()} == {
         "detector_0": 3,
         "af_transformer": 3,
@@ -117,18 +115,11 @@ def test_each_node_is_supervised_by_its_own_policy(tmp_path):
     assert {name for name, p in policies.items() if p.done_on_success} == {"sim_node"}
     assert {(p.heartbeat_timeout_s, p.first_heartbeat_s) for p in policies.values()} == {(30.0, 120.0)}
     stop = launcher.build_graph(None, {"observers": "0", "on_node_exit": "stop"})
-    assert {launcher.node_policy(node, stop.settings).respawn for node in stop.nodes} == {0}
-
-
-@pytest.mark.parametrize("kind", sorted(launcher.NODE_KINDS))
-def test_parameter_table_matches_what_the_node_declares(kind):
-    node_kind = launcher.NODE_KINDS[kind]
-    assert _declared(SRC / node_kind.source) == set(node_kind.parameters)
-    assert node_kind.path().exists(), node_kind.path()
+    assert {supervision.node_policy(node, stop.settings).respawn for node in stop.nodes} == {0}
 
 
 def test_start_up_times_out_only_when_no_further_subscription_comes_up():
-    progress = launcher.StartupProgress(timeout_s=2.0)
+    progress = supervision.StartupProgress(timeout_s=2.0)
     # Forty nodes on a loaded machine: one more subscription matched every 1.5 s, 60 s in all, never stalled.
     assert not any(progress.stalled(matched, 1.5 * matched) for matched in range(40))
     assert not progress.stalled(39, 58.5 + 1.9)

@@ -10,7 +10,8 @@ import os
 import pytest
 
 from af_core import launcher
-from af_core.launcher import Console, LiveState
+from af_core.launcher import Console
+from af_core.launcher.live import LiveState
 
 
 def test_two_models_show_side_by_side_af_first_with_their_own_accuracy():

@@ -146,9 +146,9 @@ subprocess.run([sys.executable, "-c", {grandchild!r}])
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_a_node_stops_cleanly_on_sigint_and_sigterm(processes, sig):
-    from af_core.launcher import NODE_KINDS
+    from af_core.declaration import node_kinds
 
-    argv = [str(NODE_KINDS["transformer"].path()), "--ros-args", "-r", "__node:=af_transformer"]
+    argv = [str(node_kinds()["transformer"].path()), "--ros-args", "-r", "__node:=af_transformer"]
     node = processes.start("transformer", argv)
     # Its heartbeat comes from its executor: once it beats, the node spins.
     assert wait_until(lambda: node.lifeline.read_beats() is not None, timeout=60), node.log_tail()

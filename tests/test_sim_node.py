@@ -27,7 +27,8 @@ def start_sim(processes, **params):
         "start_delay": 3.0,
         # The probe subscribes after the sim starts: without this the first ticks could go out before it matched
         # (and a volatile subscription drops what was published before its own side of the match: start_delay).
-        "wait_for_subscribers": "/af/world_state=1,/af/trial_events=1",
+        "wait_for_topics": "[/af/world_state, /af/trial_events]",
+        "wait_for_counts": "[1, 1]",
         **params,
     }.items():
         args += ["-p", f"{name}:={value}"]
@@ -92,7 +93,7 @@ def test_one_trial_schedule_publishes_clock_states_and_events(processes, rclpy_c
 
 
 def test_lockstep_advances_with_a_camera_that_echoes_camera_info(processes, rclpy_context):
-    sim = start_sim(processes, lockstep_cameras="0", camera_timeout=5.0, seed=3)
+    sim = start_sim(processes, lockstep_cameras="[0]", camera_timeout=5.0, seed=3)
     probe = Probe(rclpy_context, echo_viewpoint=0)
     assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
     # In lockstep no tick is lost: every world state of the trial arrived, in order.
@@ -109,21 +110,21 @@ def test_lockstep_advances_with_a_camera_that_echoes_camera_info(processes, rclp
 
 
 def test_lockstep_on_detections_counts_depth_detections_only(processes, rclpy_context):
-    sim = start_sim(processes, lockstep_cameras="0", lockstep_ack="detections", camera_timeout=5.0, on_done="exit")
+    sim = start_sim(processes, lockstep_cameras="[0]", lockstep_ack="detections", camera_timeout=5.0, on_done="exit")
     probe = Probe(rclpy_context, echo_viewpoint=0, echo_source="depth")
     assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
     assert [s.tick for s in probe.states] == list(range(1, 22))
     assert sim.popen.wait(timeout=30) == 0 and "0 missing frames" in sim.log_tail(), sim.log_tail()
     probe.node.destroy_node()
     # Simulator-source detections do not depend on rendering: they acknowledge nothing.
-    sim = start_sim(processes, lockstep_cameras="0", lockstep_ack="detections", camera_timeout=0.2, on_done="exit")
+    sim = start_sim(processes, lockstep_cameras="[0]", lockstep_ack="detections", camera_timeout=0.2, on_done="exit")
     probe = Probe(rclpy_context, echo_viewpoint=0, echo_source="sim")
     assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
     assert sim.popen.wait(timeout=30) == 0 and "21 missing frames" in sim.log_tail(), sim.log_tail()
 
 
 def test_lockstep_without_cameras_times_out_instead_of_hanging(processes, rclpy_context):
-    sim = start_sim(processes, lockstep_cameras="30", camera_timeout=0.1, on_done="exit")
+    sim = start_sim(processes, lockstep_cameras="[30]", camera_timeout=0.1, on_done="exit")
     probe = Probe(rclpy_context)
     assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
     assert sim.popen.wait(timeout=30) == 0
@@ -148,7 +149,9 @@ def test_shuffled_schedule_holds_the_same_trials_in_a_seeded_order():
 
 
 def test_awaited_subscribers_hold_the_first_trial_until_they_match(processes, rclpy_context):
-    sim = start_sim(processes, start_delay=2.0, realtime_factor=0.0, wait_for_subscribers="/af/world_state=1")
+    sim = start_sim(
+        processes, start_delay=2.0, realtime_factor=0.0, wait_for_topics="[/af/world_state]", wait_for_counts="[1]"
+    )
     time.sleep(6.0)  # far past start-up: without a subscriber the sim must still be waiting
     probe = Probe(rclpy_context)
     assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
@@ -157,6 +160,7 @@ def test_awaited_subscribers_hold_the_first_trial_until_they_match(processes, rc
 
 
 def test_awaited_subscribers_on_a_topic_the_sim_does_not_publish_exit_2(processes):
-    sim = start_sim(processes, wait_for_subscribers="/af/detections=1")
+    sim = start_sim(processes, wait_for_topics="[/af/detections]", wait_for_counts="[1]")
     assert sim.popen.wait(timeout=60) == 2
-    assert "/af/detections=1" in sim.log_tail() and "/af/world_state" in sim.log_tail(), sim.log_tail()
+    assert "bad parameter 'wait_for_topics'" in sim.log_tail(), sim.log_tail()
+    assert "/af/detections" in sim.log_tail() and "/af/world_state" in sim.log_tail(), sim.log_tail()

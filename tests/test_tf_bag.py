@@ -83,7 +83,8 @@ def recorded(tmp_path_factory):
             "sim_node",
             [PYTHON, "-m", "af_sim.sim_node", "--ros-args", "-p", f"study:={STUDY}", "-p", "actions:=push",
              "-p", "objects:=vertical_cylinder", "-p", "realtime_factor:=1.0", "-p", "on_done:=exit",
-             "-p", "wait_for_subscribers:=/af/world_state=3,/af/gripper_pose=1,/tf=1", "-p", "start_delay:=2.0"],
+             "-p", "wait_for_topics:=[/af/world_state, /af/gripper_pose, /tf]", "-p", "wait_for_counts:=[3, 1, 1]",
+             "-p", "start_delay:=2.0"],
         )  # fmt: skip
         assert sim.popen.wait(timeout=120) == 0, sim.log_tail()
         wait_until(lambda: False, 3.0)  # the cameras render the last tick after the sim ended

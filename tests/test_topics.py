@@ -45,8 +45,7 @@ def test_parse_observer_name_rejects_garbage():
         topics.parse_observer_name("camera_3")
 
 
-def test_viewpoint_parameter():
-    assert topics.viewpoint_parameter([0, -180, 30]) == [0, 180, 30]
-    for bad in ([], [45], [0, 360]):
-        with pytest.raises(ValueError, match="bad parameter 'viewpoints'"):
-            topics.viewpoint_parameter(bad)
+def test_distinct_viewpoints():
+    assert topics.distinct_viewpoints([0, -180, 30]) and topics.distinct_viewpoints([])
+    for bad in ([45], [0, 360], [180, -180]):
+        assert not topics.distinct_viewpoints(bad), bad

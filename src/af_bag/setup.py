@@ -18,6 +18,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": ["recorder_node = af_bag.recorder_node:main"],
+        "af.nodes": [
+            "recorder = af_bag.recorder_declaration:RECORDER",
+        ],
         "af.commands": [
             "bag = af_bag.commands.bag",
             "record = af_bag.commands.record",

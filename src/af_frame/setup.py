@@ -18,5 +18,8 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": ["transformer_node = af_frame.transformer_node:main"],
+        "af.nodes": [
+            "transformer = af_frame.transformer_declaration:TRANSFORMER",
+        ],
     },
 )

@@ -21,6 +21,10 @@ setup(
             "camera_node = af_perception.camera_node:main",
             "detector_node = af_perception.detector_node:main",
         ],
+        "af.nodes": [
+            "camera = af_perception.camera_declaration:CAMERA",
+            "detector = af_perception.detector_declaration:DETECTOR",
+        ],
         "af.commands": [
             "perceive = af_perception.commands.perceive",
             "perception-errors = af_perception.commands.perception_errors",

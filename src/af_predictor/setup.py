@@ -18,6 +18,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": ["predictor_node = af_predictor.node:main"],
+        "af.nodes": [
+            "predictor = af_predictor.predictor_declaration:PREDICTOR",
+        ],
         "af.commands": [
             "train = af_predictor.commands.train_model",
             "eval = af_predictor.commands.eval_model",

@@ -18,6 +18,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": ["sim_node = af_sim.sim_node:main"],
+        "af.nodes": [
+            "sim = af_sim.sim_declaration:SIM",
+        ],
         "af.commands": ["trial = af_sim.commands.trial"],
     },
 )

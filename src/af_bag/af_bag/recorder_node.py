@@ -22,17 +22,12 @@ from rclpy.parameter import Parameter
 
 from af_bag import qos
 from af_bag.errors import BagError
-from af_bag.reader import topic_matcher
+from af_bag.recorder_declaration import RECORDER, chooser
 from af_bag.recording import Recording, RecordingSummary
 from af_bag.schema import message_class
-from af_bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
+from af_bag.writer import BagWriter
 from af_core import topics as af_topics
-from af_core.node import declare, run
-
-TAKE_BATCH = 64
-"""Messages a callback takes after its own from the same subscription (bounded, so timers and other topics
-still get their turn); parameter ``take_batch``."""
-IMAGE_TYPES = frozenset({"sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"})
+from af_core.node import declare_parameters, run
 
 
 def default_output() -> str:
@@ -54,23 +49,13 @@ def trial_start_detector(trial_topic: str):
 
 class RecorderNode(Node):
     def __init__(self, overrides: Sequence[Parameter] = ()):
-        super().__init__("af_recorder", parameter_overrides=list(overrides))
-        self.output = declare(self, "output", "", "bag directory to create (default: af_<date>-<time>)")
-        self.include = declare(self, "topics", af_topics.RECORDED_BY_DEFAULT, "comma-separated topic patterns")
-        self.exclude = declare(self, "exclude", "", "comma-separated topic patterns never recorded")
-        self.images = declare(self, "images", False, "also record sensor_msgs Image topics that match")
-        period = declare(self, "discovery_period", 0.5, "seconds between looks for new topics")
-        self.depth = declare(self, "depth", 1000, "subscription history depth per topic")
-        max_bag_mb = declare(self, "max_bag_size_mb", 0.0, "start a new file past this size, MB (0: never)")
-        split_on_trial = declare(self, "split_on_trial", False, "start a new file at every TrialEvent START")
-        queue_mb = declare(self, "max_queue_mb", 256.0, "bound of the writer queue, MB; beyond it messages drop")
-        flush_period = declare(self, "flush_period", 0.5, "seconds between flushes to disk (what SIGKILL loses)")
-        chunk_kb = declare(self, "chunk_size_kb", DEFAULT_CHUNK_SIZE // 1024, "mcap chunk size, KiB")
-        duration = declare(self, "duration", 0.0, "stop after this many seconds (0: until SIGINT/SIGTERM)")
-        self.take_batch = declare(
-            self, "take_batch", TAKE_BATCH, "messages a callback also takes when more wait (0: one per executor round)"
-        )
-        self._validate(period, max_bag_mb, queue_mb, flush_period, chunk_kb, duration)
+        super().__init__(RECORDER.node_name, parameter_overrides=list(overrides))
+        values = declare_parameters(self, RECORDER)
+        self.output, self.include, self.exclude = values["output"], values["topics"], values["exclude"]
+        self.images, self.depth, self.take_batch = values["images"], values["depth"], values["take_batch"]
+        max_bag_mb, chunk_kb, queue_mb = values["max_bag_size_mb"], values["chunk_size_kb"], values["max_queue_mb"]
+        flush_period, split_on_trial = values["flush_period"], values["split_on_trial"]
+        period, duration = values["discovery_period"], values["duration"]
 
         self.output = self.output or default_output()
         self.trial_topic = af_topics.TRIAL_EVENTS
@@ -86,8 +71,7 @@ class RecorderNode(Node):
             flush_period=flush_period,
             is_trial_start=trial_start_detector(self.trial_topic) if split_on_trial else None,
         )
-        self._wanted = topic_matcher(self.include)
-        self._unwanted = topic_matcher(self.exclude) if self.exclude.strip() else lambda name: False
+        self.wanted = chooser(values)
         self._recorded: dict[str, Any] = {}
         self._publisher_counts: dict[str, int] = {}
         self._skipped: set[str] = set()
@@ -99,28 +83,6 @@ class RecorderNode(Node):
         if duration > 0:
             self.create_timer(duration, lambda: self.context.try_shutdown())
         self.get_logger().info(f"recording {self.include!r} into {self.output}")
-
-    def _validate(self, period, max_bag_mb, queue_mb, flush_period, chunk_kb, duration) -> None:
-        problems = [
-            f"{name} must be {rule}, got {value}"
-            for name, value, ok, rule in (
-                ("discovery_period", period, period > 0, "> 0"),
-                ("depth", self.depth, self.depth >= 1, ">= 1"),
-                ("max_bag_size_mb", max_bag_mb, max_bag_mb >= 0, ">= 0"),
-                ("max_queue_mb", queue_mb, queue_mb > 0, "> 0"),
-                ("flush_period", flush_period, flush_period > 0, "> 0"),
-                ("chunk_size_kb", chunk_kb, chunk_kb >= 1, ">= 1"),
-                ("duration", duration, duration >= 0, ">= 0"),
-                ("take_batch", self.take_batch, self.take_batch >= 0, ">= 0"),
-                ("topics", self.include, bool(self.include.strip()), "at least one pattern"),
-            )
-            if not ok
-        ]
-        if problems:
-            raise ValueError("recorder parameters: " + "; ".join(problems))
-
-    def wanted(self, name: str, type_name: str) -> bool:
-        return self._wanted(name) and not self._unwanted(name) and (self.images or type_name not in IMAGE_TYPES)
 
     def discover(self) -> None:
         """Subscribe to every new matching topic that has a publisher (its QoS decides ours)."""

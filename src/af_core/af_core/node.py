@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import array
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
 from af_core import lifeline, ros_env
+from af_core.declaration import NodeKind
 
 MATCH_SETTLE_S = 1.0
 """Seconds a publisher waits after its subscriptions matched before it publishes what nobody may miss: a match is
@@ -14,20 +16,38 @@ seen by the two sides at different times, and a volatile subscription drops what
 side matched (measured: a sim that published at once lost its first ticks, or all of a fast trial)."""
 
 
-def declare(node: Any, name: str, default: Any, description: str, *, read_only: bool = False) -> Any:
-    """Declare a typed parameter with a description and return its value.
+def declare_parameters(node: Any, kind: NodeKind) -> dict[str, Any]:
+    """Declare every parameter of ``kind``'s table on ``node`` (type, description, read-only) and return their
+    values, checked against the table.
 
-    The parameter type is the type of ``default`` (bool, int, float, str or a list of one of them); an override
-    of another type raises ``ValueError`` naming the parameter, which :func:`run` turns into exit code 2.
+    An override of another type, or a value outside its check, raises ``ValueError`` naming the parameter, which
+    :func:`run` turns into exit code 2.
     """
     from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.exceptions import ParameterException
+    from rclpy.parameter import Parameter
 
-    descriptor = ParameterDescriptor(description=description, read_only=read_only)
-    try:
-        return node.declare_parameter(name, default, descriptor).value
-    except ParameterException as error:
-        raise ValueError(f"bad parameter {name!r}: {error}") from None
+    arrays = {bool: Parameter.Type.BOOL_ARRAY, int: Parameter.Type.INTEGER_ARRAY}
+    arrays.update({float: Parameter.Type.DOUBLE_ARRAY, str: Parameter.Type.STRING_ARRAY})
+    values: dict[str, Any] = {}
+    for parameter in kind.parameters:
+        default = parameter.default_for(values)
+        descriptor = ParameterDescriptor(description=parameter.description, read_only=parameter.read_only)
+        # An empty list says nothing of its elements (rclpy takes it for bytes): such a parameter is declared by
+        # its type alone, then set to the empty list, which rclpy allows only for one that is not read-only.
+        empty = default == [] and parameter.element is not None
+        initial = arrays[parameter.element] if empty else default
+        try:
+            value = node.declare_parameter(parameter.name, initial, descriptor).value
+            if value is None:
+                node.set_parameters([Parameter(parameter.name, initial, [])])
+                value = []
+        except ParameterException as error:
+            raise ValueError(f"bad parameter {parameter.name!r}: {error}") from None
+        if isinstance(value, (tuple, array.array)):
+            value = list(value)  # ROS arrays come back as tuples or array.array
+        values[parameter.name] = parameter.value(value)
+    return values
 
 
 def reliable_qos(depth: int) -> Any:

@@ -59,16 +59,10 @@ def observer_topic(viewpoint_deg: float, leaf: str) -> str:
     return f"{NAMESPACE}/{observer_name(viewpoint_deg)}/{leaf.strip('/')}"
 
 
-def viewpoint_parameter(values: list[int], name: str = "viewpoints") -> list[int]:
-    """Validate a node's list-of-viewpoints parameter: distinct viewpoints of :data:`VIEWPOINTS_DEG`, at least
-    one, returned canonical (``-180 -> 180``); raises ``ValueError`` naming the parameter."""
+def distinct_viewpoints(values) -> bool:
+    """Whether ``values`` (degrees) name distinct viewpoints of :data:`VIEWPOINTS_DEG` (``-180`` is ``180``)."""
     canonical = [canonical_viewpoint(value) for value in values]
-    bad = [value for value, k in zip(values, canonical, strict=True) if k not in VIEWPOINTS_DEG]
-    if not values or bad or len(set(canonical)) != len(canonical):
-        raise ValueError(
-            f"bad parameter {name!r}: must list distinct viewpoints from {sorted(VIEWPOINTS_DEG)}, got {list(values)}"
-        )
-    return canonical
+    return all(k in VIEWPOINTS_DEG for k in canonical) and len(set(canonical)) == len(canonical)
 
 
 def parse_viewpoints(text: str) -> list[int]:

@@ -27,10 +27,10 @@ from af_core.node import reliable_qos
 from af_frame.assembly import TrackFailure, TrackKey, TrackWindows, TrialAssembler, TrialInfo
 from af_frame.errors import FrameError
 from af_frame.frames import Frame
+from af_frame.transformer_declaration import TRANSFORMER
 from af_frame.windows import Window, WindowSettings
 from af_msgs.msg import Detection, FrameWindow, TrialEvent
 
-NODE_NAME = "af_transformer"
 INFORMATION_COUNTS = frozenset({"windows_published", "hand_occluded", "object_occluded", "out_of_order"})
 """Counts that describe normal data; every other count is a dropped or unusable input."""
 AXIS_COLOURS = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
@@ -99,53 +99,29 @@ class TransformerNode(Node):
     """Thin adapter around :class:`TrialAssembler`; ``counts`` holds every count by reason."""
 
     def __init__(self) -> None:
-        super().__init__(NODE_NAME)
-        declare = af_node.declare
-        self.viewpoints = topics.viewpoint_parameter(
-            af_node.declare(
-                self, "viewpoints", list(topics.VIEWPOINTS_DEG), "Observer viewpoints to transform, degrees."
-            )
-        )
+        super().__init__(TRANSFORMER.node_name)
+        values = af_node.declare_parameters(self, TRANSFORMER)
+        self.viewpoints = [topics.canonical_viewpoint(k) for k in values["viewpoints"]]
         try:
             settings = WindowSettings(
-                length=declare(self, "window_length", 5, "Hand samples per window (thesis: 5)."),
-                vicinity=af_node.declare(
-                    self, "vicinity", 0.20, "Radius around the object whose entry starts a window, m."
-                ),
-                max_gap=declare(self, "max_gap", 2, "Longest run of missing samples filled by interpolation."),
-                max_filled=declare(self, "max_filled", 2, "Most interpolated samples one window may hold."),
-                min_speed=declare(self, "min_speed", 0.01, "Smallest horizontal entry speed for an AF, m/s."),
+                length=values["window_length"],
+                vicinity=values["vicinity"],
+                max_gap=values["max_gap"],
+                max_filled=values["max_filled"],
+                min_speed=values["min_speed"],
             )
             self.assembler = TrialAssembler(
                 settings,
                 Counter(),
-                object_samples=declare(
-                    self, "object_samples", 5, "First visible object samples whose median is the frame origin."
-                ),
-                end_grace_s=af_node.declare(
-                    self, "end_grace_s", 0.5, "Wait after a trial END for detections in flight, s."
-                ),
-                unknown_trial_timeout_s=declare(
-                    self, "unknown_trial_timeout_s", 5.0, "Drop detections of a trial no event announced after, s."
-                ),
-                max_open_trials=af_node.declare(
-                    self, "max_open_trials", 4, "Trials buffered at once; the oldest is ended."
-                ),
+                object_samples=values["object_samples"],
+                end_grace_s=values["end_grace_s"],
+                unknown_trial_timeout_s=values["unknown_trial_timeout_s"],
+                max_open_trials=values["max_open_trials"],
             )
         except FrameError as error:  # the library names the setting: same name as the parameter
             raise ValueError(f"bad parameter: {error}") from None
-        depth = declare(self, "queue_depth", 100, "Reliable keep-last depth of the subscriptions.")
-        self.marker_length = af_node.declare(
-            self, "marker_length", 0.10, "Length of the action-frame marker arrows, m."
-        )
-        summary_period = af_node.declare(
-            self, "summary_period_s", 10.0, "Period of the count log line and /diagnostics, s."
-        )
-        for name, value in (("queue_depth", depth), ("marker_length", self.marker_length)):
-            if not value > 0:
-                raise ValueError(f"bad parameter {name!r}: must be > 0, got {value!r}")
-        if not (math.isfinite(summary_period) and summary_period > 0):
-            raise ValueError(f"bad parameter 'summary_period_s': must be a finite number > 0 s, got {summary_period!r}")
+        depth, self.marker_length = values["queue_depth"], values["marker_length"]
+        summary_period = values["summary_period_s"]
         self.counts = self.assembler.counts
 
         self._window_publishers = {
@@ -172,7 +148,7 @@ class TransformerNode(Node):
         self.report = CountReport(
             self,
             self.counts,
-            name=NODE_NAME,
+            name=TRANSFORMER.node_name,
             what="inputs",
             information=INFORMATION_COUNTS,
             period=summary_period,

@@ -12,13 +12,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from af_perception.geometry import Pose
+from af_perception.names import DEFAULT_DOWNSAMPLE
 
 KINECT_WIDTH = 640
 KINECT_HEIGHT = 480
 KINECT_HFOV_DEG = 57.0
 KINECT_VFOV_DEG = 43.0
-DEFAULT_DOWNSAMPLE = 4
-"""Default down-sampling factor (160 x 120); docs/perception.md has the error-versus-cost measurements."""
 
 
 @dataclass(frozen=True)

@@ -30,40 +30,22 @@ from af_core import topics
 from af_core.tf import LATCHED_QOS, TF_QOS, transform_stamped
 from af_msgs.msg import WorldState
 from af_perception import camera as camera_model
+from af_perception.camera_declaration import CAMERA
 from af_perception.geometry import Pose
 from af_perception.messages import camera_info, numpy_to_image, pose_message, pose_tuple
 from af_perception.render import Renderer
 from af_perception.scene import SimScene
-from af_perception.sensor import DEFAULT_SENSOR, check_sensor, measure, sensor_rng
+from af_perception.sensor import measure, sensor_rng
 from tf2_msgs.msg import TFMessage
 
 
 class CameraNode(Node):
     def __init__(self):
-        super().__init__("camera_node")
-        viewpoint = af_node.declare(self, "viewpoint_deg", 0, "Observer viewpoint, degrees (multiple of 30).")
-        downsample = af_node.declare(
-            self, "downsample", camera_model.DEFAULT_DOWNSAMPLE, "Kinect image (640x480) down-sampling factor."
-        )
-        study = af_node.declare(
-            self,
-            "study",
-            "multi",
-            "Study: its object set (multi: 2.89 cm cylinder; single: 3 cm) and the pivot of the viewpoints.",
-        )
-        setting = af_node.declare(
-            self, "setting", "", "fixed or variable: with study, the pivot of the viewpoints ('': fixed)."
-        )
-        world_topic = af_node.declare(self, "world_state_topic", topics.WORLD_STATE, "WorldState input topic.")
-        self.follow_head = af_node.declare(
-            self, "follow_head", True, "Viewpoint 0 only: render from the actor's head as it moves (false: fixed)."
-        )
-        self.sensor = check_sensor(
-            af_node.declare(self, "sensor", DEFAULT_SENSOR, "Depth sensor: kinect (noise, holes) or ideal (exact).")
-        )
-        self.sensor_seed = af_node.declare(self, "sensor_seed", 0, "Seed of the sensor noise (with trial, tick).")
-        if topics.canonical_viewpoint(viewpoint) != viewpoint or viewpoint % 30:
-            raise ValueError(f"viewpoint_deg must be one of {sorted(topics.VIEWPOINTS_DEG)}, got {viewpoint}")
+        super().__init__(CAMERA.node_name)
+        values = af_node.declare_parameters(self, CAMERA)
+        viewpoint, downsample, study = values["viewpoint_deg"], values["downsample"], values["study"]
+        setting, world_topic = values["setting"], values["world_state_topic"]
+        self.follow_head, self.sensor, self.sensor_seed = values["follow_head"], values["sensor"], values["sensor_seed"]
         self.viewpoint = viewpoint
         self.camera = camera_model.kinect(downsample)
         self.scene = SimScene(study, setting)

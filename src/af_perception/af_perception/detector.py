@@ -19,16 +19,12 @@ from af_perception import kernels
 from af_perception.camera import CameraModel
 from af_perception.geometry import Pose
 from af_perception.gripper import FreeSpace, GripperModel, find_wrist, fit_gripper
+from af_perception.names import GREEN_BANDS as GREEN_BANDS  # the detector's colours, from their home
+from af_perception.names import MIN_BLOB_PIXELS, HsvBand
+from af_perception.names import RED_BANDS as RED_BANDS
+from af_perception.names import WRIST_BANDS as WRIST_BANDS
 from af_perception.shapes import ShapePrior, centre_estimate
 
-HsvBand = tuple[tuple[int, int, int], tuple[int, int, int]]
-"""``((h_low, s_low, v_low), (h_high, s_high, v_high))`` in OpenCV's HSV (H 0..180, S and V 0..255)."""
-
-RED_BANDS: tuple[HsvBand, ...] = (((0, 120, 60), (10, 255, 255)), ((170, 120, 60), (180, 255, 255)))
-GREEN_BANDS: tuple[HsvBand, ...] = (((40, 120, 60), (85, 255, 255)),)
-WRIST_BANDS: tuple[HsvBand, ...] = (((100, 4, 40), (140, 40, 170)),)
-"""af_sim's dark grey (0.45, 0.45, 0.47): a faint blue that the robot's white and light grey parts, the table and
-the floor (all exactly neutral, saturation 0) do not have."""
 HAND_REACH = 0.5
 """A gripper further than this (m) from the object is not the acting one: every action starts within 45 cm."""
 DEPTH_GATE = 0.15
@@ -51,7 +47,7 @@ class Target:
 
 @dataclass(frozen=True)
 class DetectorSettings:
-    min_blob_pixels: int = 4
+    min_blob_pixels: int = MIN_BLOB_PIXELS
     """Connected colour regions smaller than this are noise."""
     min_points: int = 3
     """Fewer back-projected points than this and the target counts as not visible."""

@@ -22,18 +22,15 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 
 from af_core import node as af_node
-from af_core import topics
 from af_msgs.msg import Detection, WorldState
 from af_perception import kernels
 from af_perception.detector import (
-    GREEN_BANDS,
-    RED_BANDS,
-    WRIST_BANDS,
     DetectorSettings,
     ObjectMemory,
     Target,
     detect,
 )
+from af_perception.detector_declaration import DETECTOR
 from af_perception.geometry import Pose
 from af_perception.gripper import GripperModel
 from af_perception.ground_truth import ground_truth
@@ -44,26 +41,18 @@ from af_perception.messages import (
     pose_from_message,
     pose_tuple,
 )
-from af_perception.pipeline import PERCEPTIONS
 from af_perception.scene import SimScene, object_prior
-from af_perception.shapes import KINDS, ShapePrior
+from af_perception.shapes import ShapePrior
 from af_perception.thesis_detector import detect_thesis
 
-SOURCES = ("depth", "sim")
 PENDING = 10
 """Colour or depth images waiting for their partner (by stamp); older ones are dropped as unmatched."""
 LOG_PERIOD = 5.0
 
 
-def flatten_bands(bands) -> list[int]:
-    return [int(v) for low, high in bands for v in (*low, *high)]
-
-
-def parse_bands(name: str, values) -> tuple:
-    """HSV bands from a flat parameter ``[h, s, v, h, s, v, ...]`` (6 numbers per band, low then high)."""
-    values = list(values)
-    if not values or len(values) % 6 or any(not 0 <= v <= 255 for v in values):
-        raise ValueError(f"{name} must be 6 numbers per HSV band (h s v low, h s v high; 0..255), got {values}")
+def parse_bands(values: list[int]) -> tuple:
+    """HSV bands from a flat parameter ``[h, s, v, h, s, v, ...]`` (6 numbers per band, low then high; checked by
+    the declaration)."""
     return tuple((tuple(values[i : i + 3]), tuple(values[i + 3 : i + 6])) for i in range(0, len(values), 6))
 
 
@@ -73,64 +62,23 @@ def stamp_ns(stamp) -> int:
 
 class DetectorNode(Node):
     def __init__(self):
-        super().__init__("detector_node")
-        declare = af_node.declare
-        vp = declare(self, "viewpoint_deg", 0, "Observer viewpoint, degrees (names the topics and the frame).")
-        if topics.canonical_viewpoint(vp) != vp or vp % 30:
-            raise ValueError(f"viewpoint_deg must be one of {sorted(topics.VIEWPOINTS_DEG)}, got {vp}")
-        self.viewpoint = vp
-        self.source = declare(self, "source", "depth", "depth: colour blobs in RGB-D images; sim: ground truth.")
-        if self.source not in SOURCES:
-            raise ValueError(f"source must be one of {', '.join(SOURCES)}, got {self.source!r}")
-        self.perception = declare(
-            self, "perception", "model", "Depth detector: model (shape priors, hand model) or thesis (closest points)."
-        )
-        if self.perception not in PERCEPTIONS:
-            raise ValueError(f"perception must be one of {', '.join(PERCEPTIONS)}, got {self.perception!r}")
-        color_topic = declare(self, "color_topic", topics.observer_topic(vp, "color/image_raw"), "rgb8/bgr8 input.")
-        depth_topic = declare(
-            self, "depth_topic", topics.observer_topic(vp, "depth/image_raw"), "32FC1 (m) or 16UC1 (mm) input."
-        )
-        info_topic = declare(self, "camera_info_topic", topics.observer_topic(vp, "camera_info"), "Intrinsics.")
-        out_topic = declare(self, "detections_topic", topics.observer_topic(vp, "detections"), "Output topic.")
-        world_topic = declare(self, "world_state_topic", topics.WORLD_STATE, "WorldState (sim source, auto shape).")
-        self.frame_id = declare(self, "frame_id", topics.observer_name(vp), "Frame of the published positions.")
-        pose_text = declare(
-            self,
-            "camera_pose",
-            "",
-            "Optical frame in the output frame (z up), 'x y z qx qy qz qw'; empty: the simulated viewpoint.",
-        )
-        self.pose_topic = declare(
-            self,
-            "camera_pose_topic",
-            "",
-            "PoseStamped of the optical frame in the output frame per image stamp (a moving camera); "
-            "empty: the fixed camera_pose.",
-        )
-        red = parse_bands("red_hsv", declare(self, "red_hsv", flatten_bands(RED_BANDS), "Object HSV bands."))
-        green = parse_bands("green_hsv", declare(self, "green_hsv", flatten_bands(GREEN_BANDS), "Hand HSV bands."))
-        self.shape = declare(self, "object_shape", "auto", f"auto (from world state) or one of {', '.join(KINDS)}.")
-        radius = declare(self, "object_radius", 0.0289, "Object radius, m (shapes other than auto).")
-        length = declare(self, "object_length", 0.13, "Cylinder length, m (shapes other than auto).")
-        hand_offset = declare(self, "hand_offset", 0.0, "Push the hand estimate back along the ray by this, m.")
-        hand_model = declare(self, "hand_model", True, "Fit af_sim's palm-and-fingers model to the green points.")
-        wrist = parse_bands(
-            "wrist_hsv",
-            declare(self, "wrist_hsv", flatten_bands(WRIST_BANDS), "Wrist HSV bands (the hand model's pivot)."),
-        )
-        use_wrist = declare(
-            self, "hand_wrist", True, "With hand_model: turn the hand about its wrist sphere (no wrist: not placed)."
-        )
-        self.depth_scale = declare(self, "depth_scale", 0.001, "Metres per unit of 16UC1/mono16 depth.")
-        self.tolerance_ns = int(declare(self, "sync_tolerance", 0.0, "Max colour/depth stamp difference, s.") * 1e9)
-        self.study = declare(
-            self, "study", "multi", "Study: simulated object set (auto shape) and viewpoint pivot, multi or single."
-        )
-        setting = declare(self, "setting", "", "fixed or variable: with study, the viewpoint pivot ('': fixed).")
-        settings_min = declare(self, "min_blob_pixels", DetectorSettings.min_blob_pixels, "Smallest blob, pixels.")
-        if self.shape != "auto" and self.shape not in KINDS:
-            raise ValueError(f"object_shape must be auto or one of {', '.join(KINDS)}, got {self.shape!r}")
+        super().__init__(DETECTOR.node_name)
+        values = af_node.declare_parameters(self, DETECTOR)
+        vp = self.viewpoint = values["viewpoint_deg"]
+        self.source, self.perception = values["source"], values["perception"]
+        color_topic, depth_topic = values["color_topic"], values["depth_topic"]
+        info_topic, out_topic = values["camera_info_topic"], values["detections_topic"]
+        world_topic, self.frame_id = values["world_state_topic"], values["frame_id"]
+        pose_text, self.pose_topic = values["camera_pose"], values["camera_pose_topic"]
+        red, green = parse_bands(values["red_hsv"]), parse_bands(values["green_hsv"])
+        self.shape = values["object_shape"]
+        radius, length = values["object_radius"], values["object_length"]
+        hand_offset, hand_model = values["hand_offset"], values["hand_model"]
+        wrist, use_wrist = parse_bands(values["wrist_hsv"]), values["hand_wrist"]
+        self.depth_scale = values["depth_scale"]
+        self.tolerance_ns = int(values["sync_tolerance"] * 1e9)
+        self.study, setting = values["study"], values["setting"]
+        settings_min = values["min_blob_pixels"]
         fixed_prior = ShapePrior(self.shape, radius, length) if self.shape not in ("auto", "none") else ShapePrior()
         self.settings = DetectorSettings(min_blob_pixels=settings_min)
         model = GripperModel() if hand_model else None
@@ -147,10 +95,7 @@ class DetectorNode(Node):
                 self.camera_pose = Pose.from_xyz_quaternion([float(v) for v in pose_text.split()])
             except ValueError as error:
                 raise ValueError(f"camera_pose: {error}") from None
-        memory_s = declare(self, "object_memory", 2.0, "Seconds the object's last position picks the acting hand.")
-        if not memory_s >= 0.0:
-            raise ValueError(f"object_memory must be >= 0 s, got {memory_s}")
-        self.memory, self.memory_trial = ObjectMemory(memory_s), 0
+        self.memory, self.memory_trial = ObjectMemory(values["object_memory"]), 0
         if self.source == "depth" and self.perception == "model":
             kernels.warm_up()  # compiled (or loaded) now, not on the first image of a lockstep tick
         self.drops: Counter[str] = Counter()

@@ -34,9 +34,8 @@ import cv2
 import numpy as np
 
 from af_perception.camera import KINECT_WIDTH, CameraModel
-
-SENSORS = ("kinect", "ideal")
-DEFAULT_SENSOR = "kinect"
+from af_perception.names import DEFAULT_SENSOR as DEFAULT_SENSOR  # the sensors' names, from their home
+from af_perception.names import SENSORS
 
 
 @dataclass(frozen=True)

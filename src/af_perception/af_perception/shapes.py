@@ -27,8 +27,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from af_perception import kernels
+from af_perception.names import SHAPE_KINDS
 
-KINDS = ("none", "sphere", "vertical_cylinder", "horizontal_cylinder")
+KINDS = SHAPE_KINDS
 SPHERE_PUSH = 1 / np.sqrt(2)
 CYLINDER_PUSH = np.sqrt(3) / 2
 MIN_FIT_POINTS = 8

@@ -19,7 +19,6 @@ Run it with ``ros2 run af_predictor predictor_node --ros-args -p model_path:=af_
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 
 import numpy as np
@@ -34,9 +33,9 @@ from af_msgs.msg import FrameWindow, Prediction
 from af_predictor.dataset import WindowError
 from af_predictor.model import configure_torch
 from af_predictor.modelfile import load_model
-from af_predictor.predict import RANGE_MARGIN, EnsemblePrediction, predict_window
+from af_predictor.predict import EnsemblePrediction, predict_window
+from af_predictor.predictor_declaration import PREDICTOR
 
-NODE_NAME = "af_predictor"
 INFORMATION_COUNTS = frozenset({"predictions_published", "other_frame_kind", "other_source", "out_of_range"})
 """Counts that describe normal traffic; every other count is a rejected window."""
 THROTTLE_S = 5.0
@@ -72,39 +71,12 @@ class PredictorNode(Node):
     """Thin adapter around :func:`af_predictor.predict.predict_window`; ``counts`` holds every count by reason."""
 
     def __init__(self) -> None:
-        super().__init__(NODE_NAME)
-        declare = af_node.declare
-        path = declare(self, "model_path", "", "Model file written by 'af train' (required).")
-        viewpoints = declare(self, "viewpoints", list(topics.VIEWPOINTS_DEG), "Observer viewpoints, degrees.")
-        self.strict = af_node.declare(
-            self, "strict_frame_kind", False, "Reject (warn on) windows of the other frame kind."
-        )
-        self.margin = af_node.declare(
-            self, "range_margin", RANGE_MARGIN, "Slack beyond the training range, of its span."
-        )
-        self.window_source = declare(
-            self,
-            "window_source",
-            "",
-            "Predict only windows of this source: sim, depth or model (the model's); '': all.",
-        )
-        depth = declare(self, "queue_depth", 50, "Reliable keep-last depth of subscriptions and publishers.")
-        summary_period = af_node.declare(
-            self, "summary_period_s", 10.0, "Period of the count log line and /diagnostics, s."
-        )
-        if not path:
-            raise ValueError("parameter 'model_path' is required: the model file written by 'af train'")
-        viewpoints = topics.viewpoint_parameter(viewpoints)
-        if not (math.isfinite(self.margin) and self.margin >= 0):
-            raise ValueError(f"bad parameter 'range_margin': must be a finite number >= 0, got {self.margin!r}")
-        if self.window_source not in ("", "sim", "depth", "model"):
-            raise ValueError(
-                f"bad parameter 'window_source': expected '', sim, depth or model, got {self.window_source!r}"
-            )
-        if depth < 1:
-            raise ValueError(f"bad parameter 'queue_depth': must be >= 1, got {depth}")
-        if not (math.isfinite(summary_period) and summary_period > 0):
-            raise ValueError(f"bad parameter 'summary_period_s': must be a finite number > 0 s, got {summary_period!r}")
+        super().__init__(PREDICTOR.node_name)
+        values = af_node.declare_parameters(self, PREDICTOR)
+        path, self.strict, self.margin = values["model_path"], values["strict_frame_kind"], values["range_margin"]
+        self.window_source, depth = values["window_source"], values["queue_depth"]
+        summary_period = values["summary_period_s"]
+        viewpoints = [topics.canonical_viewpoint(k) for k in values["viewpoints"]]
         configure_torch()  # one window at a time: threads only add hand-over latency
         self.model = load_model(path)  # ModelFileError is a ValueError: exit code 2 with the file and the defect
         if self.window_source == "model":

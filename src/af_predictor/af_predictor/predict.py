@@ -9,9 +9,7 @@ import torch
 
 from af_predictor.dataset import encode
 from af_predictor.modelfile import PredictorModel
-
-RANGE_MARGIN = 0.05
-"""Fraction of each input's training span allowed beyond its training min/max before a window is flagged."""
+from af_predictor.predictor_declaration import RANGE_MARGIN
 
 
 def member_outputs(model: PredictorModel, X: np.ndarray) -> np.ndarray:

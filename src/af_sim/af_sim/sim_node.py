@@ -15,7 +15,7 @@ Publishes (all stamped with simulation time, frame ``world``):
 
 Simulation time runs on across trials: each trial starts where the previous one ended (settling included).
 
-Lockstep contract (parameter ``lockstep_cameras``: ``0``, ``[0, 30]`` or ``"0,30"``; empty = free run): after
+Lockstep contract (parameter ``lockstep_cameras``, viewpoints in degrees like ``[0, 30]``; empty = free run): after
 publishing a tick whose WorldState has ``header.stamp`` S, the node waits until every listed viewpoint has
 acknowledged S. With ``lockstep_ack`` ``camera_info`` (default) the acknowledgement is a ``sensor_msgs/CameraInfo``
 on ``/af/observer_<k>/camera_info`` with ``header.stamp`` exactly S (a camera node publishes the CameraInfo of the
@@ -28,10 +28,11 @@ last tick, its settling) is computed right after a tick is published, so it runs
 that tick; the results are the same as stepping after the acknowledgement. In free run the node publishes in
 real time scaled by ``realtime_factor`` (0: as fast as possible).
 
-Start: a message published before a subscription has matched is lost to it, so with ``wait_for_subscribers``
-(``"/af/world_state=2,/af/trial_events=3"``) the first trial waits until those publishers have matched that many
-subscriptions, and then ``start_delay`` more seconds: the subscriber's side of a match can come later, and a
-volatile subscription drops what was published before it. The launcher sets it from the graph it started.
+Start: a message published before a subscription has matched is lost to it, so with ``wait_for_topics`` and
+``wait_for_counts`` (``["/af/world_state", "/af/trial_events"]`` and ``[2, 3]``) the first trial waits until those
+publishers have matched that many subscriptions, and then ``start_delay`` more seconds: the subscriber's side of a
+match can come later, and a volatile subscription drops what was published before it. The launcher sets them from
+the graph it starts. Parameters and topics: :mod:`af_sim.sim_declaration`.
 """
 
 from __future__ import annotations
@@ -43,7 +44,6 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose, PoseStamped
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
@@ -56,10 +56,9 @@ from af_core.tf import LATCHED_QOS, TF_QOS, transform_stamped
 from af_msgs.msg import Detection, TrialEvent, WorldState
 from af_sim import robot, tf_tree
 from af_sim import trial as trials
+from af_sim.sim_declaration import GRIPPER_POSE, OBJECT_POSE, SIM
 from tf2_msgs.msg import TFMessage
 
-GRIPPER_POSE = f"{topics.NAMESPACE}/gripper_pose"
-OBJECT_POSE = f"{topics.NAMESPACE}/object_pose"
 EVENT_QOS = QoSProfile(
     depth=100,
     history=HistoryPolicy.KEEP_LAST,
@@ -69,7 +68,6 @@ EVENT_QOS = QoSProfile(
 STATE_QOS = QoSProfile(depth=50, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 POLL_PERIOD = 0.002
 """Seconds between checks whether the next tick is due (real time reached or all cameras answered)."""
-LOCKSTEP_ACKS = ("camera_info", "detections")
 WAIT_LOG_PERIOD = 10.0
 """Seconds between the warnings while the node waits for subscribers."""
 
@@ -90,28 +88,6 @@ def pose(position, orientation) -> Pose:
     q = msg.orientation
     q.x, q.y, q.z, q.w = (float(v) for v in orientation)
     return msg
-
-
-def viewpoint_list(value) -> list[int]:
-    """Viewpoints from an int, a list of ints or a comma-separated string; empty string: none."""
-    if isinstance(value, int):
-        value = str(value)
-    elif not isinstance(value, str):
-        value = ",".join(str(v) for v in value)
-    return topics.parse_viewpoints(value) if value.strip() else []
-
-
-def subscriber_counts(text: str, published: tuple[str, ...]) -> dict[str, int]:
-    """``'topic=count,...'`` as ``{topic: count}``; raises ``ValueError`` naming a bad entry."""
-    counts: dict[str, int] = {}
-    for entry in (part.strip() for part in text.split(",") if part.strip()):
-        topic, _, count = entry.partition("=")
-        if topic.strip() not in published or not count.strip().isdigit():
-            raise ValueError(
-                f"bad wait_for_subscribers entry {entry!r}: expected topic=count, topic one of {', '.join(published)}"
-            )
-        counts[topic.strip()] = int(count)
-    return counts
 
 
 def parse_list(text: str, accepted: tuple[str, ...], what: str) -> list[str]:
@@ -161,64 +137,28 @@ class _Tick:
 
 class SimNode(Node):
     def __init__(self):
-        super().__init__("sim_node")
-        declare = af_node.declare
-        study = declare(self, "study", "single", "single or multi (object study)")
-        setting = declare(self, "setting", "", "fixed or variable; empty: the study's default for each action")
-        action_text = declare(self, "actions", "", "comma-separated actions; empty: all of the study's")
-        object_text = declare(self, "objects", "", "comma-separated objects; empty: all of the study's")
-        per_combination = declare(self, "trials_per_combination", 1, "trials of every (action, object) pair")
-        seed = declare(self, "seed", 0, "trial k draws its angle and position from seed + k")
-        self.first_trial_id = declare(
-            self, "first_trial_id", 1, "id of the first trial (a schedule run in parts keeps ids and draws unique)"
-        )
-        shuffle = declare(self, "shuffle", False, "run the schedule in a random order drawn from the seed")
-        self.on_done = declare(self, "on_done", "idle", "after the schedule: idle (keep serving) or exit")
-        # Dynamically typed so that 0, [0, 30] and "0,30" all work from the command line.
-        cameras = self.declare_parameter(
-            "lockstep_cameras",
-            "",
-            ParameterDescriptor(
-                description="viewpoints (degrees) whose camera_info to wait for: 0, [0, 30] or '0,30'; empty: free run",
-                dynamic_typing=True,
-            ),
-        ).value
-        self.ack = ack = declare(
-            self, "lockstep_ack", "camera_info", "what acknowledges a tick: camera_info or detections"
-        )
-        self.camera_timeout = declare(
-            self, "camera_timeout", 2.0, "seconds to wait for a camera before a missing frame"
-        )
-        self.realtime_factor = declare(self, "realtime_factor", 1.0, "free run: sim seconds per wall second (0: max)")
-        start_delay = declare(self, "start_delay", 1.0, "wall seconds before the first trial (lets subscribers match)")
-        awaited = declare(
-            self,
-            "wait_for_subscribers",
-            "",
-            "'topic=count,...': start only once each of these publishers has matched that many subscriptions",
-        )
-        if study not in trials.STUDY_ACTIONS:
-            raise ValueError(f"bad study {study!r}: expected one of {', '.join(trials.STUDY_ACTIONS)}")
-        if ack not in LOCKSTEP_ACKS:
-            raise ValueError(f"bad lockstep_ack {ack!r}: expected one of {', '.join(LOCKSTEP_ACKS)}")
-        if self.on_done not in ("idle", "exit"):
-            raise ValueError(f"bad on_done {self.on_done!r}: expected idle or exit")
-        if per_combination < 1 or self.camera_timeout <= 0 or self.realtime_factor < 0 or start_delay < 0:
+        super().__init__(SIM.node_name)
+        values = af_node.declare_parameters(self, SIM)
+        study, setting, seed = values["study"], values["setting"], values["seed"]
+        self.first_trial_id, self.on_done = values["first_trial_id"], values["on_done"]
+        self.ack = ack = values["lockstep_ack"]
+        self.camera_timeout, self.realtime_factor = values["camera_timeout"], values["realtime_factor"]
+        start_delay = values["start_delay"]
+        if len(values["wait_for_topics"]) != len(values["wait_for_counts"]):
             raise ValueError(
-                "trials_per_combination must be >= 1, camera_timeout > 0, realtime_factor >= 0 and start_delay >= 0"
+                f"bad parameters 'wait_for_topics' {values['wait_for_topics']} and 'wait_for_counts' "
+                f"{values['wait_for_counts']}: expected a count for each topic"
             )
-        if seed < 0 or self.first_trial_id < 1:
-            raise ValueError(f"bad seed {seed} or first_trial_id {self.first_trial_id}: expected seed >= 0, id >= 1")
-        self.cameras = viewpoint_list(cameras)
+        self.cameras = [topics.canonical_viewpoint(k) for k in values["lockstep_cameras"]]
         try:
             self.schedule = schedule(
                 study,
                 setting,
-                parse_list(action_text, trials.STUDY_ACTIONS[study], "actions"),
-                parse_list(object_text, trials.STUDY_OBJECTS[study], "objects"),
-                per_combination,
+                parse_list(values["actions"], trials.STUDY_ACTIONS[study], "actions"),
+                parse_list(values["objects"], trials.STUDY_OBJECTS[study], "objects"),
+                values["trials_per_combination"],
                 seed + self.first_trial_id - 1,
-                shuffle,
+                values["shuffle"],
             )
         except trials.TrialInputError as error:
             raise ValueError(str(error)) from None
@@ -235,7 +175,9 @@ class SimNode(Node):
         by_topic = {p.topic_name: p for p in (self.clock_pub, self.state_pub, self.joint_pub, self.gripper_pub)}
         by_topic.update({p.topic_name: p for p in (self.object_pub, self.event_pub, self.tf_pub)})
         by_topic.update({p.topic_name: p for p in (self.tf_static_pub, self.description_pub)})
-        self.awaited = [(by_topic[t], n) for t, n in subscriber_counts(awaited, tuple(by_topic)).items()]
+        self.awaited = list(
+            zip((by_topic[t] for t in values["wait_for_topics"]), values["wait_for_counts"], strict=True)
+        )
         self.acknowledged: dict[int, set[int]] = {k: set() for k in self.cameras}
         for viewpoint in self.cameras:
             self.create_subscription(

@@ -1,7 +1,7 @@
 """Print the graph 'af up' would start: nodes, executables, parameters, topics and types; starts nothing.
 
 Takes the same configuration file and options as 'af up' and validates them the same way (exit 2 naming
-the bad key). Topics come from a static table per node kind in af_core.launcher.
+the bad key). Parameters and topics come from each node kind's declaration (the af.nodes entry points).
 
 Examples:
   af graph

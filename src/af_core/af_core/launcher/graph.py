@@ -1,0 +1,210 @@
+"""The graph ``af up`` starts, built from a checked configuration: its nodes, their parameters and topics, and
+the subscriptions the graph needs before the sim may start.
+
+Every node gets the configuration file with ``--ros-args --params-file FILE``, followed by a generated file of its
+own that holds what the command line decides (the viewpoint of a detector, the model of the predictor, ...): ROS
+applies the later file last, so the same configuration works with ``ros2 run`` in a standard ROS 2 installation.
+Nothing here imports rclpy: ``af graph`` and the validation run without ROS.
+"""
+
+from __future__ import annotations
+
+import random
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from af_core import topics
+from af_core.declaration import NodeKind, ParameterError, Topics, node_kinds
+from af_core.launcher import config
+from af_core.launcher.config import ConfigError
+
+MAX_MODELS = 2
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of the graph as it will be started."""
+
+    name: str
+    kind: str
+    viewpoint: int | None
+    overrides: dict[str, Any]
+    """What the launcher decides for this node: its own parameter file."""
+    parameters: dict[str, Any] = field(default_factory=dict)
+    """Everything the node gets: the configuration's matching sections, then the overrides."""
+
+    @property
+    def declaration(self) -> NodeKind:
+        return node_kinds()[self.kind]
+
+    @property
+    def executable(self) -> Path:
+        return self.declaration.path()
+
+    def argv(self, config_path: Path, override_path: Path) -> list[str]:
+        argv = [str(self.executable), "--ros-args", "-r", f"__node:={self.name}"]
+        return [*argv, "--params-file", str(config_path), "--params-file", str(override_path)]
+
+    def topics(self) -> Topics:
+        return self.declaration.topics(self.parameters)
+
+
+@dataclass(frozen=True)
+class Graph:
+    """A validated configuration: the launcher's settings and the nodes in start order (the sim last)."""
+
+    config_path: Path
+    settings: dict[str, Any]
+    viewpoints: list[int]
+    nodes: list[NodeSpec]
+
+    @property
+    def sim(self) -> NodeSpec:
+        return self.nodes[-1]
+
+
+def own_subscriptions(settings: dict[str, Any], viewpoints: list[int]) -> dict[str, int]:
+    """The launcher's own subscriptions (its live view): windows, predictions with a model, trial events."""
+    own = {topics.observer_topic(k, "window"): 1 for k in viewpoints}
+    if settings["model"]:
+        own.update({topics.observer_topic(k, "prediction"): 1 for k in viewpoints})
+    own[topics.TRIAL_EVENTS] = 1
+    return own
+
+
+def readiness(nodes: list[NodeSpec], own: dict[str, int]) -> dict[str, int]:
+    """Subscribers each topic needs: every node's fixed subscriptions, the subscriptions of nodes that subscribe to
+    what appears (the recorder) to what the nodes publish, and the launcher's own (``own``)."""
+    need: dict[str, int] = defaultdict(int, own)
+    declared = [node.topics() for node in nodes]
+    published: dict[str, str] = {}
+    for node_topics in declared:
+        if node_topics.records is None:
+            for topic in node_topics.subscribes:
+                need[topic.name] += 1
+        published.update((t.name, t.type) for t in node_topics.publishes)
+    for node_topics in declared:
+        if node_topics.records is not None:
+            for name, type_name in published.items():
+                if node_topics.records(name, type_name):
+                    need[name] += 1
+    return dict(need)
+
+
+def models(value: Any) -> list[Path]:
+    """The model files of the launcher's ``model`` setting: a path, a comma-separated pair (``af.afm,ef.afm``)
+    or a list; at most :data:`MAX_MODELS` (an AF and an EF model, shown side by side); raises ConfigError."""
+    items = value if isinstance(value, (list, tuple)) else [value]
+    paths = [Path(part.strip()) for item in items for part in str(item or "").split(",") if part.strip()]
+    if len(paths) > MAX_MODELS:
+        raise ConfigError(
+            f"launcher parameter 'model': at most {MAX_MODELS} model files (an AF and an EF model), got {len(paths)}"
+        )
+    return paths
+
+
+def _overrides(settings: dict[str, Any], viewpoints: list[int]) -> list[tuple[str, str, int | None, dict]]:
+    """``(name, kind, viewpoint, overrides)`` of every node but the sim, in start order."""
+    names = config.fixed_names()
+    suffix = config.observer_suffix
+    depth = settings["source"] in ("depth", "both")
+    nodes: list[tuple[str, str, int | None, dict]] = []
+    if depth:
+        nodes += [(f"camera_{suffix(k)}", "camera", k, {"viewpoint_deg": k}) for k in viewpoints]
+    for k in viewpoints:
+        name = f"detector_{suffix(k)}"
+        if settings["source"] == "both":
+            # Both detectors publish on the observer's detections topic; the messages say their source.
+            nodes.append((f"sim_{name}", "detector", k, {"viewpoint_deg": k, "source": "sim"}))
+        if depth:
+            # The camera publishes the pose it rendered from with every image (viewpoint 0 rides on the head).
+            pose = topics.observer_topic(k, "camera_pose")
+            nodes.append((name, "detector", k, {"viewpoint_deg": k, "source": "depth", "camera_pose_topic": pose}))
+        else:
+            nodes.append((name, "detector", k, {"viewpoint_deg": k, "source": "sim"}))
+    nodes.append((names["transformer"], "transformer", None, {"viewpoints": viewpoints}))
+    for name, model in zip((names["predictor"], config.SECOND_PREDICTOR), models(settings["model"]), strict=False):
+        if not model.is_file():
+            raise ConfigError(f"model {model} does not exist (write one with 'af train')")
+        overrides = {"model_path": str(model.resolve()), "viewpoints": viewpoints}
+        if settings["source"] == "both":
+            # Windows of both sources arrive; the model predicts those of the source it was trained on.
+            overrides["window_source"] = "model"
+        nodes.append((name, "predictor", None, overrides))
+    if settings["record"]:
+        record = Path(settings["record"])
+        if record.exists():
+            raise ConfigError(f"record directory {record} exists: choose another or remove it")
+        nodes.append((names["recorder"], "recorder", None, {"output": str(record.resolve())}))
+    return nodes
+
+
+def _sim_overrides(settings: dict[str, Any], viewpoints: list[int]) -> dict[str, Any]:
+    sim: dict[str, Any] = {}
+    if settings["lockstep"]:
+        if settings["source"] not in ("depth", "both"):
+            raise ConfigError("launcher parameter 'lockstep' needs source depth or both (cameras render each tick)")
+        # The depth detectors, last in the perception pipeline, acknowledge each tick: nothing waits in a queue.
+        sim["lockstep_cameras"] = list(viewpoints)
+        sim["lockstep_ack"] = "detections"
+    if settings["trials"]:
+        sim.update(trials_per_combination=settings["trials"], on_done="exit")
+    return sim
+
+
+def _spec(sections: dict[str, dict[str, Any]], name: str, kind: str, viewpoint: int | None, overrides) -> NodeSpec:
+    merged: dict[str, Any] = {}
+    for key, params in sections.items():  # wildcards first, then the node's own section (as ROS does)
+        if "*" in key and config.key_matches(key, name):
+            merged.update(params)
+    for key, params in sections.items():
+        if "*" not in key and key.strip("/") == name:
+            merged.update(params)
+    declared = node_kinds()[kind].names()
+    parameters = {k: v for k, v in {**merged, **overrides}.items() if k in declared}
+    spec = NodeSpec(name, kind, viewpoint, overrides, parameters)
+    try:
+        spec.topics()  # every value checked against the declaration
+    except ParameterError as error:
+        raise ConfigError(f"node {name!r}: {error}") from None
+    return spec
+
+
+def build_graph(config_path: Path | None, cli: dict[str, Any]) -> Graph:
+    """Read and validate the configuration, apply the command-line options; nothing starts."""
+    config_path = Path(config_path) if config_path else config.default_config_path()
+    sections = config.load_config(config_path)
+    config.validate_sections(sections)
+    settings = config.settings(sections, cli)
+    viewpoints = config.viewpoints(settings["observers"])
+    nodes = [_spec(sections, *node) for node in _overrides(settings, viewpoints)]
+    sim = _sim_overrides(settings, viewpoints)
+    if settings["random_seed"]:
+        sim["seed"] = random.SystemRandom().randrange(1, 2**31 - 1)
+    draft = _spec(sections, config.fixed_names()["sim"], "sim", None, sim)
+    # The sim also waits for its own publishers' matches, the recorder's on the topics only the sim publishes
+    # included (/clock, /tf, the poses), so that a bag holds them from the first tick.
+    published = {t.name for t in draft.topics().publishes}
+    own = own_subscriptions(settings, viewpoints)
+    awaited = sorted((t, n) for t, n in readiness([*nodes, draft], own).items() if t in published and n > 0)
+    if awaited:
+        sim.update(wait_for_topics=[t for t, _ in awaited], wait_for_counts=[n for _, n in awaited])
+    nodes.append(_spec(sections, draft.name, "sim", None, sim))
+    return Graph(config_path.resolve(), settings, viewpoints, nodes)
+
+
+def describe(graph: Graph) -> str:
+    """``af graph``: every node with its executable, parameters and topics."""
+    lines = [f"config: {graph.config_path}", f"observers: {graph.viewpoints}; source: {graph.settings['source']}"]
+    lines.append(f"launcher: on_node_exit={graph.settings['on_node_exit']}, grace_s={graph.settings['grace_s']}")
+    for node in graph.nodes:
+        lines.append("")
+        lines.append(f"{node.name}  ({node.kind}: {node.executable})")
+        for key in sorted(node.parameters):
+            lines.append(f"  param {key} = {node.parameters[key]!r}")
+        node_topics = node.topics()
+        lines += [f"  pub   {t.name}  [{t.type}]" for t in node_topics.publishes]
+        lines += [f"  sub   {t.name}  [{t.type}]" for t in node_topics.subscribes]
+    return "\n".join(lines)
