@@ -24,9 +24,6 @@ ENTRY_POINTS = "af.nodes"
 COMMON_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
 """Declared by every rclpy node itself."""
 
-SCALAR_TYPES: tuple[type, ...] = (bool, int, float, str)
-"""What a ROS parameter holds: one of these, or a list of one of them (``list[int]``, ...)."""
-
 Values = Mapping[str, Any]
 
 
@@ -114,9 +111,10 @@ def _is(value: Any, kind: type) -> bool:
 
 
 def _type_name(kind: Any) -> str:
-    names = {bool: "a bool", int: "an integer", float: "a float (with a decimal point)", str: "a string"}
     args = getattr(kind, "__args__", None)
-    return f"a list of {names[args[0]].split(' ', 1)[1]}s" if args else names[kind]
+    if args:
+        return "a list of " + {bool: "bools", int: "integers", float: "floats", str: "strings"}[args[0]]
+    return {bool: "a bool", int: "an integer", float: "a float (with a decimal point)", str: "a string"}[kind]
 
 
 @dataclass(frozen=True)
