@@ -17,7 +17,7 @@ from typing import Any
 from af_core.launcher.console import Console
 from af_core.launcher.graph import Graph, NodeSpec, own_subscriptions, readiness
 from af_core.launcher.live import LiveWatch
-from af_core.processes import ManagedProcess, Policy, ProcessGroup
+from af_core.processes import ManagedProcess, Policy, ProcessGroup, exit_reason
 
 EXIT_STARTUP = 3
 """Exit code of a graph whose subscriptions stopped coming up for ``ready_timeout_s`` (the sim never started):
@@ -105,8 +105,7 @@ class GraphRun:
         self.console.say(f"[launcher] started {node.name} (pid {process.pid})")
 
     def exit_code(self, codes: dict[str, int]) -> int:
-        from af_core.processes import exit_reason
-
+        """The graph's exit code from the nodes' (``codes``), naming each node that did not end cleanly."""
         bad = {name: code for name, code in codes.items() if code != 0 and name not in self.failed}
         for name, code in bad.items():
             self.console.say(f"[launcher] {name} did not end cleanly: {exit_reason(code)}")
@@ -136,8 +135,6 @@ def start_until_ready(run: GraphRun) -> bool:
             break
     if run.stop_signal:
         return False
-    from af_core.processes import exit_reason
-
     missing = [t for t, n in need.items() if run.watch.subscribers(t) < n]
     dead = [f"{p.name} ({exit_reason(p.popen.returncode)})" for p in run.group.processes if not p.running()]
     run.console.say(f"[launcher] the graph did not come up: missing subscribers on {missing[:4]}; dead {dead}")
