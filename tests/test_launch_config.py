@@ -125,3 +125,24 @@ def test_start_up_times_out_only_when_no_further_subscription_comes_up():
     assert not progress.stalled(39, 58.5 + 1.9)
     # A hung node: nothing more comes up, and 2 s after the last match the start-up has stalled.
     assert progress.stalled(39, 58.5 + 2.0)
+
+
+def test_readiness_counts_the_subscriptions_each_node_declares_for_its_parameters(tmp_path):
+    from af_core.launcher.graph import own_subscriptions, readiness
+
+    def world_state_subscribers(config_text: str) -> tuple[int, dict]:
+        config = tmp_path / "graph.yaml"
+        config.write_text(config_text)
+        record = tmp_path / f"bag{len(list(tmp_path.iterdir()))}"
+        graph = launcher.build_graph(config, {"observers": "0,90", "source": "depth", "record": str(record)})
+        need = readiness(graph.nodes[:-1], own_subscriptions(graph.settings, graph.viewpoints))
+        sim = graph.sim.parameters
+        return need["/af/world_state"], dict(zip(sim["wait_for_topics"], sim["wait_for_counts"], strict=True))
+
+    # Two cameras and two depth detectors that take the object's shape from the world state.
+    assert world_state_subscribers("")[0] == 4
+    # A fixed shape: the detectors no longer subscribe, and the graph waits for the cameras only.
+    need, sim_waits = world_state_subscribers("/**:\n  ros__parameters:\n    object_shape: sphere\n")
+    assert need == 2
+    # The sim waits for those and the recorder on what only it publishes, before its first trial.
+    assert sim_waits["/af/world_state"] == 3 and sim_waits["/clock"] == 1 and sim_waits["/af/trial_events"] == 3
