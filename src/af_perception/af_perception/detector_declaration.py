@@ -5,11 +5,17 @@ from __future__ import annotations
 from af_core import topics
 from af_core.declaration import Check, NodeKind, Parameter, Topic, Topics, Values, at_least, one_of
 from af_perception.camera_declaration import IMAGE, VIEWPOINT
-from af_perception.names import GREEN_BANDS, MIN_BLOB_PIXELS, PERCEPTIONS, RED_BANDS, SHAPE_KINDS, WRIST_BANDS
+from af_perception.names import (
+    GREEN_BANDS,
+    MIN_BLOB_PIXELS,
+    PERCEPTIONS,
+    RED_BANDS,
+    SHAPE_KINDS,
+    SOURCES,
+    WRIST_BANDS,
+)
 from af_sim.names import SETTINGS, STUDIES
 
-SOURCES = ("depth", "sim")
-"""``depth``: colour blobs in RGB-D images; ``sim``: the simulator's ground truth."""
 HSV_BANDS = Check(
     lambda values: bool(values) and len(values) % 6 == 0 and all(0 <= v <= 255 for v in values),
     "6 numbers per HSV band (h s v low, h s v high; 0..255)",

@@ -19,6 +19,9 @@ MIN_BLOB_PIXELS = 4
 SHAPE_KINDS = ("none", "sphere", "vertical_cylinder", "horizontal_cylinder")
 """The object shape priors of :mod:`af_perception.shapes`."""
 
+SOURCES = ("depth", "sim")
+"""What a detector detects from: ``depth``, colour blobs in RGB-D images; ``sim``, the simulator's ground truth."""
+
 PERCEPTIONS = ("model", "thesis")
 """``model``: the detector with shape priors and the hand model (:mod:`af_perception.detector`); ``thesis``: the
 thesis's closest point per blob (:mod:`af_perception.thesis_detector`)."""

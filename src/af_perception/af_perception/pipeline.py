@@ -14,13 +14,11 @@ import numpy as np
 from af_perception import camera as camera_model
 from af_perception.detector import GREEN_BANDS, RED_BANDS, WRIST_BANDS, ObjectMemory, Target, detect
 from af_perception.gripper import GripperModel
-from af_perception.names import PERCEPTIONS
+from af_perception.names import PERCEPTIONS, SOURCES
 from af_perception.render import Renderer
 from af_perception.scene import SimScene, object_prior
 from af_perception.sensor import check_sensor, measure, sensor_rng
 from af_perception.thesis_detector import PLACEHOLDER_STATUS, detect_thesis
-
-SOURCES = ("depth", "sim")
 
 
 @dataclass(frozen=True, eq=False)
