@@ -16,20 +16,16 @@ from rosbags.typesys import Stores, get_typestore
 from scipy.spatial.transform import Rotation
 
 from af_bag import qos, reader
-from af_core import topics
+from af_core import stamps, topics
 from af_core.processes import wait_until
 from af_frame.observers import to_observer_frame
 from af_perception.scene import viewpoint_pivot
 from af_sim import robot
-from conftest import PYTHON
+from helpers import PYTHON
 
 STUDY = "single"
 FIXED_OBSERVER = 90
 TF_TYPE = "tf2_msgs/msg/TFMessage"
-
-
-def stamp_ns(header) -> int:
-    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
 
 
 def matrix(translation, quaternion) -> np.ndarray:
@@ -148,11 +144,11 @@ def test_tf_static_places_each_observer_camera_at_its_published_pose(recorded):
     np.testing.assert_allclose(tree[actor][1], np.eye(4), atol=1e-12)
     moving = [t for msg in messages[topics.TF] for t in msg.transforms if t.child_frame_id == f"{actor}_optical"]
     actor_topic = topics.observer_topic(topics.ACTOR_VIEWPOINT, "camera_pose")
-    actor_poses = {stamp_ns(p.header): pose_matrix(p.pose) for p in messages[actor_topic]}
-    compared = [t for t in moving if stamp_ns(t.header) in actor_poses]
+    actor_poses = {stamps.to_ns(p.header.stamp): pose_matrix(p.pose) for p in messages[actor_topic]}
+    compared = [t for t in moving if stamps.to_ns(t.header.stamp) in actor_poses]
     assert compared, "no /tf of the head camera at a camera_pose stamp"
     for t in compared:
-        np.testing.assert_allclose(transform_matrix(t), actor_poses[stamp_ns(t.header)], atol=1e-9)
+        np.testing.assert_allclose(transform_matrix(t), actor_poses[stamps.to_ns(t.header.stamp)], atol=1e-9)
 
 
 def test_tf_carries_the_gripper_at_every_tick(recorded):
@@ -161,12 +157,12 @@ def test_tf_carries_the_gripper_at_every_tick(recorded):
     by_stamp: dict[int, dict[str, tuple[str, np.ndarray]]] = defaultdict(dict)
     for msg in messages[topics.TF]:
         for t in msg.transforms:
-            by_stamp[stamp_ns(t.header)][t.child_frame_id] = (t.header.frame_id, transform_matrix(t))
+            by_stamp[stamps.to_ns(t.header.stamp)][t.child_frame_id] = (t.header.frame_id, transform_matrix(t))
     grippers = messages["/af/gripper_pose"]
-    objects = {stamp_ns(p.header): p for p in messages["/af/object_pose"]}
+    objects = {stamps.to_ns(p.header.stamp): p for p in messages["/af/object_pose"]}
     assert len(grippers) == 21, len(grippers)  # one push trial: 21 ticks
     for pose in grippers:
-        when = stamp_ns(pose.header)
+        when = stamps.to_ns(pose.header.stamp)
         assert when in by_stamp, f"no /tf at {when}"
         tree = {**static, **by_stamp[when]}
         np.testing.assert_allclose(lookup(tree, "world", robot.gripper_link("left")), pose_matrix(pose.pose), atol=1e-6)

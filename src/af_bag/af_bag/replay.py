@@ -22,6 +22,7 @@ from af_bag import qos
 from af_bag.errors import BagError
 from af_bag.reader import open_bag, read_raw, topic_matcher
 from af_bag.schema import message_class
+from af_core import stamps
 from af_core import topics as af_topics
 from af_core.node import MATCH_SETTLE_S
 
@@ -126,7 +127,6 @@ class Replayer:
         return self.summary
 
     def _one_pass(self, names: list[str], rate: float, bar) -> None:
-        from builtin_interfaces.msg import Time
         from rosgraph_msgs.msg import Clock
 
         pass_start = time.monotonic()
@@ -141,8 +141,7 @@ class Replayer:
                 if delay > 0:
                     time.sleep(delay)
             if self.clock_publisher is not None and message.log_time_ns != last_clock:
-                sec, nanosec = divmod(message.log_time_ns, 1_000_000_000)
-                self.clock_publisher.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+                self.clock_publisher.publish(Clock(clock=stamps.from_ns(message.log_time_ns)))
                 self.summary.clock_messages += 1
                 last_clock = message.log_time_ns
             self.publishers[message.topic].publish(message.data)

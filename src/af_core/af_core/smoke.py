@@ -15,7 +15,7 @@ import time
 from collections import defaultdict
 from typing import Any
 
-from af_core import topics
+from af_core import stamps, topics
 from af_core.messages import same_data, to_dict, type_name
 from af_core.node import MATCH_SETTLE_S
 
@@ -29,7 +29,7 @@ def sample_messages(index: int, stamp_ns: int) -> dict[str, Any]:
     from af_msgs.msg import Detection, FrameWindow, Prediction, TrialEvent, WorldState
 
     def stamp(header):
-        header.stamp.sec, header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        header.stamp = stamps.from_ns(stamp_ns)
         return header
 
     k = float(index)
@@ -166,7 +166,7 @@ def listen(count: int, timeout: float) -> dict[str, Any]:
 
     def callback_for(name):
         def callback(msg):
-            sent_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            sent_ns = stamps.to_ns(msg.header.stamp)
             latency_ms[name].append((time.time_ns() - sent_ns) / 1e6)
             received[name].append(msg)
 

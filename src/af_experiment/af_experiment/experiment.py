@@ -37,7 +37,7 @@ from typing import Any
 
 from af_core import launcher, ros_env, topics
 from af_core.lifeline import Lifeline
-from af_sim.names import STUDY_ACTIONS, STUDY_OBJECTS
+from af_core.study import STUDY_ACTIONS, STUDY_OBJECTS
 
 ACTOR = topics.ACTOR_VIEWPOINT
 FRAMES = ("af", "ef")

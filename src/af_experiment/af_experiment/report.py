@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from af_core import topics
+from af_core.trial_events import END
 from af_experiment.experiment import Experiment, ModelStage, Study, perception_of
 
 TARGETS = {"sim": 0.98, "depth": 0.95}
@@ -135,7 +136,7 @@ def window_deviations(windows: Iterable[Any], trial_events: Iterable[Any]) -> di
     ``shifted`` the windows whose vicinity entry is another sample than the simulator's, ``turn_deg`` the largest
     angle between the two windows' x axes. ``windows`` are af_msgs FrameWindow messages, ``trial_events``
     TrialEvent messages (the END events name the action)."""
-    actions = {int(e.trial_id): e.action for e in trial_events if e.event == 1}
+    actions = {int(e.trial_id): e.action for e in trial_events if e.event == END}
     af = {(int(w.trial_id), int(w.viewpoint_deg), w.source): w for w in windows if w.frame_kind == "af"}
     found: dict[tuple[str, str, int], dict] = {}
     for (trial_id, viewpoint, source), depth in af.items():
@@ -284,7 +285,7 @@ def trials_from_bag(bag: Path) -> list[dict[str, Any]]:
         if topic == topics.WORLD_STATE and msg.trial_id:
             p = msg.gripper_pose.position
             hands[int(msg.trial_id)].append([p.x, p.y, p.z])
-        elif topic == topics.TRIAL_EVENTS and msg.event == 1:
+        elif topic == topics.TRIAL_EVENTS and msg.event == END:
             ends[int(msg.trial_id)] = msg
     trials = []
     for trial_id in sorted(set(hands) & set(ends)):

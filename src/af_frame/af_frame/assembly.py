@@ -25,7 +25,8 @@ from af_frame.errors import (
     TooShortError,
 )
 from af_frame.samples import object_origin, valid_rows
-from af_frame.windows import FrameWindows, WindowSettings, frame_windows
+from af_frame.settings import WindowSettings
+from af_frame.windows import FrameWindows, frame_windows
 
 FAILURE_REASONS: dict[type[FrameError], str] = {
     NoEntryError: "no_vicinity_entry",

@@ -15,6 +15,7 @@ import numpy as np
 from af_frame import checks
 from af_frame.errors import DegenerateVelocityError, FrameError, MissingSamplesError, NoEntryError
 from af_frame.samples import fill_short_gaps, valid_rows
+from af_frame.settings import WindowSettings
 
 UP = np.array([0.0, 0.0, 1.0])
 """The z axis of every frame here: against gravity, ``-g / |g|``."""
@@ -75,7 +76,7 @@ class Frame:
         return np.asarray(vectors, dtype=float) @ self.rotation.T
 
 
-def vicinity_entry(hand: np.ndarray, obj: np.ndarray, vicinity: float = 0.20) -> int:
+def vicinity_entry(hand: np.ndarray, obj: np.ndarray, vicinity: float = WindowSettings.vicinity) -> int:
     """Index of the first valid sample of ``hand`` (T, 3) within ``vicinity`` metres (inclusive) of ``obj`` (3,).
 
     Missing (NaN) samples never count as an entry: an interpolated position is a guess, and the entry decides
@@ -102,10 +103,10 @@ def action_frame(
     hand: np.ndarray,
     obj: np.ndarray,
     dt: float,
-    vicinity: float = 0.20,
+    vicinity: float = WindowSettings.vicinity,
     *,
-    min_speed: float = 0.01,
-    max_gap: int = 2,
+    min_speed: float = WindowSettings.min_speed,
+    max_gap: int = WindowSettings.max_gap,
 ) -> Frame:
     """The Action Frame of one reach: origin at the object, x along the hand's horizontal entry velocity, z up.
 

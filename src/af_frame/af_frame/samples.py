@@ -11,6 +11,7 @@ import numpy as np
 
 from af_frame import checks
 from af_frame.errors import MissingSamplesError
+from af_frame.settings import WindowSettings
 
 
 def valid_rows(points: np.ndarray) -> np.ndarray:
@@ -33,7 +34,7 @@ def missing_runs(valid: np.ndarray) -> list[tuple[int, int]]:
     return runs
 
 
-def fill_short_gaps(points: np.ndarray, max_gap: int = 2) -> tuple[np.ndarray, np.ndarray]:
+def fill_short_gaps(points: np.ndarray, max_gap: int = WindowSettings.max_gap) -> tuple[np.ndarray, np.ndarray]:
     """Fill gaps of at most ``max_gap`` missing rows between two valid rows by linear interpolation in time.
 
     ``points``: (T, 3), missing rows NaN (a row with any non-finite coordinate counts as missing).

@@ -15,19 +15,19 @@ import time
 from collections import Counter
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Vector3
 from rclpy.node import Node
 from visualization_msgs.msg import Marker, MarkerArray
 
 from af_core import node as af_node
-from af_core import topics
+from af_core import stamps, topics
 from af_core.diagnostics import CountReport
 from af_core.node import reliable_qos
 from af_frame.assembly import TrackFailure, TrackKey, TrackWindows, TrialAssembler, TrialInfo
 from af_frame.errors import FrameError
 from af_frame.frames import Frame
-from af_frame.windows import Window, WindowSettings
+from af_frame.settings import WindowSettings
+from af_frame.windows import Window
 from af_msgs.msg import Detection, FrameWindow, TrialEvent
 
 NODE_NAME = "af_transformer"
@@ -37,15 +37,6 @@ AXIS_COLOURS = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 """Red x, green y, blue z, as in thesis figure 11 and RViz."""
 EXPIRE_PERIOD_S = 0.1
 THROTTLE_S = 5.0
-
-
-def _stamp_ns(stamp: Time) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-def _time(stamp_ns: int) -> Time:
-    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-    return Time(sec=sec, nanosec=nanosec)
 
 
 def _point(xyz: np.ndarray) -> Point:
@@ -74,7 +65,7 @@ def window_message(result: TrackWindows, window: Window) -> FrameWindow:
         missing_samples=window.filled,
         sample_period=result.info.sample_period,
     )
-    msg.header.stamp = _time(result.stamp_ns)
+    msg.header.stamp = stamps.from_ns(result.stamp_ns)
     msg.header.frame_id = topics.observer_name(result.key.viewpoint_deg)
     return msg
 
@@ -85,7 +76,7 @@ def frame_markers(frame: Frame, frame_id: str, stamp_ns: int, length: float) -> 
     for index, (axis, colour) in enumerate(zip(frame.rotation, AXIS_COLOURS, strict=True)):
         marker = Marker(ns="action_frame", id=index, type=Marker.ARROW, action=Marker.ADD)
         marker.header.frame_id = frame_id
-        marker.header.stamp = _time(stamp_ns)
+        marker.header.stamp = stamps.from_ns(stamp_ns)
         marker.points = [_point(frame.origin), _point(frame.origin + length * axis)]
         marker.scale = Vector3(x=0.08 * length, y=0.16 * length, z=0.25 * length)  # shaft, head diameter, head
         marker.color.r, marker.color.g, marker.color.b = colour
@@ -108,13 +99,22 @@ class TransformerNode(Node):
         )
         try:
             settings = WindowSettings(
-                length=declare(self, "window_length", 5, "Hand samples per window (thesis: 5)."),
+                length=declare(self, "window_length", WindowSettings.length, "Hand samples per window (thesis: 5)."),
                 vicinity=af_node.declare(
-                    self, "vicinity", 0.20, "Radius around the object whose entry starts a window, m."
+                    self,
+                    "vicinity",
+                    WindowSettings.vicinity,
+                    "Radius around the object whose entry starts a window, m.",
                 ),
-                max_gap=declare(self, "max_gap", 2, "Longest run of missing samples filled by interpolation."),
-                max_filled=declare(self, "max_filled", 2, "Most interpolated samples one window may hold."),
-                min_speed=declare(self, "min_speed", 0.01, "Smallest horizontal entry speed for an AF, m/s."),
+                max_gap=declare(
+                    self, "max_gap", WindowSettings.max_gap, "Longest run of missing samples filled by interpolation."
+                ),
+                max_filled=declare(
+                    self, "max_filled", WindowSettings.max_filled, "Most interpolated samples one window may hold."
+                ),
+                min_speed=declare(
+                    self, "min_speed", WindowSettings.min_speed, "Smallest horizontal entry speed for an AF, m/s."
+                ),
             )
             self.assembler = TrialAssembler(
                 settings,
@@ -210,7 +210,7 @@ class TransformerNode(Node):
         hand = self._position(msg.hand, msg.hand_visible, "hand", viewpoint)
         obj = self._position(msg.object, msg.object_visible, "object", viewpoint)
         key = TrackKey(msg.trial_id, viewpoint, msg.source)
-        self._publish(self.assembler.add(key, msg.tick, _stamp_ns(msg.header.stamp), hand, obj, time.monotonic()))
+        self._publish(self.assembler.add(key, msg.tick, stamps.to_ns(msg.header.stamp), hand, obj, time.monotonic()))
 
     def _on_trial_event(self, msg: TrialEvent) -> None:
         if not (math.isfinite(msg.sample_period) and msg.sample_period > 0):

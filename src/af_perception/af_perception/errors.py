@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from af_core.topics import REPORT_AXIS_DEG, canonical_viewpoint
+from af_core.trial_events import END
 from af_perception.geometry import ObserverGeometry
 
 TARGETS = ("hand", "object")
@@ -112,7 +113,7 @@ def table_from_messages(
     position at the observer frame's origin is the thesis detector's placeholder: not visible.
     """
     truth = {(int(s.trial_id), int(s.tick)): s for s in world_states}
-    trials = {int(e.trial_id): (e.object_type, e.action) for e in trial_events if int(e.event) == 1}
+    trials = {int(e.trial_id): (e.object_type, e.action) for e in trial_events if int(e.event) == END}
     table = ErrorTable()
     for msg in detections:
         state, trial = truth.get((int(msg.trial_id), int(msg.tick))), trials.get(int(msg.trial_id))

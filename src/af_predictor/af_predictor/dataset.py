@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from af_core.topics import ACTOR_VIEWPOINT
+from af_core.trial_events import END
 from af_frame import observers
 from af_predictor.layout import Layout
 
@@ -271,7 +272,7 @@ def records_from_messages(
     """
     truth = {}
     for event in trial_events:
-        if int(_field(event, "event")) == 1:  # TrialEvent.END: the only event with the final pose and effect
+        if int(_field(event, "event")) == END:  # the only event with the final pose and effect
             truth[int(_field(event, "trial_id"))] = event
     records, dropped = [], Counter()
     for window in windows:

@@ -12,13 +12,11 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
-SINGLE_ACTIONS: tuple[str, ...] = ("push", "poke", "move_away", "bring_to_mouth")
-MULTI_ACTIONS: tuple[str, ...] = ("push", "move_away", "bring_to_mouth", "bring_left", "bring_right")
-SINGLE_OBJECTS: tuple[str, ...] = ("vertical_cylinder",)
+from af_core.study import STUDIES, STUDY_ACTIONS, STUDY_OBJECTS
+from af_frame.settings import WindowSettings
+
 MULTI_OBJECTS: tuple[str, ...] = ("sphere", "vertical_cylinder", "horizontal_cylinder")
-STUDIES = ("single", "multi")
-WINDOW = 5
-"""Hand positions per window (thesis 4.6.1)."""
+"""The multi-object study's objects in the order of the one-hot input, which model files fix."""
 
 
 @dataclass(frozen=True)
@@ -31,7 +29,7 @@ class Layout:
     study: str
     actions: tuple[str, ...]
     objects: tuple[str, ...]
-    window: int = WINDOW
+    window: int = WindowSettings.length
     object_input: bool = False
 
     def __post_init__(self) -> None:
@@ -135,7 +133,7 @@ class Layout:
 def study_layout(study: str, actions: tuple[str, ...] | None = None, objects: tuple[str, ...] | None = None) -> Layout:
     """The thesis layout of ``study`` ("single": 15 -> 11, "multi": 18 -> 12), optionally with other names."""
     if study == "single":
-        return Layout("single", actions or SINGLE_ACTIONS, objects or SINGLE_OBJECTS, object_input=False)
+        return Layout("single", actions or STUDY_ACTIONS["single"], objects or STUDY_OBJECTS["single"])
     if study == "multi":
-        return Layout("multi", actions or MULTI_ACTIONS, objects or MULTI_OBJECTS, object_input=True)
+        return Layout("multi", actions or STUDY_ACTIONS["multi"], objects or MULTI_OBJECTS, object_input=True)
     raise ValueError(f"unknown study {study!r}: expected one of {STUDIES}")

@@ -17,9 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from af_core import topics
+from af_core import topics, trial_events
 from af_frame import errors as frame_errors
 from af_frame import frames, observers, windows
+from af_frame.settings import WindowSettings
 from af_predictor.dataset import Record, perceived_effects, records_from_messages
 from af_predictor.names import EFFECT_TARGETS
 
@@ -88,7 +89,7 @@ def records_from_bags(
     perceived = source == "depth" and effect_targets == "perception"
     effects = perceived_effects(depth_detections(bag_dirs)) if perceived else None
     records, dropped = records_from_messages(wanted, events, effects=effects)
-    ends = [e for e in events if e.event == 1]
+    ends = [e for e in events if e.event == trial_events.END]
     ran = {int(e.trial_id): (str(e.action), str(e.object_type)) for e in ends}
     observers = {int(w.viewpoint_deg) for w in windows_seen}
     targets = "perception" if perceived else "simulator"
@@ -128,7 +129,7 @@ def records_from_trial(
     trial_id: int,
     frame: str,
     viewpoints: Iterable[int] = topics.VIEWPOINTS_DEG,
-    settings: windows.WindowSettings | None = None,
+    settings: WindowSettings | None = None,
 ) -> tuple[list[Record], Counter]:
     """Every observer's record of one simulated trial in frame kind ``frame``, and the drops by reason.
 

@@ -51,7 +51,7 @@ from sensor_msgs.msg import CameraInfo, JointState
 from std_msgs.msg import String
 
 from af_core import node as af_node
-from af_core import topics
+from af_core import stamps, topics
 from af_core.tf import LATCHED_QOS, TF_QOS, transform_stamped
 from af_msgs.msg import Detection, TrialEvent, WorldState
 from af_sim import robot, tf_tree
@@ -72,15 +72,6 @@ POLL_PERIOD = 0.002
 LOCKSTEP_ACKS = ("camera_info", "detections")
 WAIT_LOG_PERIOD = 10.0
 """Seconds between the warnings while the node waits for subscribers."""
-
-
-def stamp(seconds: float) -> Time:
-    whole = int(seconds)
-    return Time(sec=whole, nanosec=int(round((seconds - whole) * 1e9)))
-
-
-def stamp_ns(value: Time) -> int:
-    return value.sec * 1_000_000_000 + value.nanosec
 
 
 def pose(position, orientation) -> Pose:
@@ -271,7 +262,7 @@ class SimNode(Node):
         description = robot.urdf()
         self.tree = tf_tree.joints(description)
         self.description_pub.publish(String(data=description))
-        now = stamp(self.sim_time)
+        now = stamps.from_seconds(self.sim_time)
         static = [
             tf_tree.Transform(tf_tree.WORLD_FRAME, tf_tree.root_link(self.tree), np.zeros(3), np.array([0.0, 0, 0, 1]))
         ]
@@ -280,7 +271,7 @@ class SimNode(Node):
 
     def _on_ack(self, viewpoint: int, msg: CameraInfo | Detection) -> None:
         if getattr(msg, "source", "depth") != "sim":
-            self.acknowledged[viewpoint].add(stamp_ns(msg.header.stamp))
+            self.acknowledged[viewpoint].add(stamps.to_ns(msg.header.stamp))
 
     def destroy_node(self):
         self.runner.close()
@@ -357,7 +348,7 @@ class SimNode(Node):
         item = self.prepared
         if isinstance(item, trials.TrialResult):
             self.sim_time = self.trial_start + item.duration
-            self.clock_pub.publish(Clock(clock=stamp(self.sim_time)))
+            self.clock_pub.publish(Clock(clock=stamps.from_seconds(self.sim_time)))
             self.event_pub.publish(self._event(TrialEvent.END, item.spec, item))
             self.execution = self.prepared = None
             self.trial_index += 1
@@ -366,11 +357,11 @@ class SimNode(Node):
         self.tick += 1
         self._publish_sample(item)
         if self.cameras:
-            self.pending = _Tick(stamp_ns(stamp(self.sim_time)), time.monotonic())
+            self.pending = _Tick(stamps.seconds_to_ns(self.sim_time), time.monotonic())
         self._prepare()
 
     def _publish_sample(self, sample: trials.Sample) -> None:
-        now = stamp(self.sim_time)
+        now = stamps.from_seconds(self.sim_time)
         spec = self.execution.spec
         names = list(self.runner.world.joint_names)
         self.clock_pub.publish(Clock(clock=now))
@@ -414,13 +405,13 @@ class SimNode(Node):
             action_angle_deg=spec.angle_deg,
             seed=spec.seed,
             sample_period=spec.sample_period,
-            start_stamp=stamp(self.trial_start),
+            start_stamp=stamps.from_seconds(self.trial_start),
             object_initial_pose=initial,
             object_final_pose=initial,
         )
-        event.header.stamp, event.header.frame_id = stamp(self.sim_time), "world"
+        event.header.stamp, event.header.frame_id = stamps.from_seconds(self.sim_time), "world"
         if result is not None:
-            event.end_stamp = stamp(self.sim_time)
+            event.end_stamp = stamps.from_seconds(self.sim_time)
             event.object_final_pose = pose(result.object_final, result.object_final_orientation)
             event.effect.x, event.effect.y, event.effect.z = (float(v) for v in result.effect)
             event.grasped = bool(result.grasped)

@@ -28,8 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from af_core.study import SETTINGS, STUDY_ACTIONS, STUDY_OBJECTS
 from af_sim import actions, robot
-from af_sim.names import SETTINGS, STUDY_ACTIONS, STUDY_OBJECTS
 from af_sim.world import PHYSICS_RATE, World, object_spec, resting_height
 
 FIXED_POSITION = {"single": (0.47, 0.0), "multi": (0.516, 0.0)}

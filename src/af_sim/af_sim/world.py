@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from af_core.study import OBJECT_TYPES, STUDIES
 from af_sim import bullet, robot
 from af_sim.bullet import pybullet
-from af_sim.names import OBJECT_TYPES, STUDIES
 
 PHYSICS_RATE = 240.0
 """Physics steps per simulated second."""

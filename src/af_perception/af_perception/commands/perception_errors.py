@@ -15,8 +15,8 @@ import argparse
 
 from af_core.arguments import int_in, name_list, output_dir, viewpoints
 from af_core.cli import UsageError
+from af_core.study import STUDY_ACTIONS, STUDY_OBJECTS
 from af_perception.commands.perceive import add_perception_arguments
-from af_sim.names import STUDY_ACTIONS, STUDY_OBJECTS
 
 HELP = "write depth-perception error tables (Markdown and CSV) over N trials per action and object"
 

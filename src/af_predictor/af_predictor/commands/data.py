@@ -61,8 +61,9 @@ def load_dataset(args: argparse.Namespace, frame: str, source: str, study: str |
     """The data set (an ``af_predictor.dataset.Dataset``) the options name, in ``frame`` from ``source``
     (``study`` None: the one the trials declare), split by ``split``, the trials' setting ("fixed",
     "variable", or "" when they do not say) and the count of the input's windows left out, by reason."""
+    from af_core.study import STUDIES
     from af_predictor.dataset import build_dataset
-    from af_predictor.layout import STUDIES, study_layout
+    from af_predictor.layout import study_layout
 
     found = load_records(args, frame, source)
     if study is None:

@@ -17,7 +17,7 @@ import math
 
 from af_core.arguments import finite_float, int_in
 from af_core.cli import UsageError
-from af_sim.names import ACTIONS, OBJECT_TYPES, SETTINGS, STUDIES
+from af_core.study import ACTIONS, OBJECT_TYPES, SETTINGS, STUDIES
 
 HELP = "run one simulated trial (no ROS) and print its outcome"
 

@@ -1,6 +1,7 @@
-"""The names of af_sim's studies, settings, actions and objects (standard library only).
+"""The study vocabulary: the names of the studies, settings, actions and objects (standard library only).
 
-Command lines and other packages take them from here without importing the simulator (pybullet, scipy)."""
+The simulator, the predictor, the experiment and every command line take them from here, without importing the
+simulator (pybullet, scipy)."""
 
 from __future__ import annotations
 
