@@ -17,7 +17,7 @@ import numpy as np
 from af_core.topics import VIEWPOINTS_DEG
 from af_perception import camera as camera_model
 from af_perception.detector import detect
-from af_perception.pipeline import detection_targets
+from af_perception.observer_detector import ObserverDetector, hand_target
 from af_perception.render import Renderer
 from af_perception.scene import SimScene
 from af_sim.trial import TrialRunner, make_trial_spec
@@ -32,7 +32,9 @@ def main() -> None:
         result = runner.run(make_trial_spec("bring_left", "sphere", study="multi", setting="fixed", seed=1))
     ticks = (4, 6, 8, 12, 16)  # approach, grasp and carry: the hand near the object, both in most views
     with SimScene() as scene:
-        targets = {model: detection_targets("sphere", "multi", hand_model=model) for model in (True, False)}
+        targets = {
+            model: ObserverDetector("multi", hand=hand_target(model=model)).targets("sphere") for model in (True, False)
+        }
         print(f"12 views x {len(ticks)} ticks, {args.repeats} repeats; ms per view (median over repeats)")
         print("| downsample | image | bare render ms | render+detect ms | ratio | ratio without gripper model | "
               "object error cm (mean, max) | hand error cm (mean, max; visible) |")  # fmt: skip

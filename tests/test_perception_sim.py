@@ -140,7 +140,7 @@ def test_a_hidden_objects_last_position_keeps_the_idle_hand_from_being_taken(sce
     # the only green in the image is the idle hand, 80 cm from either.
     from af_perception.camera import kinect
     from af_perception.detector import detect
-    from af_perception.pipeline import detection_targets
+    from af_perception.observer_detector import ObserverDetector
     from af_perception.render import Renderer
     from af_sim.trial import TrialRunner, make_trial_spec
 
@@ -149,7 +149,7 @@ def test_a_hidden_objects_last_position_keeps_the_idle_hand_from_being_taken(sce
         result = runner.run(spec)
     camera, vp = kinect(), -120
     renderer, in_observer = Renderer(scene.client, camera), scene.geometry.optical_in_observer()
-    targets = detection_targets("horizontal_cylinder", "multi")
+    targets = ObserverDetector("multi").targets("horizontal_cylinder")
     found = {}
     for tick in (18, 19):
         scene.apply(

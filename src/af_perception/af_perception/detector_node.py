@@ -22,20 +22,12 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 
 from af_core import node as af_node
-from af_core import topics
+from af_core import stamps, topics
+from af_core.sync import StampSynchroniser
 from af_msgs.msg import Detection, WorldState
 from af_perception import kernels
-from af_perception.detector import (
-    GREEN_BANDS,
-    RED_BANDS,
-    WRIST_BANDS,
-    DetectorSettings,
-    ObjectMemory,
-    Target,
-    detect,
-)
+from af_perception.detector import GREEN_BANDS, RED_BANDS, WRIST_BANDS, DetectorSettings
 from af_perception.geometry import Pose
-from af_perception.gripper import GripperModel
 from af_perception.ground_truth import ground_truth
 from af_perception.messages import (
     camera_from_info,
@@ -44,10 +36,9 @@ from af_perception.messages import (
     pose_from_message,
     pose_tuple,
 )
-from af_perception.pipeline import PERCEPTIONS
-from af_perception.scene import SimScene, object_prior
+from af_perception.observer_detector import OBJECT_MEMORY_S, ObserverDetector, check_perception, hand_target
+from af_perception.scene import SimScene
 from af_perception.shapes import KINDS, ShapePrior
-from af_perception.thesis_detector import detect_thesis
 
 SOURCES = ("depth", "sim")
 PENDING = 10
@@ -67,10 +58,6 @@ def parse_bands(name: str, values) -> tuple:
     return tuple((tuple(values[i : i + 3]), tuple(values[i + 3 : i + 6])) for i in range(0, len(values), 6))
 
 
-def stamp_ns(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
 class DetectorNode(Node):
     def __init__(self):
         super().__init__("detector_node")
@@ -85,8 +72,7 @@ class DetectorNode(Node):
         self.perception = declare(
             self, "perception", "model", "Depth detector: model (shape priors, hand model) or thesis (closest points)."
         )
-        if self.perception not in PERCEPTIONS:
-            raise ValueError(f"perception must be one of {', '.join(PERCEPTIONS)}, got {self.perception!r}")
+        check_perception(self.perception)
         color_topic = declare(self, "color_topic", topics.observer_topic(vp, "color/image_raw"), "rgb8/bgr8 input.")
         depth_topic = declare(
             self, "depth_topic", topics.observer_topic(vp, "depth/image_raw"), "32FC1 (m) or 16UC1 (mm) input."
@@ -131,12 +117,6 @@ class DetectorNode(Node):
         settings_min = declare(self, "min_blob_pixels", DetectorSettings.min_blob_pixels, "Smallest blob, pixels.")
         if self.shape != "auto" and self.shape not in KINDS:
             raise ValueError(f"object_shape must be auto or one of {', '.join(KINDS)}, got {self.shape!r}")
-        fixed_prior = ShapePrior(self.shape, radius, length) if self.shape not in ("auto", "none") else ShapePrior()
-        self.settings = DetectorSettings(min_blob_pixels=settings_min)
-        model = GripperModel() if hand_model else None
-        wrist_bands = wrist if hand_model and use_wrist else ()
-        self.hand_target = Target("hand", green, ShapePrior(offset=hand_offset), gripper=model, wrist_bands=wrist_bands)
-        self.object_target = Target("object", red, fixed_prior)
         self.geometry = None
         if self.source == "sim" or not pose_text.strip():
             with SimScene(self.study, setting) as scene:
@@ -147,20 +127,29 @@ class DetectorNode(Node):
                 self.camera_pose = Pose.from_xyz_quaternion([float(v) for v in pose_text.split()])
             except ValueError as error:
                 raise ValueError(f"camera_pose: {error}") from None
-        memory_s = declare(self, "object_memory", 2.0, "Seconds the object's last position picks the acting hand.")
-        if not memory_s >= 0.0:
-            raise ValueError(f"object_memory must be >= 0 s, got {memory_s}")
-        self.memory, self.memory_trial = ObjectMemory(memory_s), 0
+        memory_s = declare(
+            self, "object_memory", OBJECT_MEMORY_S, "Seconds the object's last position picks the acting hand."
+        )
+        shapes = {"auto": None, "none": ShapePrior()}
+        self.detector = ObserverDetector(
+            self.study,
+            self.perception,
+            hand_target(green, model=hand_model, wrist=use_wrist, wrist_bands=wrist, offset=hand_offset),
+            red,
+            shapes[self.shape] if self.shape in shapes else ShapePrior(self.shape, radius, length),
+            DetectorSettings(min_blob_pixels=settings_min),
+            memory_s,
+        )
         if self.source == "depth" and self.perception == "model":
             kernels.warm_up()  # compiled (or loaded) now, not on the first image of a lockstep tick
         self.drops: Counter[str] = Counter()
         self._last_log: dict[str, float] = {}
         self.published = 0
         self.camera = None
-        self.colors: OrderedDict[int, Image] = OrderedDict()
-        self.depths: OrderedDict[int, Image] = OrderedDict()
+        self.frames = StampSynchroniser(
+            ("color", "depth", "pose") if self.pose_topic else ("color", "depth"), self.tolerance_ns, PENDING
+        )
         self.world: OrderedDict[int, WorldState] = OrderedDict()
-        self.poses: OrderedDict[int, Pose] = OrderedDict()
         self.pub = self.create_publisher(Detection, out_topic, QoSProfile(depth=10))
         if self.source == "sim" or self.shape == "auto":
             self.create_subscription(WorldState, world_topic, self.on_world_state, QoSProfile(depth=10))
@@ -186,30 +175,22 @@ class DetectorNode(Node):
             counts = ", ".join(f"{k}={v}" for k, v in sorted(self.drops.items()))
             self.get_logger().warning(f"dropped input ({reason}): {detail} [drops: {counts}]")
 
-    @staticmethod
-    def _remember(buffer: OrderedDict, key: int, value) -> int:
-        """Store ``value`` under ``key``; returns how many old entries were evicted."""
-        buffer[key] = value
-        evicted = 0
-        while len(buffer) > PENDING:
-            buffer.popitem(last=False)
-            evicted += 1
-        return evicted
-
     # -- callbacks ------------------------------------------------------------------------------------------
     def on_world_state(self, msg: WorldState) -> None:
         if self.source == "sim":
             self.publish_ground_truth(msg)
-        else:
-            self._remember(self.world, stamp_ns(msg.header.stamp), msg)
+            return
+        self.world[stamps.to_ns(msg.header.stamp)] = msg
+        while len(self.world) > PENDING:
+            self.world.popitem(last=False)
 
     def on_color(self, msg: Image) -> None:
-        if self._remember(self.colors, stamp_ns(msg.header.stamp), msg):
+        if self.frames.add("color", stamps.to_ns(msg.header.stamp), msg):
             self.drop("unmatched", "colour image without a depth image of the same stamp")
         self.process()
 
     def on_depth(self, msg: Image) -> None:
-        if self._remember(self.depths, stamp_ns(msg.header.stamp), msg):
+        if self.frames.add("depth", stamps.to_ns(msg.header.stamp), msg):
             self.drop("unmatched", "depth image without a colour image of the same stamp")
         self.process()
 
@@ -219,7 +200,7 @@ class DetectorNode(Node):
         except ValueError as error:
             self.drop("bad_camera_pose", str(error))
             return
-        if self._remember(self.poses, stamp_ns(msg.header.stamp), pose):
+        if self.frames.add("pose", stamps.to_ns(msg.header.stamp), pose):
             self.drop("unmatched", "camera pose without images of the same stamp")
         self.process()
 
@@ -232,26 +213,10 @@ class DetectorNode(Node):
         self.process()
 
     # -- work -----------------------------------------------------------------------------------------------
-    def _partner(self, buffer: OrderedDict, key: int) -> int | None:
-        """The key in ``buffer`` of the same stamp as ``key``, or the nearest within ``sync_tolerance``."""
-        if key in buffer:
-            return key
-        nearest = min(buffer, key=lambda k: abs(k - key), default=None) if self.tolerance_ns else None
-        return nearest if nearest is not None and abs(nearest - key) <= self.tolerance_ns else None
-
-    def _match(self) -> tuple[int, int, int | None] | None:
-        for color_key in self.colors:
-            depth_key = self._partner(self.depths, color_key)
-            pose_key = self._partner(self.poses, color_key) if self.pose_topic else None
-            if depth_key is not None and (pose_key is not None or not self.pose_topic):
-                return color_key, depth_key, pose_key
-        return None
-
     def process(self) -> None:
-        while self.camera is not None and (keys := self._match()) is not None:
-            color_msg, depth_msg = self.colors.pop(keys[0]), self.depths.pop(keys[1])
-            camera_pose = self.poses.pop(keys[2]) if keys[2] is not None else self.camera_pose
-            self.detect_pair(color_msg, depth_msg, camera_pose)
+        while self.camera is not None and (frame := self.frames.pop()) is not None:
+            camera_pose = frame["pose"][1] if "pose" in frame else self.camera_pose
+            self.detect_pair(frame["color"][1], frame["depth"][1], camera_pose)
 
     def detect_pair(self, color_msg: Image, depth_msg: Image, camera_pose: Pose) -> None:
         if color_msg.encoding not in ("rgb8", "bgr8"):
@@ -284,24 +249,18 @@ class DetectorNode(Node):
                     f"depth image with {invalid} NaN or -inf pixels (sensor holes: ignored, the frame is used; "
                     "frames with holes are counted invalid_depth)"
                 )
-        world = self.world.get(stamp_ns(color_msg.header.stamp))
-        target = self.object_target
-        if self.shape == "auto" and world is not None:
-            try:
-                target = Target("object", target.bands, object_prior(world.object_type, self.study))
-            except ValueError as error:
-                self.drop("unknown_object", str(error))
-        tick, trial = (world.tick, world.trial_id) if world is not None else (0, 0)
-        if trial != self.memory_trial:
-            self.memory.forget()
-            self.memory_trial = trial
-        now_s = stamp_ns(color_msg.header.stamp) * 1e-9
-        targets = (self.hand_target, target)
-        if self.perception == "thesis":
-            found = detect_thesis(rgb, depth, self.camera, camera_pose, targets, self.settings)
-        else:
-            found = detect(rgb, depth, self.camera, camera_pose, targets, self.settings, self.memory.recall(now_s))
-            self.memory.update(now_s, found["object"])
+        world = self.world.get(stamps.to_ns(color_msg.header.stamp))
+        tick, trial, object_type = (
+            (world.tick, world.trial_id, world.object_type) if world is not None else (0, 0, None)
+        )
+        try:
+            self.detector.targets(object_type)
+        except ValueError as error:
+            self.drop("unknown_object", str(error))
+            object_type = None
+        found = self.detector.detect(
+            rgb, depth, self.camera, camera_pose, stamps.to_seconds(color_msg.header.stamp), trial, object_type
+        )
         self.publish(color_msg.header.stamp, found["hand"], found["object"], tick, trial)
 
     def publish_ground_truth(self, msg: WorldState) -> None:

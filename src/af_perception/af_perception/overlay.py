@@ -16,7 +16,7 @@ import numpy as np
 from af_perception import camera as camera_model
 from af_perception.detector import DetectorSettings, Target, blob_mask, detect, hsv_mask
 from af_perception.geometry import Pose
-from af_perception.pipeline import detection_targets
+from af_perception.observer_detector import ObserverDetector, hand_target
 from af_perception.render import Renderer
 from af_perception.scene import SimScene
 
@@ -93,7 +93,7 @@ def annotated_views(
     scene.apply(joint_names, joint_positions, object_type, object_pose)
     camera = camera_model.kinect(downsample)
     renderer = Renderer(scene.client, camera)
-    targets = detection_targets(object_type, scene.study, hand_model)
+    targets = ObserverDetector(scene.study, hand=hand_target(model=hand_model)).targets(object_type)
     in_observer = scene.geometry.optical_in_observer()
     world = np.stack([np.asarray(hand_world, float), np.asarray(object_pose[0], float)])
     views = []

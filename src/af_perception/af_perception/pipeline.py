@@ -1,7 +1,8 @@
 """Perception of a whole trial without ROS: render every observer camera at every sample and detect.
 
-The same library calls as the camera and detector nodes (scene mirror, renderer, detector, observer transform),
-so offline numbers are the graph's numbers.
+The same library calls as the camera and detector nodes (scene mirror, renderer, one
+:class:`~af_perception.observer_detector.ObserverDetector` per observer with the detector node's defaults, observer
+transform), so offline numbers are the graph's numbers.
 """
 
 from __future__ import annotations
@@ -12,17 +13,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from af_perception import camera as camera_model
-from af_perception.detector import GREEN_BANDS, RED_BANDS, WRIST_BANDS, ObjectMemory, Target, detect
-from af_perception.gripper import GripperModel
+from af_perception.observer_detector import ObserverDetector, check_perception
 from af_perception.render import Renderer
-from af_perception.scene import SimScene, object_prior
+from af_perception.scene import SimScene
 from af_perception.sensor import check_sensor, measure, sensor_rng
-from af_perception.thesis_detector import PLACEHOLDER_STATUS, detect_thesis
+from af_perception.thesis_detector import PLACEHOLDER_STATUS
 
 SOURCES = ("depth", "sim")
-PERCEPTIONS = ("model", "thesis")
-"""``model``: the detector with shape priors and the hand model (:mod:`af_perception.detector`); ``thesis``: the
-thesis's closest point per blob (:mod:`af_perception.thesis_detector`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,17 +67,6 @@ class ViewpointPerception:
         }
 
 
-def detection_targets(object_type: str, study: str, hand_model: bool = True) -> tuple[Target, Target]:
-    """The gripper and object targets of the detector node's defaults for ``object_type`` of ``study``
-    (``hand_model``: the gripper model fit, :mod:`af_perception.gripper`)."""
-    hand = (
-        Target("hand", GREEN_BANDS, gripper=GripperModel(), wrist_bands=WRIST_BANDS)
-        if hand_model
-        else Target("hand", GREEN_BANDS)
-    )
-    return hand, Target("object", RED_BANDS, object_prior(object_type, study))
-
-
 def perceive_trial(
     scene: SimScene,
     result,
@@ -96,13 +82,13 @@ def perceive_trial(
 
     ``source`` "depth" renders and detects; "sim" transforms the simulator positions (always visible).
     ``follow_head``: viewpoint 0's camera rides on the actor's head (:meth:`SimScene.camera_poses`).
-    ``perception``: one of :data:`PERCEPTIONS`; ``sensor``: the depth sensor profile (:mod:`af_perception.sensor`),
-    its noise drawn per (``sensor_seed``, the trial's seed, sample, viewpoint).
+    ``perception``: one of :data:`~af_perception.observer_detector.PERCEPTIONS`; ``sensor``: the depth sensor
+    profile (:mod:`af_perception.sensor`), its noise drawn per (``sensor_seed``, the trial's seed, sample,
+    viewpoint).
     """
     if source not in SOURCES:
         raise ValueError(f"source must be one of {', '.join(SOURCES)}, got {source!r}")
-    if perception not in PERCEPTIONS:
-        raise ValueError(f"perception must be one of {', '.join(PERCEPTIONS)}, got {perception!r}")
+    check_perception(perception)
     check_sensor(sensor)
     viewpoints = list(viewpoints)
     hand_world = np.asarray(result.hand, dtype=float)
@@ -121,8 +107,7 @@ def perceive_trial(
     else:
         camera = camera_model.kinect(downsample)
         renderer = Renderer(scene.client, camera)
-        targets = detection_targets(result.spec.object_type, scene.study)
-        memories = [ObjectMemory() for _ in viewpoints]
+        detectors = [ObserverDetector(scene.study, perception) for _ in viewpoints]
         for t in range(steps):
             orientation = result.object_orientations[t]
             scene.apply(result.joint_names, result.joints[t], result.spec.object_type, (object_world[t], orientation))
@@ -131,12 +116,9 @@ def perceive_trial(
                 in_world, in_observer = scene.camera_poses(vp, follow_head)
                 image = renderer.render(in_world)
                 depth = measure(image.depth, camera, sensor, sensor_rng(sensor_seed, result.spec.seed, t, vp))
-                if perception == "thesis":
-                    detections = detect_thesis(image.rgb, depth, camera, in_observer, targets)
-                else:
-                    last_object = memories[i].recall(now_s)
-                    detections = detect(image.rgb, depth, camera, in_observer, targets, last_object=last_object)
-                    memories[i].update(now_s, detections["object"])
+                detections = detectors[i].detect(
+                    image.rgb, depth, camera, in_observer, now_s, object_type=result.spec.object_type
+                )
                 for name, detection in detections.items():
                     found[name][i, t] = detection.position
                     visible[name][i, t] = detection.visible and detection.status != PLACEHOLDER_STATUS
