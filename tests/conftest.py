@@ -1,9 +1,18 @@
 """Shared fixtures: every test runs with the project's ROS environment (loopback DDS profile) in a ROS
-domain of its own, and every process a test starts is stopped when the test ends, pass or fail."""
+domain of its own, and every process a test starts is stopped when the test ends, pass or fail.
+
+Markers, given at collection so that a new test is classified without anyone remembering (pyproject.toml
+registers them): ``graph`` for a test that starts ROS nodes or other processes (it uses a fixture of
+:data:`GRAPH_FIXTURES`, or its code, the module's functions it calls or its fixtures start a process:
+:data:`STARTS_PROCESSES`), ``slow`` for the tests of :data:`SLOW`, and ``unit`` for every other test:
+``pytest -m unit`` (``./dev test --fast``) is the quick pass.
+"""
 
 from __future__ import annotations
 
+import inspect
 import os
+import re
 import sys
 
 import pytest
@@ -12,6 +21,45 @@ from af_core import ros_env
 from af_core.processes import ProcessGroup
 
 ros_env.configure()
+
+GRAPH_FIXTURES = frozenset({"processes", "rclpy_context"})
+"""Fixtures that start processes or join a ROS graph in this process."""
+STARTS_PROCESSES = re.compile(r"\bsubprocess\.|\bPopen\(")
+"""Code that starts a process itself, without :data:`GRAPH_FIXTURES` (``af`` commands, a fresh interpreter)."""
+SLOW = frozenset()
+"""Tests (``module.py::name`` without parameters, or a whole ``module.py``) that take more than a few seconds on
+the 2-core machine."""
+
+
+def _code(item) -> str:
+    """The source of a test, of its module's functions it calls and of the module's fixtures it uses."""
+    sources = [_source(item.function)]
+    called = set(re.findall(r"\b(\w+)\(", sources[0])) | set(item.fixturenames)
+    for name in called:
+        value = getattr(item.module, name, None)
+        value = getattr(value, "__wrapped__", value)  # a fixture's function
+        if inspect.isfunction(value) and value.__module__ == item.module.__name__ and value is not item.function:
+            sources.append(_source(value))
+    return "\n".join(sources)
+
+
+def _source(function) -> str:
+    try:
+        return inspect.getsource(function)
+    except (OSError, TypeError):  # no source file (a generated test), or one edited since it was imported
+        return ""
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    for item in items:
+        graph = not GRAPH_FIXTURES.isdisjoint(item.fixturenames) or bool(STARTS_PROCESSES.search(_code(item)))
+        slow = f"{item.path.name}::{item.originalname}" in SLOW or item.path.name in SLOW
+        if graph:
+            item.add_marker(pytest.mark.graph)
+        if slow:
+            item.add_marker(pytest.mark.slow)
+        if not graph and not slow:
+            item.add_marker(pytest.mark.unit)
 
 
 @pytest.fixture(autouse=True)
@@ -68,6 +116,3 @@ def rclpy_context(ros_domain):
     rclpy.init(context=context, domain_id=ros_domain)
     yield context
     context.try_shutdown()
-
-
-PYTHON = sys.executable

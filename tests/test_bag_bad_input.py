@@ -7,9 +7,8 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from test_bag_replay import write_smoke_bag
 
-from conftest import PYTHON
+from helpers import PYTHON, write_smoke_bag
 
 AF = str(Path(PYTHON).parent / "af")
 

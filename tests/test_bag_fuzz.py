@@ -23,7 +23,7 @@ from af_bag.mcap_file import HEAD, MAGIC, McapFile
 from af_bag.writer import BagWriter
 from af_core.messages import type_name
 from af_core.smoke import SMOKE_TOPIC_PREFIX, sample_messages
-from conftest import PYTHON
+from helpers import PYTHON
 
 FUZZ = settings(
     max_examples=30, deadline=10_000, suppress_health_check=[HealthCheck.function_scoped_fixture], database=None

@@ -11,7 +11,6 @@ from pathlib import Path
 
 import pytest
 from rclpy.serialization import serialize_message
-from test_bag_replay import write_smoke_bag
 
 from af_bag import reader, repair
 from af_bag.errors import BagError
@@ -22,7 +21,7 @@ from af_bag.writer import BagWriter
 from af_core.smoke import SMOKE_TOPIC_PREFIX, sample_messages
 from af_msgs.msg import TrialEvent
 from af_predictor.sources import records_from_bags
-from conftest import PYTHON
+from helpers import PYTHON, write_smoke_bag
 
 AF = str(Path(PYTHON).parent / "af")
 WINDOWS = f"{SMOKE_TOPIC_PREFIX}/window"

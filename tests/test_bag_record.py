@@ -21,7 +21,7 @@ from af_bag import reader
 from af_core.messages import same_data, to_dict
 from af_core.processes import wait_until
 from af_core.smoke import SMOKE_TOPIC_PREFIX, sample_messages
-from conftest import PYTHON
+from helpers import PYTHON
 
 AF = str(Path(PYTHON).parent / "af")
 NAMES = list(sample_messages(0, 0))

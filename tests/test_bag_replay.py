@@ -10,22 +10,10 @@ from pathlib import Path
 from rclpy.serialization import serialize_message
 
 from af_bag.writer import BagWriter
-from af_core.messages import type_name
 from af_core.smoke import SMOKE_TOPIC_PREFIX, sample_messages
-from conftest import PYTHON
+from helpers import PYTHON, write_smoke_bag
 
 AF = str(Path(PYTHON).parent / "af")
-
-
-def write_smoke_bag(bag: Path, count: int, period_ns: int = 1_000_000) -> None:
-    """``count`` rounds of the smoke messages, one round every ``period_ns`` of log time."""
-    with BagWriter(bag) as writer:
-        for index in range(count):
-            log_time = 1_700_000_000_000_000_000 + index * period_ns
-            for name, msg in sample_messages(index, log_time).items():
-                topic = f"{SMOKE_TOPIC_PREFIX}/{name}"
-                writer.add_topic(topic, type_name(msg))
-                writer.write(topic, serialize_message(msg), log_time)
 
 
 def test_replay_as_fast_as_possible_delivers_every_message_in_order(processes, tmp_path):

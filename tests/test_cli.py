@@ -79,11 +79,12 @@ def test_help_is_the_only_output_of_every_command(capfd):
         assert err == "", (prog, err)
 
 
-def test_the_sim_names_are_the_simulators():
-    from af_sim import actions, names, trial
+def test_the_study_vocabulary_is_the_simulators():
+    from af_core import study
+    from af_sim import actions, trial
 
-    assert tuple(actions.ACTIONS) == names.ACTIONS
-    assert trial.STUDY_ACTIONS is names.STUDY_ACTIONS
+    assert tuple(actions.ACTIONS) == study.ACTIONS
+    assert trial.STUDY_ACTIONS is study.STUDY_ACTIONS
 
 
 def test_pybullet_banner_is_silenced():

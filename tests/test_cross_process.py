@@ -3,7 +3,7 @@
 import json
 
 from af_core.sockets import non_loopback_sockets
-from conftest import PYTHON
+from helpers import PYTHON
 
 
 def test_af_msgs_round_trip_between_processes(processes, tmp_path):

@@ -1,7 +1,5 @@
 """The transformer node as a process: one trial seen by two observers, with bad input mixed in."""
 
-import time
-
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -10,11 +8,11 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray
 
-from af_core import topics
+from af_core import stamps, topics
 from af_frame import frame_windows, observer_views
 from af_frame.synthetic import reach_trajectory
 from af_msgs.msg import Detection, FrameWindow, TrialEvent
-from conftest import PYTHON
+from helpers import PYTHON, spin_until
 
 PIVOT = np.array([0.47, 0.0, 1.08])
 PERIOD = 1 / 16
@@ -24,18 +22,10 @@ VIEWPOINTS = (0, 180)
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
 
 
-def spin_until(executor, predicate, timeout, process):
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        assert process.running(), process.log_tail()
-        assert time.monotonic() < deadline, process.log_tail()
-        executor.spin_once(timeout_sec=0.05)
-
-
 def detection(viewpoint, index, hand, obj, *, trial=TRIAL, hand_visible=True):
     msg = Detection(tick=FIRST_TICK + index, trial_id=trial, viewpoint_deg=viewpoint, source="sim")
     msg.header.frame_id = topics.observer_name(viewpoint)
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(index * PERIOD * 1e9), 1_000_000_000)
+    msg.header.stamp = stamps.from_ns(int(index * PERIOD * 1e9))
     msg.hand, msg.hand_visible = Point(x=hand[0], y=hand[1], z=hand[2]), hand_visible
     msg.object, msg.object_visible = Point(x=obj[0], y=obj[1], z=obj[2]), True
     return msg
@@ -108,7 +98,9 @@ def test_transformer_node_publishes_af_windows_equal_across_observers(processes,
     events = node.create_publisher(TrialEvent, topics.TRIAL_EVENTS, QOS)
     publishers = {k: node.create_publisher(Detection, topics.observer_topic(k, "detections"), QOS) for k in VIEWPOINTS}
     to_match = [events, *publishers.values()]
-    spin_until(executor, lambda: all(p.get_subscription_count() > 0 for p in to_match), 30.0, transformer)
+    assert spin_until(executor, lambda: all(p.get_subscription_count() > 0 for p in to_match), 30.0, transformer), (
+        transformer.log_tail()
+    )
 
     hand = reach_trajectory(PIVOT, -30.0)
     views = observer_views(hand, PIVOT, VIEWPOINTS)
@@ -122,9 +114,13 @@ def test_transformer_node_publishes_af_windows_equal_across_observers(processes,
     events.publish(trial_event(TrialEvent.END))
 
     wanted = {(k, kind) for k in VIEWPOINTS for kind in ("af", "ef")}
-    spin_until(executor, lambda: wanted <= set(windows) and len(markers) == 2, 30.0, transformer)
+    assert spin_until(executor, lambda: wanted <= set(windows) and len(markers) == 2, 30.0, transformer), (
+        transformer.log_tail()
+    )
     bad_input = ("nan_position", "hand_occluded", "out_of_order", "viewpoint_mismatch", "unknown_trial")
-    spin_until(executor, lambda: diagnostics and all(diagnostics[-1].get(c) for c in bad_input), 30.0, transformer)
+    assert spin_until(
+        executor, lambda: diagnostics and all(diagnostics[-1].get(c) for c in bad_input), 30.0, transformer
+    ), transformer.log_tail()
 
     af = {k: np.array([[p.x, p.y, p.z] for p in windows[(k, "af")].hand]) for k in VIEWPOINTS}
     ef = {k: np.array([[p.x, p.y, p.z] for p in windows[(k, "ef")].hand]) for k in VIEWPOINTS}

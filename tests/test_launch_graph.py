@@ -21,6 +21,7 @@ import pytest
 
 from af_core import topics
 from af_core.processes import wait_until
+from helpers import spin_until
 
 AF = str(Path(sys.prefix) / "bin" / "af")
 VIEWS = (0, 180)
@@ -151,14 +152,6 @@ class Counter:
         self.counts[topic] += 1
         self.first.setdefault(topic, time.monotonic())
 
-    def spin_until(self, predicate, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.05)
-        return True
-
     def close(self) -> None:
         self.executor.shutdown()
         self.node.destroy_node()
@@ -173,7 +166,10 @@ def test_full_graph_restarts_a_killed_detector_and_stops_cleanly_on_sigint(tmp_p
     seen: dict[int, psutil.Process] = {}
     try:
         # A trial flows end to end: world state, images, detections, windows and a prediction on every observer.
-        assert counter.spin_until(lambda: all(counter.counts.values()), timeout=150), (counter.counts, output(launcher))
+        assert spin_until(counter.executor, lambda: all(counter.counts.values()), timeout=150), (
+            counter.counts,
+            output(launcher),
+        )
         first_prediction = min(v for t, v in counter.first.items() if t.endswith("/prediction")) - started
         ready = re.search(r"graph ready in ([\d.]+) s", output(launcher))
         print(f"graph ready {ready.group(1)} s; first prediction {first_prediction:.1f} s after 'af up'")
@@ -195,7 +191,9 @@ def test_full_graph_restarts_a_killed_detector_and_stops_cleanly_on_sigint(tmp_p
         seen[fresh.pid] = fresh
         detections = topics.observer_topic(180, "detections")
         before = counter.counts[detections]
-        assert counter.spin_until(lambda: counter.counts[detections] > before + 5, timeout=60), "no detections again"
+        assert spin_until(counter.executor, lambda: counter.counts[detections] > before + 5, timeout=60), (
+            "no detections again"
+        )
         seen.update({p.pid: p for p in children(launcher.pid).values()})
     finally:
         counter.close()

@@ -5,7 +5,7 @@ import textwrap
 
 from af_core.processes import wait_until
 from af_core.sockets import bound_sockets, is_loopback, non_loopback_sockets
-from conftest import PYTHON
+from helpers import PYTHON
 
 
 def test_is_loopback():

@@ -15,31 +15,17 @@ from af_perception.render import Renderer
 from af_perception.shapes import ShapePrior
 from af_sim import bullet
 from af_sim.bullet import pybullet
+from helpers import SPHERE, SPHERE_RADIUS, detector_scene, pitched_camera
 
-RADIUS = 0.0289
-SPHERE = np.array([0.55, 0.03, 1.0289])
-# A camera 0.45 m behind and 0.47 m above the sphere, pitched down 45 degrees, looking along +x.
-PITCH = math.radians(45)
-BODY = np.array([[math.cos(PITCH), 0, math.sin(PITCH)], [0, 1, 0], [-math.sin(PITCH), 0, math.cos(PITCH)]])
-OPTICAL_IN_BODY = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]])
-CAMERA = Pose(np.array([0.10, 0.0, 1.50]), BODY @ OPTICAL_IN_BODY)
+RADIUS = SPHERE_RADIUS
+CAMERA = pitched_camera()
 TARGETS = (Target("hand", GREEN_BANDS), Target("object", RED_BANDS, ShapePrior("sphere", RADIUS)))
 
 
 @pytest.fixture(scope="module")
 def scene():
-    """A grey plane, a red sphere at SPHERE and a green box, in a DIRECT client of their own."""
-    client = bullet.connect(pybullet.DIRECT)
-
-    def body(shape, position, rgba, **size):
-        visual = pybullet.createVisualShape(shape, rgbaColor=rgba, physicsClientId=client, **size)
-        return pybullet.createMultiBody(0, -1, visual, list(position), physicsClientId=client)
-
-    body(pybullet.GEOM_BOX, (0.5, 0, 0.99), (0.6, 0.6, 0.6, 1), halfExtents=(1, 1, 0.01))
-    body(pybullet.GEOM_SPHERE, SPHERE, (0.85, 0, 0, 1), radius=RADIUS)
-    body(pybullet.GEOM_BOX, (0.45, -0.12, 1.05), (0, 0.8, 0, 1), halfExtents=(0.02, 0.03, 0.04))
-    yield client
-    pybullet.disconnect(client)
+    with detector_scene() as client:
+        yield client
 
 
 def test_projection_round_trip():

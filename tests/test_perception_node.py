@@ -1,6 +1,6 @@
 """The detector node drops bad input with a counted, logged reason and keeps detecting good input."""
 
-import time
+from functools import partial
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -8,7 +8,7 @@ from builtin_interfaces.msg import Time
 from af_core.processes import wait_until
 from af_perception.camera import kinect
 from af_perception.messages import camera_info, numpy_to_image
-from conftest import PYTHON
+from helpers import PYTHON, spin_until
 
 LEVEL_CAMERA = "0 0 1 -0.5 0.5 -0.5 0.5"
 """Optical frame 1 m above the origin looking along +x, not pitched (a real camera's static transform)."""
@@ -21,18 +21,6 @@ def _frames(camera, stamp):
     rgb[50:60, 70:80] = (220, 10, 10)
     depth[50:60, 70:80] = 0.8
     return rgb, depth
-
-
-def _spinner(executor):
-    """``spin_until(predicate, timeout)``: spin ``executor`` until ``predicate()`` holds or ``timeout`` s pass."""
-
-    def spin_until(predicate, timeout):
-        deadline = time.monotonic() + timeout
-        while not predicate() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        return predicate()
-
-    return spin_until
 
 
 def test_bad_input_is_logged_counted_and_survived(processes, rclpy_context):
@@ -56,10 +44,10 @@ def test_bad_input_is_logged_counted_and_survived(processes, rclpy_context):
     received = []
     node.create_subscription(Detection, "/af/observer_m90/detections", received.append, QoSProfile(depth=50))
 
-    spin_until = _spinner(executor)
+    spin = partial(spin_until, executor)
 
     matched = [color, depth, info]
-    assert spin_until(lambda: all(p.get_subscription_count() for p in matched), 60), detector.log_tail()
+    assert spin(lambda: all(p.get_subscription_count() for p in matched), 60), detector.log_tail()
     camera = kinect(4)
     counter = [0]
 
@@ -69,7 +57,7 @@ def test_bad_input_is_logged_counted_and_survived(processes, rclpy_context):
         color.publish(numpy_to_image(rgb, color_encoding, stamp, "observer_m90_optical"))
         depth.publish(numpy_to_image(depth_image, "32FC1", stamp, "observer_m90_optical"))
         info.publish(camera_info(camera, stamp, "observer_m90_optical"))
-        spin_until(lambda: False, 0.1)
+        spin(lambda: False, 0.1)
 
     rgb, depth_image = _frames(camera, 0)
     send(rgb, depth_image, "bgr8")  # legal: swapped channels, the red square turns blue and is not seen
@@ -80,7 +68,7 @@ def test_bad_input_is_logged_counted_and_survived(processes, rclpy_context):
         color.publish(wrong)
         depth.publish(numpy_to_image(depth_image, "32FC1", Time(sec=100), "f"))
         info.publish(camera_info(camera, Time(sec=100), "f"))
-        spin_until(lambda: False, 0.1)
+        spin(lambda: False, 0.1)
     send(rgb, depth_image[:-1])  # depth one row short
     nan_depth = depth_image.copy()
     nan_depth[:10] = np.nan
@@ -96,7 +84,7 @@ def test_bad_input_is_logged_counted_and_survived(processes, rclpy_context):
 
     for _ in range(20):
         send(rgb, depth_image)
-        if spin_until(good_detection, 1.0):
+        if spin(good_detection, 1.0):
             break
     assert good_detection(), (received, detector.log_tail())
     message = next(m for m in received if m.object_visible)
@@ -134,9 +122,9 @@ def test_a_moving_camera_s_pose_arrives_with_each_image(processes, rclpy_context
     received = []
     node.create_subscription(Detection, "/af/observer_0/detections", received.append, QoSProfile(depth=50))
 
-    spin_until = _spinner(executor)
+    spin = partial(spin_until, executor)
 
-    assert spin_until(lambda: all(p.get_subscription_count() for p in pubs.values()), 60), detector.log_tail()
+    assert spin(lambda: all(p.get_subscription_count() for p in pubs.values()), 60), detector.log_tail()
     camera = kinect(4)
     rgb, depth_image = _frames(camera, 0)
     level = Pose.from_xyz_quaternion([float(v) for v in LEVEL_CAMERA.split()])
@@ -151,9 +139,9 @@ def test_a_moving_camera_s_pose_arrives_with_each_image(processes, rclpy_context
         pubs["depth/image_raw"].publish(numpy_to_image(depth_image, "32FC1", stamp, "observer_0_optical"))
         pubs["camera_info"].publish(camera_info(camera, stamp, "observer_0_optical"))
         if not pose_first:  # images that came before their pose wait for it
-            spin_until(lambda: False, 0.2)
+            spin(lambda: False, 0.2)
             pubs["camera_pose"].publish(pose)
-        spin_until(lambda: any(m.header.stamp.sec == second for m in received), 1.0)
+        spin(lambda: any(m.header.stamp.sec == second for m in received), 1.0)
 
     for second in range(1, 21):
         send(second, pose_first=second % 4 != 0)
@@ -189,8 +177,8 @@ def test_the_thesis_detector_publishes_closest_points_and_its_placeholder(proces
     ]
     received = []
     node.create_subscription(Detection, "/af/observer_60/detections", received.append, QoSProfile(depth=50))
-    spin_until = _spinner(executor)
-    assert spin_until(lambda: all(p.get_subscription_count() for p in pubs), 60), detector.log_tail()
+    spin = partial(spin_until, executor)
+    assert spin(lambda: all(p.get_subscription_count() for p in pubs), 60), detector.log_tail()
     camera = kinect(4)
     rgb, depth_image = _frames(camera, 0)
     for second in range(1, 21):
@@ -198,7 +186,7 @@ def test_the_thesis_detector_publishes_closest_points_and_its_placeholder(proces
         pubs[0].publish(numpy_to_image(rgb, "rgb8", stamp, "observer_60_optical"))
         pubs[1].publish(numpy_to_image(depth_image, "32FC1", stamp, "observer_60_optical"))
         pubs[2].publish(camera_info(camera, stamp, "observer_60_optical"))
-        if spin_until(lambda: received, 1.0):
+        if spin(lambda: received, 1.0):
             break
     assert received, detector.log_tail()
     message = received[0]

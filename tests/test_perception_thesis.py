@@ -1,11 +1,8 @@
 """The thesis's detector: the closest visible point of each colour blob on images down-sampled to 80 x 60, and its
 placeholder for what it does not see (the origin, fed on like a position)."""
 
-import math
-
 import cv2
 import numpy as np
-import pybullet
 import pytest
 
 from af_perception.camera import kinect
@@ -16,31 +13,19 @@ from af_perception.messages import detection_message
 from af_perception.render import Renderer
 from af_perception.shapes import ShapePrior
 from af_perception.thesis_detector import PLACEHOLDER_STATUS, detect_thesis, find_blobs, subsample, thesis_step
+from helpers import SPHERE, SPHERE_RADIUS, detector_scene, pitched_camera
 
-RADIUS = 0.0289
-SPHERE = np.array([0.55, 0.03, 1.0289])
-PITCH = math.radians(45)
-BODY = np.array([[math.cos(PITCH), 0, math.sin(PITCH)], [0, 1, 0], [-math.sin(PITCH), 0, math.cos(PITCH)]])
-CAMERA = Pose(np.array([0.10, 0.0, 1.50]), BODY @ np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]]))
+RADIUS = SPHERE_RADIUS
+CAMERA = pitched_camera()
 # Priors and hand models are the model detector's: the thesis detector must not use them.
 TARGETS = (Target("hand", GREEN_BANDS), Target("object", RED_BANDS, ShapePrior("sphere", RADIUS)))
 
 
 @pytest.fixture(scope="module")
 def scene():
-    """A grey table top, a red sphere and two green boxes of different sizes (two green blobs)."""
-    client = pybullet.connect(pybullet.DIRECT)
-
-    def body(shape, position, rgba, **size):
-        visual = pybullet.createVisualShape(shape, rgbaColor=rgba, physicsClientId=client, **size)
-        return pybullet.createMultiBody(0, -1, visual, list(position), physicsClientId=client)
-
-    body(pybullet.GEOM_BOX, (0.5, 0, 0.99), (0.6, 0.6, 0.6, 1), halfExtents=(1, 1, 0.01))
-    body(pybullet.GEOM_SPHERE, SPHERE, (0.85, 0, 0, 1), radius=RADIUS)
-    body(pybullet.GEOM_BOX, (0.45, -0.12, 1.05), (0, 0.8, 0, 1), halfExtents=(0.02, 0.03, 0.04))
-    body(pybullet.GEOM_BOX, (0.62, 0.16, 1.02), (0, 0.8, 0, 1), halfExtents=(0.015, 0.015, 0.02))
-    yield client
-    pybullet.disconnect(client)
+    """Two green boxes of different sizes: two green blobs."""
+    with detector_scene(second_hand=True) as client:
+        yield client
 
 
 def _closest_surface_points(client, bands) -> list[tuple[np.ndarray, np.ndarray]]:

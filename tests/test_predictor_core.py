@@ -10,54 +10,16 @@ import pytest
 import torch
 
 from af_core.topics import REPORT_AXIS_DEG
-from af_predictor.dataset import TEST, TRAIN, Record, assign_splits, build_dataset, encode, records_from_messages
+from af_predictor.dataset import TEST, TRAIN, assign_splits, build_dataset, encode, records_from_messages
 from af_predictor.evaluate import evaluate, member_metrics, sample_scores
 from af_predictor.layout import Layout, study_layout
 from af_predictor.model import Ensemble, MinMaxScaler
-from af_predictor.modelfile import ModelFileError, PredictorModel, load_model, read_model_file, save_model
+from af_predictor.modelfile import ModelFileError, load_model, read_model_file, save_model
 from af_predictor.predict import member_outputs, predict_window
 from af_predictor.train import TrainConfig, train_ensemble, train_reference, train_study
+from helpers import toy_model, toy_records
 
 torch.set_num_threads(1)
-
-HEIGHT = {"push": 0.065, "poke": 0.115, "move_away": 0.03, "bring_to_mouth": 0.09}
-EFFECT = {
-    "push": (0.12, 0.0, 0.0),
-    "poke": (0.05, 0.0, -0.05),
-    "move_away": (0.2, 0.0, 0.05),
-    "bring_to_mouth": (-0.3, 0.0, 0.3),
-}
-
-
-def toy_records(trials_per_action: int = 20, viewpoints=(0,), seed: int = 0) -> list[Record]:
-    """A learnable stand-in for simulated trials: the hand approaches along the action angle at an
-    action-specific height; viewpoints rotate the window and effect about z (as an egocentric frame would)."""
-    rng = np.random.default_rng(seed)
-    records, trial_id = [], 0
-    for action in HEIGHT:
-        for _ in range(trials_per_action):
-            trial_id += 1
-            angle = rng.uniform(-110, -35)
-            radius = np.linspace(0.2, 0.08, 5)[:, None]
-            direction = np.array([np.cos(np.radians(angle)), np.sin(np.radians(angle)), 0.0])
-            hand = radius * direction + [0.0, 0.0, HEIGHT[action]]
-            position = np.array([0.47, 0.0, 1.08]) + rng.uniform(-0.03, 0.03, 3) * [1, 1, 0]
-            for viewpoint in viewpoints:
-                a = np.radians(viewpoint)
-                rot = np.array([[np.cos(a), np.sin(a), 0], [-np.sin(a), np.cos(a), 0], [0, 0, 1]])
-                view = (hand @ rot.T, rot @ EFFECT[action])
-                records.append(
-                    Record(trial_id, viewpoint, "ef", "sim", action, "vertical_cylinder", *view, angle, position)
-                )
-    return records
-
-
-def toy_model(epochs: int = 300, seeds=(7, 13, 26)) -> tuple[PredictorModel, object]:
-    layout = study_layout("single")
-    data = build_dataset(toy_records(viewpoints=(0, 90)), layout, "ef", "sim")
-    train = data.training()
-    trained = train_ensemble(train.X, train.Y, TrainConfig(epochs=epochs, batch_size=16, seeds=seeds))
-    return PredictorModel.from_training(trained, layout, "ef", "sim", train.sha256(), len(train), "fixed"), data
 
 
 @pytest.fixture(scope="module")

@@ -5,16 +5,15 @@ from __future__ import annotations
 
 import math
 import re
-import time
+from functools import partial
 
 import numpy as np
 import pytest
-from test_predictor_core import toy_model
 
 from af_core import topics
 from af_core.processes import wait_until
 from af_predictor.modelfile import save_model
-from conftest import PYTHON
+from helpers import PYTHON, spin_until, toy_model
 
 
 @pytest.fixture(scope="module")
@@ -85,14 +84,10 @@ def test_node_predicts_good_windows_and_counts_bad_ones(processes, rclpy_context
         node.create_subscription(Prediction, topics.observer_topic(k, "prediction"), received.append, qos)
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, qos)
 
-    def spin_until(predicate, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while not predicate() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        return predicate()
+    spin = partial(spin_until, executor)
 
     matched = lambda: all(p.get_subscription_count() > 0 for p in publishers.values()) and diagnostics_seen  # noqa: E731
-    assert spin_until(matched, 60), node_process.log_tail()
+    assert spin(matched, 60), node_process.log_tail()
 
     train = data.training()
     push = train.X[train.action == "push"][0, :15].reshape(5, 3)
@@ -113,7 +108,7 @@ def test_node_predicts_good_windows_and_counts_bad_ones(processes, rclpy_context
     expected = {"predictions_published": 2, "non_finite": 1, "other_frame_kind": 1, "unknown_object": 1}
     expected["other_source"] = 1
     expected["wrong_length"] = 1
-    assert spin_until(lambda: len(received) >= 2 and counts == expected, 30), (counts, node_process.log_tail())
+    assert spin(lambda: len(received) >= 2 and counts == expected, 30), (counts, node_process.log_tail())
     assert node_process.running(), node_process.log_tail()
 
     by_trial = {p.trial_id: p for p in received}
@@ -128,7 +123,7 @@ def test_node_predicts_good_windows_and_counts_bad_ones(processes, rclpy_context
 
     # Still serving after the bad input; an input far outside the training range is flagged, not refused.
     publishers[0].publish(window_message(7, 0, push + [0.0, 0.0, 2.0]))
-    assert spin_until(lambda: any(p.trial_id == 7 for p in received), 30), node_process.log_tail()
+    assert spin(lambda: any(p.trial_id == 7 for p in received), 30), node_process.log_tail()
     assert next(p for p in received if p.trial_id == 7).out_of_range
     # The rejection is logged, throttled per call site: the first rejected window to arrive (the two observers'
     # topics may interleave) names its trial. The whole log, since count lines follow.

@@ -3,18 +3,17 @@
 
 from __future__ import annotations
 
-import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
-from test_predictor_sources import trial_dicts, write_bag
 
 from af_bag.reader import read_messages
 from af_core import cli, topics
 from af_core.processes import wait_until
 from af_predictor.modelfile import load_model
 from af_predictor.predict import predict_window
-from conftest import PYTHON
+from helpers import PYTHON, spin_until, trial_dicts, write_bag
 
 VIEWPOINTS = (0, 90, 180, -90)
 
@@ -45,11 +44,7 @@ def test_replayed_bag_gives_the_offline_predictions(processes, rclpy_context, tm
             qos,
         )
 
-    def spin_until(predicate, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while not predicate() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        return predicate()
+    spin = partial(spin_until, executor)
 
     viewpoints = ", ".join(str(k) for k in VIEWPOINTS)
     predictor = processes.start(
@@ -66,7 +61,7 @@ def test_replayed_bag_gives_the_offline_predictions(processes, rclpy_context, tm
         ],
     )
     window_topics = [topics.observer_topic(k, "window") for k in VIEWPOINTS]
-    assert spin_until(lambda: all(node.count_subscribers(t) >= 1 for t in window_topics), 60), predictor.log_tail()
+    assert spin(lambda: all(node.count_subscribers(t) >= 1 for t in window_topics), 60), predictor.log_tail()
     replay = processes.start(
         "replay",
         [
@@ -84,7 +79,7 @@ def test_replayed_bag_gives_the_offline_predictions(processes, rclpy_context, tm
         (m.trial_id, m.viewpoint_deg): m for t, m, _ in read_messages(bag, window_topics) if m.frame_kind == "af"
     }
     assert expected, "the bag holds AF windows of the replayed observers"
-    assert spin_until(lambda: set(received) >= set(expected), 60), (sorted(received), replay.log_tail())
+    assert spin(lambda: set(received) >= set(expected), 60), (sorted(received), replay.log_tail())
     assert wait_until(lambda: not replay.running(), 30) and replay.popen.returncode == 0, replay.log_tail()
 
     for key, window in expected.items():

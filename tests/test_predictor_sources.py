@@ -8,60 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from af_frame import observers, windows
-from af_frame.synthetic import reach_trajectory
 from af_predictor.sources import records_from_bags, records_from_trials
-
-OBJECT = np.array([0.47, 0.0, 1.08])
-TRIALS = [("push", -80.0, (0.10, 0.02, 0.0)), ("poke", -100.0, (0.03, -0.01, -0.02))]
-
-
-def trial_dicts() -> list[dict]:
-    trials = []
-    for trial_id, (action, angle, effect) in enumerate(TRIALS, start=1):
-        hand = reach_trajectory(OBJECT, heading_deg=angle + 180.0)
-        trials.append(
-            {
-                "trial_id": trial_id, "study": "single", "setting": "fixed", "action": action,
-                "object": "vertical_cylinder", "angle_deg": angle, "sample_period": 1 / 16, "hand": hand.tolist(),
-                "object_initial": OBJECT.tolist(), "object_final": (OBJECT + effect).tolist(),
-            }
-        )  # fmt: skip
-    return trials
-
-
-def write_bag(path, trials: list[dict]) -> None:
-    from geometry_msgs.msg import Point, Vector3
-    from rclpy.serialization import serialize_message
-
-    from af_bag.writer import BagWriter
-    from af_core import topics
-    from af_msgs.msg import FrameWindow, TrialEvent
-
-    with BagWriter(path) as bag:
-        bag.add_topic(topics.TRIAL_EVENTS, "af_msgs/msg/TrialEvent")
-        for k in topics.VIEWPOINTS_DEG:
-            bag.add_topic(topics.observer_topic(k, "window"), "af_msgs/msg/FrameWindow")
-        t = 0
-        for trial in trials:
-            hand, initial = np.array(trial["hand"]), np.array(trial["object_initial"])
-            for k, view in observers.observer_views(hand, initial).items():
-                both = windows.frame_windows(view.hand, view.obj, trial["sample_period"])
-                for kind in ("af", "ef"):
-                    w = getattr(both, kind)
-                    msg = FrameWindow(trial_id=trial["trial_id"], viewpoint_deg=k, frame_kind=kind, source="sim")
-                    msg.object_type = trial["object"]
-                    msg.hand = [Point(x=x, y=y, z=z) for x, y, z in w.points]
-                    msg.x_axis, msg.y_axis, msg.z_axis = (Vector3(x=a[0], y=a[1], z=a[2]) for a in w.frame.rotation)
-                    t += 1
-                    bag.write(topics.observer_topic(k, "window"), serialize_message(msg), t)
-            end = TrialEvent(event=TrialEvent.END, trial_id=trial["trial_id"], study="single", setting="fixed")
-            end.action, end.object_type, end.action_angle_deg = trial["action"], trial["object"], trial["angle_deg"]
-            p = end.object_initial_pose.position
-            p.x, p.y, p.z = trial["object_initial"]
-            end.effect.x, end.effect.y, end.effect.z = np.subtract(trial["object_final"], trial["object_initial"])
-            t += 1
-            bag.write(topics.TRIAL_EVENTS, serialize_message(end), t)
+from helpers import trial_dicts, write_bag
 
 
 @pytest.mark.parametrize("frame", ["af", "ef"])

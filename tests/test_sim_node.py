@@ -11,11 +11,11 @@ from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo
 
-from af_core import topics
+from af_core import stamps, topics
 from af_msgs.msg import Detection, TrialEvent, WorldState
 from af_sim import trial as trials
 from af_sim.sim_node import EVENT_QOS, STATE_QOS, schedule
-from conftest import PYTHON
+from helpers import PYTHON, spin_until
 
 
 def start_sim(processes, **params):
@@ -60,12 +60,6 @@ class Probe:
             ack.header = msg.header
             self.echo.publish(ack)
 
-    def spin_until(self, predicate, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while not predicate() and time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.05)
-        return predicate()
-
     def ended(self) -> bool:
         return any(e.event == TrialEvent.END for e in self.events)
 
@@ -73,7 +67,7 @@ class Probe:
 def test_one_trial_schedule_publishes_clock_states_and_events(processes, rclpy_context):
     sim = start_sim(processes, seed=5)
     probe = Probe(rclpy_context)
-    assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
+    assert spin_until(probe.executor, probe.ended, timeout=60), sim.log_tail()
     start = next(e for e in probe.events if e.event == TrialEvent.START)
     end = next(e for e in probe.events if e.event == TrialEvent.END)
     assert start.action == end.action == "push" and start.object_type == "vertical_cylinder"
@@ -82,7 +76,7 @@ def test_one_trial_schedule_publishes_clock_states_and_events(processes, rclpy_c
     assert abs(end.object_initial_pose.position.x - 0.47) < 1e-9
     assert end.effect.x > 0.03  # a push moves the cylinder away from the robot
     assert abs(end.object_final_pose.position.x - end.object_initial_pose.position.x - end.effect.x) < 1e-9
-    assert end.end_stamp.sec + end.end_stamp.nanosec * 1e-9 > 1.25
+    assert stamps.to_seconds(end.end_stamp) > 1.25
     assert probe.clocks and probe.states
     ticks = [s.tick for s in probe.states]
     assert ticks == sorted(ticks) and probe.states[-1].trial_id == 1
@@ -94,10 +88,10 @@ def test_one_trial_schedule_publishes_clock_states_and_events(processes, rclpy_c
 def test_lockstep_advances_with_a_camera_that_echoes_camera_info(processes, rclpy_context):
     sim = start_sim(processes, lockstep_cameras="0", camera_timeout=5.0, seed=3)
     probe = Probe(rclpy_context, echo_viewpoint=0)
-    assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
+    assert spin_until(probe.executor, probe.ended, timeout=60), sim.log_tail()
     # In lockstep no tick is lost: every world state of the trial arrived, in order.
     assert [s.tick for s in probe.states] == list(range(1, 22))
-    assert probe.spin_until(lambda: "0 missing frames" in sim.log_tail(), timeout=10), sim.log_tail()
+    assert spin_until(probe.executor, lambda: "0 missing frames" in sim.log_tail(), timeout=10), sim.log_tail()
     # The node steps the physics ahead while it waits for the camera: the numbers are the trial runner's.
     (spec,) = schedule("single", "", ["push"], ["vertical_cylinder"], 1, 3)
     with trials.TrialRunner() as runner:
@@ -111,21 +105,21 @@ def test_lockstep_advances_with_a_camera_that_echoes_camera_info(processes, rclp
 def test_lockstep_on_detections_counts_depth_detections_only(processes, rclpy_context):
     sim = start_sim(processes, lockstep_cameras="0", lockstep_ack="detections", camera_timeout=5.0, on_done="exit")
     probe = Probe(rclpy_context, echo_viewpoint=0, echo_source="depth")
-    assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
+    assert spin_until(probe.executor, probe.ended, timeout=60), sim.log_tail()
     assert [s.tick for s in probe.states] == list(range(1, 22))
     assert sim.popen.wait(timeout=30) == 0 and "0 missing frames" in sim.log_tail(), sim.log_tail()
     probe.node.destroy_node()
     # Simulator-source detections do not depend on rendering: they acknowledge nothing.
     sim = start_sim(processes, lockstep_cameras="0", lockstep_ack="detections", camera_timeout=0.2, on_done="exit")
     probe = Probe(rclpy_context, echo_viewpoint=0, echo_source="sim")
-    assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
+    assert spin_until(probe.executor, probe.ended, timeout=60), sim.log_tail()
     assert sim.popen.wait(timeout=30) == 0 and "21 missing frames" in sim.log_tail(), sim.log_tail()
 
 
 def test_lockstep_without_cameras_times_out_instead_of_hanging(processes, rclpy_context):
     sim = start_sim(processes, lockstep_cameras="30", camera_timeout=0.1, on_done="exit")
     probe = Probe(rclpy_context)
-    assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
+    assert spin_until(probe.executor, probe.ended, timeout=60), sim.log_tail()
     assert sim.popen.wait(timeout=30) == 0
     assert "21 missing frames" in sim.log_tail(), sim.log_tail()
 
@@ -151,7 +145,7 @@ def test_awaited_subscribers_hold_the_first_trial_until_they_match(processes, rc
     sim = start_sim(processes, start_delay=2.0, realtime_factor=0.0, wait_for_subscribers="/af/world_state=1")
     time.sleep(6.0)  # far past start-up: without a subscriber the sim must still be waiting
     probe = Probe(rclpy_context)
-    assert probe.spin_until(probe.ended, timeout=60), sim.log_tail()
+    assert spin_until(probe.executor, probe.ended, timeout=60), sim.log_tail()
     # The whole trial arrived, although the sim runs as fast as it can and the probe came late.
     assert [s.tick for s in probe.states] == list(range(1, 22)), sim.log_tail()
 
