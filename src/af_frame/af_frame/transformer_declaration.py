@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from af_core import topics
 from af_core.declaration import NodeKind, Parameter, Topic, Topics, Values, above, viewpoint_list
-from af_frame.windows import WindowSettings
+from af_frame.settings import WindowSettings
 
 WINDOWS = WindowSettings()
 """The window settings' defaults (checked by :class:`WindowSettings` itself)."""

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from af_core import topics
 from af_core.declaration import Check, NodeKind, Parameter, Topic, Topics, Values, one_of
+from af_core.study import SETTINGS, STUDIES
 from af_perception.names import DEFAULT_DOWNSAMPLE, DEFAULT_SENSOR, SENSORS
-from af_sim.names import SETTINGS, STUDIES
 
 IMAGE = "sensor_msgs/msg/Image"
 TF_TYPE = "tf2_msgs/msg/TFMessage"

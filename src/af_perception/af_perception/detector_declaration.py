@@ -4,17 +4,18 @@ from __future__ import annotations
 
 from af_core import topics
 from af_core.declaration import Check, NodeKind, Parameter, Topic, Topics, Values, at_least, one_of
+from af_core.study import SETTINGS, STUDIES
 from af_perception.camera_declaration import IMAGE, VIEWPOINT
 from af_perception.names import (
     GREEN_BANDS,
     MIN_BLOB_PIXELS,
+    OBJECT_MEMORY_S,
     PERCEPTIONS,
     RED_BANDS,
     SHAPE_KINDS,
     SOURCES,
     WRIST_BANDS,
 )
-from af_sim.names import SETTINGS, STUDIES
 
 HSV_BANDS = Check(
     lambda values: bool(values) and len(values) % 6 == 0 and all(0 <= v <= 255 for v in values),
@@ -118,7 +119,11 @@ DETECTOR = NodeKind(
         ),
         Parameter("min_blob_pixels", int, MIN_BLOB_PIXELS, "Smallest blob, pixels."),
         Parameter(
-            "object_memory", float, 2.0, "Seconds the object's last position picks the acting hand.", at_least(0.0)
+            "object_memory",
+            float,
+            OBJECT_MEMORY_S,
+            "Seconds the object's last position picks the acting hand.",
+            at_least(0.0),
         ),
     ),
     topics_of=_topics,

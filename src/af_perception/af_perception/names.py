@@ -26,6 +26,9 @@ PERCEPTIONS = ("model", "thesis")
 """``model``: the detector with shape priors and the hand model (:mod:`af_perception.detector`); ``thesis``: the
 thesis's closest point per blob (:mod:`af_perception.thesis_detector`)."""
 
+OBJECT_MEMORY_S = 2.0
+"""Seconds the object's last seen position picks the acting hand (:class:`af_perception.detector.ObjectMemory`)."""
+
 SENSORS = ("kinect", "ideal")
 DEFAULT_SENSOR = "kinect"
 

@@ -15,7 +15,7 @@ from af_core.declaration import (
     one_of,
     viewpoint_list,
 )
-from af_sim.names import SETTINGS, STUDY_ACTIONS
+from af_core.study import SETTINGS, STUDY_ACTIONS
 
 GRIPPER_POSE = f"{topics.NAMESPACE}/gripper_pose"
 OBJECT_POSE = f"{topics.NAMESPACE}/object_pose"
