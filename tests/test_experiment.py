@@ -38,6 +38,7 @@ from af_experiment.experiment import (
     with_overrides,
 )
 from af_experiment.report import headline, headline_table, shortfalls, window_deviations
+from af_experiment.stages import run_stages
 from af_predictor.dataset import encode
 from af_predictor.modelfile import load_model
 from af_predictor.predict import member_outputs
@@ -89,50 +90,87 @@ def test_bad_overrides_name_the_problem():
         with_overrides(PROFILES["quick"], test_trials=0)
 
 
-def test_a_graph_that_did_not_come_up_is_started_once_more(tmp_path, monkeypatch):
-    # The launcher's exit code for a graph whose subscriptions never all came up (a node hung at start-up): the
-    # experiment discards the partial bag and starts that graph again, once; a second failure stops it.
-    profile = with_overrides(PROFILES["quick"], train_trials=1, test_trials=1, seeds=(7,), observers=(0,))
-    calls: list[Path] = []
+@pytest.fixture(scope="module")
+def client():
+    """A Dask cluster in this process (one worker thread): the fakes' calls and monkeypatches are seen by it."""
+    from distributed import Client, LocalCluster
 
-    def flaky(codes):
-        def runner(argv: list[str], log: Path) -> int:
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with Client(cluster) as connected:
+            yield connected
+
+
+def test_a_graph_that_did_not_come_up_is_started_once_more(tmp_path, monkeypatch, client):
+    # The launcher's exit code for a graph whose subscriptions never all came up (a node hung at start-up): the
+    # experiment discards the partial bag and starts that graph again, once; a second failure fails the task.
+    profile = with_overrides(PROFILES["quick"], train_trials=1, test_trials=1, seeds=(7,), observers=(0,))
+    fakes = FakeStages()
+
+    class Flaky(InProcess):
+        def __init__(self, codes: list[int]) -> None:
+            super().__init__()
+            self.codes, self.calls = codes, []
+
+        def __call__(self, argv: list[str], log: Path, on_line=None) -> int:
             bag = Path(argv[argv.index("--record") + 1])
             assert not bag.exists(), "the partial bag of the failed start was kept"
             bag.mkdir(parents=True)  # what a recorder leaves behind
-            calls.append(bag)
-            return codes.pop(0) if codes else 0
+            (bag / "metadata.yaml").write_text("fake\n")
+            self.calls.append(bag)
+            return self.codes.pop(0) if self.codes else 0
 
-        return runner
+    def experiment(name: str, runner: Flaky) -> Experiment:
+        return Experiment(
+            profile, tmp_path / name, runner=runner, model_runner=fakes.model, study_trainer=fakes.trainer
+        )
 
-    monkeypatch.setattr(Experiment, "_check_trials", lambda self, stage, bag: None)
+    monkeypatch.setattr("af_experiment.tasks.check_trials", lambda *args: None)
     lines: list[str] = []
-    Experiment(profile, tmp_path / "ok", runner=flaky([launcher.EXIT_STARTUP])).run_graphs(lines.append)
+    flaky = Flaky([launcher.EXIT_STARTUP])
+    run_stages(experiment("ok", flaky), client, say=lines.append)
     graphs = len(plan(profile).graphs)
-    assert len(calls) == graphs + 1 and calls[0] == calls[1]
-    assert any("did not come up" in line and "starting it again" in line for line in lines), lines
+    assert len(flaky.calls) == graphs + 1 and flaky.calls[0] == flaky.calls[1]
+    assert any("did not come up" in line and "started it again" in line for line in lines), lines
     with pytest.raises(ExperimentError, match="did not come up"):
-        Experiment(profile, tmp_path / "bad", runner=flaky([launcher.EXIT_STARTUP] * 2)).run_graphs(lines.append)
+        run_stages(experiment("bad", Flaky([launcher.EXIT_STARTUP] * 2)), client, retries=0, say=lines.append)
     with pytest.raises(ExperimentError, match="exit code 1"):
-        Experiment(profile, tmp_path / "other", runner=flaky([1])).run_graphs(lines.append)
+        run_stages(experiment("other", Flaky([1])), client, retries=0, say=lines.append)
 
 
-class FakeStages:
+class InProcess:
+    """A test double that tasks on the in-process cluster share with the test: Dask pickles a task's function and
+    arguments even there, and this one unpickles as the very object (found again by its key)."""
+
+    _objects: dict[int, InProcess] = {}
+
+    def __init__(self) -> None:
+        InProcess._objects[id(self)] = self
+
+    def __reduce__(self):
+        return (_in_process, (id(self),))
+
+
+def _in_process(key: int) -> InProcess:
+    return InProcess._objects[key]
+
+
+class FakeStages(InProcess):
     """Runners for Experiment that write what a graph and the model commands would, each output unique to its
     call (a re-recorded bag differs from the first), and can be told to stop halfway like an interrupted stage."""
 
     def __init__(self) -> None:
+        super().__init__()
         self.calls: list[str] = []
         self.recordings = 0  # over every run: a bag recorded again never has the bytes of an earlier one
         self.interrupt_next = False
-        self.fail_next = False
+        self.failures: dict[str, int] = {}  # stage: how many of its next runs fail
 
     def _output(self, argv: list[str]) -> Path:
         return Path(argv[argv.index("--record" if argv[0] == "up" else "--out") + 1])
 
-    def graph(self, argv: list[str], log: Path) -> int:
+    def graph(self, argv: list[str], log: Path, on_line=None) -> int:
         bag = self._output(argv)
-        self.calls.append(bag.name)
+        self.calls.append(Path(argv[1]).stem)  # the stage's parameter file, graphs/<stage>.yaml
         bag.mkdir(parents=True)
         (bag / "metadata.yaml").write_text(f"call: {len(self.calls)}\n")  # what a recorder writes first
         if self.interrupt_next:
@@ -140,8 +178,8 @@ class FakeStages:
             raise Interrupted("SIGINT during 'af up'")
         self.recordings += 1
         (bag / "bag_0.mcap").write_bytes(b"trials %d" % self.recordings)
-        if self.fail_next:  # af up's exit code when its recorder failed (a full disk)
-            self.fail_next = False
+        if self.failures.get(self.calls[-1], 0):  # af up's exit code when its recorder failed (a full disk)
+            self.failures[self.calls[-1]] -= 1
             return 1
         return 0
 
@@ -161,20 +199,20 @@ class FakeStages:
 
 
 @pytest.fixture
-def fake_experiment(tmp_path, monkeypatch):
-    """An experiment of two graph stages (train, test) and four model stages run by :class:`FakeStages`."""
-    monkeypatch.setattr(Experiment, "_check_trials", lambda self, stage, bag: None)
+def fake_experiment(tmp_path, monkeypatch, client):
+    """An experiment of two graph stages (train, test) and four model stages run by :class:`FakeStages`, on the
+    in-process Dask cluster."""
+    monkeypatch.setattr("af_experiment.tasks.check_trials", lambda *args: None)
     profile = with_overrides(PROFILES["quick"], train_trials=1, test_trials=1, seeds=(7,), observers=(0,))
     fakes = FakeStages()
 
-    def run() -> list[str]:
+    def run(retries: int = 2) -> list[str]:
         fakes.calls.clear()
         lines: list[str] = []
         experiment = Experiment(
             profile, tmp_path / "exp", runner=fakes.graph, model_runner=fakes.model, study_trainer=fakes.trainer
         )
-        experiment.run_graphs(lines.append)
-        experiment.run_models(lines.append)
+        run_stages(experiment, client, retries, say=lines.append)
         return lines
 
     return SimpleNamespace(run=run, fakes=fakes, out=tmp_path / "exp")
@@ -233,15 +271,29 @@ def test_a_changed_output_is_not_trusted_and_a_re_recorded_bag_makes_its_models_
 
 def test_a_graph_whose_recording_failed_fails_the_run_and_is_recorded_again(fake_experiment):
     # The recorder failed: af up exits 1 though the bag has its metadata.yaml and data; the stage is not taken as
-    # done, the run stops there (af experiment exits 1), and the next run discards that bag and records it again.
-    fake_experiment.fakes.fail_next = True
-    with pytest.raises(ExperimentError, match="'af up .*' failed with exit code 1"):
+    # done, it is run again twice, then the run stops (af experiment exits 1) before any model of its study, and
+    # the next run discards that partial bag and records it again.
+    fake_experiment.fakes.failures["multi-fixed-train-000"] = 3
+    with pytest.raises(
+        ExperimentError, match="multi-fixed-train-000 failed 3 times.*'af up .*' failed with exit code 1"
+    ):
         fake_experiment.run()
-    assert fake_experiment.fakes.calls == ["multi-fixed-train-000"], "nothing after the failed stage ran"
+    calls = fake_experiment.fakes.calls
+    assert calls.count("multi-fixed-train-000") == 3 and not any(" " in call for call in calls), calls
     assert not (fake_experiment.out / "stages" / "multi-fixed-train-000.json").exists()
+    assert not (fake_experiment.out / "bags" / "multi-fixed-train-000").exists(), "a failed bag is never in place"
     lines = fake_experiment.run()
     assert fake_experiment.fakes.calls[0] == "multi-fixed-train-000"
     assert any("discarding the unfinished bag" in line for line in lines), lines
+    assert not list((fake_experiment.out / "bags").glob(".*")), "partial bags are gone"
+
+
+def test_a_stage_that_fails_once_is_run_again_and_the_run_completes(fake_experiment):
+    fake_experiment.fakes.failures["multi-fixed-train-000"] = 1
+    lines = fake_experiment.run()
+    assert fake_experiment.fakes.calls.count("multi-fixed-train-000") == 2
+    assert any("multi-fixed-train-000: failed on" in line and "running it again (1 of 2)" in line for line in lines)
+    assert (fake_experiment.out / "stages" / "multi-fixed-sim-af.json").is_file()
 
 
 def test_a_sigkilled_experiment_takes_its_command_with_it(processes, tmp_path):
@@ -307,8 +359,9 @@ def test_a_torn_marker_is_no_marker(fake_experiment):
 
 def test_a_model_stage_needs_its_bags_finished(tmp_path):
     profile = with_overrides(PROFILES["quick"], train_trials=1, test_trials=1, seeds=(7,), observers=(0,))
+    experiment = Experiment(profile, tmp_path)
     with pytest.raises(ExperimentError, match="has no finished graph stage"):
-        Experiment(profile, tmp_path).run_models(print)
+        experiment.model_settings(experiment.plan.models[0])
 
 
 def _run(accuracy_at: dict[int, float], frame: str = "af", source: str = "sim") -> dict:
@@ -493,13 +546,17 @@ def test_bad_input_is_a_usage_error(tmp_path):
 def test_a_studys_models_are_trained_together_and_resumed_per_model_file(fake_experiment):
     # A study's four models are trained in one call; a rerun trains nothing; a lost model file is trained
     # again, alone, and only it is evaluated again; a failing training stops the run naming its exit code.
-    batches: list[list[str]] = []
-    record = fake_experiment.fakes.trainer
+    class Batches(InProcess):
+        def __init__(self, record) -> None:
+            super().__init__()
+            self.record, self.batches = record, []
 
-    def trainer(argvs: list[list[str]], log: Path) -> int:
-        batches.append([Path(argv[argv.index("--out") + 1]).name for argv in argvs])
-        return record(argvs, log)
+        def __call__(self, argvs: list[list[str]], log: Path) -> int:
+            self.batches.append([Path(argv[argv.index("--out") + 1]).name for argv in argvs])
+            return self.record(argvs, log)
 
+    trainer = Batches(fake_experiment.fakes.trainer)
+    batches = trainer.batches
     fake_experiment.fakes.trainer = trainer
     fake_experiment.run()
     models = sorted(path.name for path in (fake_experiment.out / "models").iterdir())

@@ -29,13 +29,13 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from af_core import launcher, ros_env, topics
+from af_core import topics
 from af_core.lifeline import Lifeline
 from af_sim.names import STUDY_ACTIONS, STUDY_OBJECTS
 
@@ -333,16 +333,19 @@ def graph_config(profile: Profile, stage: GraphStage, log_dir: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
-Runner = Callable[[list[str], Path], int]
+Runner = Callable[..., int]
+"""Runs an ``af`` command: ``runner(argv, log)`` (graph stages also pass ``on_line=``), returns its exit code."""
 COMMAND_GRACE_S = 30.0
 """Seconds a command whose experiment is gone has for each step of stopping itself (SIGINT, SIGTERM, SIGKILL):
 ``af up`` stops a whole graph in that time."""
 
 
-def run_command(argv: list[str], log: Path) -> int:
-    """Run an ``af`` command, its output teed to the console and ``log``; SIGINT and SIGTERM are passed on
-    and end the run with :class:`Interrupted` once the command has stopped. The command holds a lifeline to this
-    process (``af_core.lifeline``): killed, even with SIGKILL, the experiment takes its graph with it."""
+def run_command(argv: list[str], log: Path, on_line: Callable[[str], None] | None = None) -> int:
+    """Run an ``af`` command, its output written to ``log`` (not to the console: graphs run side by side), each
+    line also given to ``on_line``. In the main thread SIGINT and SIGTERM are passed on and end the run with
+    :class:`Interrupted` once the command has stopped (a Dask worker's task thread gets no signals: the worker's
+    end stops the command). The command holds a lifeline to this process (``af_core.lifeline``): killed, even
+    with SIGKILL, the process takes its graph with it."""
     log.parent.mkdir(parents=True, exist_ok=True)
     lifeline = Lifeline(grace_s=COMMAND_GRACE_S)
     received: list[int] = []
@@ -354,7 +357,8 @@ def run_command(argv: list[str], log: Path) -> int:
             process.send_signal(signal.SIGINT)
 
     # Installed before the start, so that no signal finds the command running without us passing it on.
-    previous = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
+    main = threading.current_thread() is threading.main_thread()
+    previous = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)} if main else {}
     with log.open("a") as sink:
         try:
             process = subprocess.Popen(
@@ -373,7 +377,8 @@ def run_command(argv: list[str], log: Path) -> int:
                 process.send_signal(signal.SIGINT)
             for line in process.stdout:
                 sink.write(line)
-                sys.stdout.write(line)
+                if on_line is not None:
+                    on_line(line)
             code = process.wait()
         finally:
             lifeline.close()
@@ -384,40 +389,22 @@ def run_command(argv: list[str], log: Path) -> int:
     return code
 
 
-class _Tee:
-    """A text stream that writes to the console stream and a log file."""
-
-    def __init__(self, console, log) -> None:
-        self.console, self.log = console, log
-
-    def write(self, text: str) -> int:
-        self.log.write(text)
-        return self.console.write(text)
-
-    def flush(self) -> None:
-        self.log.flush()
-        self.console.flush()
-
-    def isatty(self) -> bool:
-        return self.console.isatty()
-
-
 @contextlib.contextmanager
-def _teed_to(log: Path) -> Iterator[None]:
-    """This process's stdout and stderr copied to the console and appended to ``log`` while the block runs."""
+def _logged_to(log: Path) -> Iterator[None]:
+    """This process's stdout and stderr appended to ``log`` while the block runs (a worker's stages run side by
+    side with others: their lines go to their logs, the console shows the run's progress)."""
     log.parent.mkdir(parents=True, exist_ok=True)
-    with log.open("a") as sink, contextlib.redirect_stdout(_Tee(sys.stdout, sink)):
-        with contextlib.redirect_stderr(_Tee(sys.stderr, sink)):
-            yield
+    with log.open("a") as sink, contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+        yield
 
 
 def run_in_process(argv: list[str], log: Path) -> int:
-    """Run an ``af`` command in this process, its output teed to the console and ``log``: the model stages,
+    """Run an ``af`` command in this process, its output written to ``log``: the model stages,
     which would otherwise start an interpreter and import torch twice each (3.5 s a command here).
     SIGINT ends the run with :class:`Interrupted`."""
     from af_core import cli
 
-    with _teed_to(log):
+    with _logged_to(log):
         code = cli.main(argv)
     if code == 130:  # the command's own report of a KeyboardInterrupt
         raise Interrupted(f"SIGINT during 'af {argv[0]}'")
@@ -429,12 +416,12 @@ StudyTrainer = Callable[[list[list[str]], Path], int]
 
 def train_in_process(argvs: list[list[str]], log: Path) -> int:
     """``af train`` for each argument list, the models trained together as one stack in this process
-    (``af_predictor.commands.train_model.run_together``), output teed to the console and ``log``; returns the
+    (``af_predictor.commands.train_model.run_together``), output written to ``log``; returns the
     exit code ``af train`` would give (2 for bad input). SIGINT ends the run with :class:`Interrupted`."""
     from af_core.cli import UsageError
     from af_predictor.commands.train_model import run_together
 
-    with _teed_to(log):
+    with _logged_to(log):
         try:
             return run_together([argv[1:] for argv in argvs])
         except UsageError as error:
@@ -442,12 +429,6 @@ def train_in_process(argvs: list[list[str]], log: Path) -> int:
             return 2
         except KeyboardInterrupt:
             raise Interrupted("SIGINT during 'af train'") from None
-
-
-def _check_exit(code: int, argv: list[str], log: Path, what: str, why: str = "") -> None:
-    """Raise :class:`ExperimentError` naming the command, its exit code and its log unless ``code`` is 0."""
-    if code != 0:
-        raise ExperimentError(f"{what}: 'af {' '.join(argv)}' failed with exit code {code}{why}; log: {log}")
 
 
 def output_hashes(paths: Sequence[Path], root: Path) -> dict[str, str]:
@@ -467,7 +448,8 @@ def output_hashes(paths: Sequence[Path], root: Path) -> dict[str, str]:
 
 
 class Experiment:
-    """One experiment directory: runs the stages of ``profile`` that have no matching marker."""
+    """One experiment directory: its stages' outputs and markers, and the commands that make them (the runners
+    run them; :func:`af_experiment.stages.run_stages` runs the stages without a matching marker on a cluster)."""
 
     def __init__(
         self,
@@ -492,21 +474,21 @@ class Experiment:
     def evaluation(self, stage: ModelStage) -> Path:
         return self.out / "eval" / stage.name
 
-    def _marker(self, name: str) -> Path:
+    def marker(self, name: str) -> Path:
         return self.out / "stages" / f"{name}.json"
 
-    def _read_marker(self, name: str) -> dict[str, Any] | None:
+    def read_marker(self, name: str) -> dict[str, Any] | None:
         """The marker of stage ``name``, or None when there is none or it is not one (a torn or foreign file)."""
         try:
-            marker = json.loads(self._marker(name).read_text())
+            marker = json.loads(self.marker(name).read_text())
         except (OSError, UnicodeDecodeError, ValueError):
             return None
         return marker if isinstance(marker, dict) else None
 
-    def _verdict(self, name: str, settings: dict[str, Any], outputs: Sequence[Path]) -> str | None:
+    def verdict(self, name: str, settings: dict[str, Any], outputs: Sequence[Path]) -> str | None:
         """None when the stage finished with these settings and its outputs are byte for byte what it
         produced; otherwise why it must be done (again)."""
-        marker = self._read_marker(name)
+        marker = self.read_marker(name)
         if marker is None:
             return "not finished"
         if marker.get("settings") != settings:
@@ -516,19 +498,19 @@ class Experiment:
             return "its outputs differ from the SHA-256 its marker recorded"
         return None
 
-    def _start(self, name: str, outputs: Sequence[Path] = ()) -> None:
+    def start(self, name: str, outputs: Sequence[Path] = ()) -> None:
         """Remove the stage's marker, and the ``outputs`` a previous try left, before the stage is redone: an
         interrupted redo must not look finished, and a command must not meet its old output."""
-        self._marker(name).unlink(missing_ok=True)
+        self.marker(name).unlink(missing_ok=True)
         for path in outputs:
             if path.is_dir():
                 shutil.rmtree(path)
             else:
                 path.unlink(missing_ok=True)
 
-    def _finish(self, name: str, settings: dict[str, Any], outputs: Sequence[Path], seconds: float) -> None:
+    def finish(self, name: str, settings: dict[str, Any], outputs: Sequence[Path], seconds: float) -> None:
         """Write the stage's marker: its settings and the SHA-256 of every file it produced."""
-        marker = self._marker(name)
+        marker = self.marker(name)
         marker.parent.mkdir(parents=True, exist_ok=True)
         record = {"settings": settings, "outputs": output_hashes(outputs, self.out), "seconds": round(seconds, 1)}
         tmp = marker.with_suffix(".tmp")
@@ -537,7 +519,7 @@ class Experiment:
 
     def bag_digest(self, name: str) -> str:
         """SHA-256 over the file hashes the graph stage ``name`` recorded for its bag: what a model depends on."""
-        marker = self._read_marker(name)
+        marker = self.read_marker(name)
         if marker is None or not marker.get("outputs"):
             raise ExperimentError(f"bag {self.bag(name)} has no finished graph stage: run its graph first")
         return hashlib.sha256(json.dumps(marker["outputs"], sort_keys=True).encode()).hexdigest()
@@ -545,11 +527,8 @@ class Experiment:
     def stage_seconds(self) -> float:
         """Wall time of every finished stage, over all the invocations that ran them."""
         names = [s.name for s in [*self.plan.graphs, *self.plan.models]] + [f"{s.name}.train" for s in self.plan.models]
-        markers = [self._read_marker(name) for name in names]
+        markers = [self.read_marker(name) for name in names]
         return sum(float(m.get("seconds", 0.0)) for m in markers if m is not None)
-
-    def _af(self, argv: list[str], log: Path, what: str, runner: Runner | None = None) -> None:
-        _check_exit((runner or self.runner)(argv, log), argv, log, what)
 
     def check_profile(self) -> None:
         """Refuse a directory written by another profile: resuming it would mix two experiments."""
@@ -563,47 +542,7 @@ class Experiment:
         self.out.mkdir(parents=True, exist_ok=True)
         recorded.write_text(json.dumps(settings, indent=1, sort_keys=True))
 
-    def run_graphs(self, progress: Callable[[str], None] = print) -> None:
-        for index, stage in enumerate(self.plan.graphs, start=1):
-            settings = {**asdict(stage), "profile": self.profile.name}
-            settings = json.loads(json.dumps(settings))
-            head = f"[{index}/{len(self.plan.graphs)}] graph {stage.name}"
-            bag = self.bag(stage.name)
-            why = self._verdict(stage.name, settings, [bag])
-            if why is None:
-                progress(f"{head}: done before, kept ({bag})")
-                continue
-            if self._marker(stage.name).exists():
-                progress(f"{head}: redoing it: {why}")
-            self._start(stage.name)
-            if bag.exists():
-                progress(f"{head}: discarding the unfinished bag {bag}")
-                shutil.rmtree(bag)
-            trials = stage.per_combination * self.profile.combinations(stage.study)
-            progress(f"{head}: {trials} trials, observers {list(stage.observers)}")
-            logs = self.out / "logs" / stage.name
-            config = self.out / "graphs" / f"{stage.name}.yaml"
-            config.parent.mkdir(parents=True, exist_ok=True)
-            config.write_text(graph_config(self.profile, stage, logs))
-            bag.parent.mkdir(parents=True, exist_ok=True)
-            began = time.monotonic()
-            argv, log = ["up", str(config), "--record", str(bag)], logs / "af_up.log"
-            for attempt in (1, 2):
-                # A domain of its own per graph: the last graph's participants may linger in discovery for a while.
-                with ros_env.reserve_domain() as domain:
-                    os.environ["ROS_DOMAIN_ID"] = str(domain)
-                    code = self.runner(argv, log)
-                if code != launcher.EXIT_STARTUP or attempt == 2:
-                    break
-                progress(f"{head}: the graph did not come up (a node hung at start-up, see {log}): starting it again")
-                if bag.exists():
-                    shutil.rmtree(bag)
-            why = " (the graph did not come up, twice)" if code == launcher.EXIT_STARTUP else ""
-            _check_exit(code, argv, log, head, why)
-            self._check_trials(stage, bag)
-            self._finish(stage.name, settings, [bag], time.monotonic() - began)
-
-    def _model_settings(self, stage: ModelStage, test: bool = True) -> dict[str, Any]:
+    def model_settings(self, stage: ModelStage, test: bool = True) -> dict[str, Any]:
         """What a model stage's result depends on: the stage, seeds and epochs, and the digests of its bags
         (training bags only with ``test=False``): a re-recorded bag makes the models built on it stale."""
         bags = (*stage.train_bags, *stage.test_bags) if test else stage.train_bags
@@ -614,10 +553,11 @@ class Experiment:
             "bags": {name: self.bag_digest(name) for name in bags},
         }
 
-    def _model_outputs(self, stage: ModelStage) -> list[Path]:
+    def model_outputs(self, stage: ModelStage) -> list[Path]:
         return [self.model(stage), self.evaluation(stage) / "results.json"]
 
-    def _train_argv(self, stage: ModelStage) -> list[str]:
+    def train_argv(self, stage: ModelStage) -> list[str]:
+        """``af train`` of a model stage: the actor's view of its training bags, the profile's seeds and epochs."""
         train = ["train", "--bags", *map(str, map(self.bag, stage.train_bags)), "--split", "train"]
         train += ["--frame", stage.frame, "--source", stage.source, "--out", str(self.model(stage))]
         train += ["--seeds", ",".join(map(str, self.profile.seeds))]
@@ -625,68 +565,25 @@ class Experiment:
             train += ["--epochs", str(self.profile.epochs)]
         return train
 
-    def run_models(self, progress: Callable[[str], None] = print) -> None:
-        """Per study: train the models without a trusted training (marker ``<stage>.train``) together, as one
-        stack (``af train`` for each, in one process), then evaluate every model not evaluated yet."""
-        index = 0
-        for study in self.profile.studies:
-            stages = [stage for stage in self.plan.models if stage.study == study]
-            why = {
-                stage.name: self._verdict(stage.name, self._model_settings(stage), self._model_outputs(stage))
-                for stage in stages
-            }
-            untrained = [
-                stage
-                for stage in stages
-                if why[stage.name] is not None
-                and self._verdict(f"{stage.name}.train", self._model_settings(stage, test=False), [self.model(stage)])
-            ]
-            if untrained:
-                names = ", ".join(stage.name for stage in untrained)
-                progress(f"train {len(untrained)} model(s) of {study.name} together: {names}")
-                log = self.out / "logs" / f"{study.name}-train.log"
-                for stage in untrained:
-                    self._start(f"{stage.name}.train", [self.model(stage)])
-                    self.model(stage).parent.mkdir(parents=True, exist_ok=True)
-                argvs = [self._train_argv(stage) for stage in untrained]
-                began = time.monotonic()
-                code = self.study_trainer(argvs, log)
-                _check_exit(code, ["train", "..."], log, f"training {names}")
-                seconds = (time.monotonic() - began) / len(untrained)
-                for stage in untrained:
-                    settings = self._model_settings(stage, test=False)
-                    self._finish(f"{stage.name}.train", settings, [self.model(stage)], seconds)
-            for stage in stages:
-                index += 1
-                head = f"[{index}/{len(self.plan.models)}] model {stage.name}"
-                if why[stage.name] is None:
-                    progress(f"{head}: done before, kept ({self.model(stage)})")
-                    continue
-                if self._marker(stage.name).exists():
-                    progress(f"{head}: redoing it: {why[stage.name]}")
-                self._start(stage.name, [self.evaluation(stage)])
-                began = time.monotonic()
-                progress(f"{head}: evaluate on {len(stage.test_bags)} bag(s)")
-                log = self.out / "logs" / f"{stage.name}.log"
-                evaluate = ["eval", "--model", str(self.model(stage)), "--split", "test"]
-                evaluate += ["--bags", *map(str, map(self.bag, stage.test_bags)), "--out", str(self.evaluation(stage))]
-                self._af(evaluate, log, head, self.model_runner)
-                seconds = time.monotonic() - began
-                self._finish(stage.name, self._model_settings(stage), self._model_outputs(stage), seconds)
+    def eval_argv(self, stage: ModelStage) -> list[str]:
+        """``af eval`` of a model stage: its model on its test bags."""
+        evaluate = ["eval", "--model", str(self.model(stage)), "--split", "test"]
+        return evaluate + ["--bags", *map(str, map(self.bag, stage.test_bags)), "--out", str(self.evaluation(stage))]
 
-    def _check_trials(self, stage: GraphStage, bag: Path) -> None:
-        """Refuse a bag that lacks a trial of its chunk (a graph that ended early)."""
-        from af_bag.info import bag_info
 
-        count = stage.per_combination * self.profile.combinations(stage.study)
-        expected = set(range(stage.first_trial_id, stage.first_trial_id + count))
-        complete = {t.trial_id for t in bag_info(bag).trials if t.started and t.ended}
-        if not expected <= complete:
-            missing = sorted(expected - complete)
-            raise ExperimentError(
-                f"{bag} lacks {len(missing)} of its {count} trials (first missing: {missing[0]}); logs: "
-                f"{self.out / 'logs' / stage.name}"
-            )
+def check_trials(profile: Profile, stage: GraphStage, bag: Path, logs: Path) -> None:
+    """Refuse a bag that lacks a trial of its chunk (a graph that ended early), naming the stage's logs."""
+    from af_bag.info import bag_info
+
+    count = stage.per_combination * profile.combinations(stage.study)
+    expected = set(range(stage.first_trial_id, stage.first_trial_id + count))
+    complete = {t.trial_id for t in bag_info(bag).trials if t.started and t.ended}
+    if not expected <= complete:
+        missing = sorted(expected - complete)
+        raise ExperimentError(
+            f"graph {stage.name}: its bag lacks {len(missing)} of its {count} trials (first missing: {missing[0]}); "
+            f"logs: {logs}"
+        )
 
 
 def with_overrides(profile: Profile, **overrides: Any) -> Profile:

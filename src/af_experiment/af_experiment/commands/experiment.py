@@ -9,9 +9,14 @@ headline table. Interrupted (Ctrl-C), it keeps every finished stage: the same co
 Profiles: quick (the README's main job), single (chapter V), multi (chapter VI), thesis (both at full size).
 The options after --profile change a profile's sizes (a smaller run to try things, or a test).
 
+The stages run as tasks on Dask distributed: by default on a local cluster of --workers processes (started and
+stopped by the command, on 127.0.0.1 only), or with --scheduler on an existing cluster (docs/experiment.md).
+
 Examples:
   af experiment --profile quick
   af experiment --profile quick --out /tmp/tiny --train-trials 2 --test-trials 1 --observers 0,180 --epochs 50
+  af experiment --profile multi --workers 16
+  af experiment --profile thesis --scheduler tcp://127.0.0.1:8786
 """
 
 from __future__ import annotations
@@ -52,6 +57,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "points' median, 6-8 cm off)",
     )
     parser.add_argument("--seed", type=int_in(0), help="trial draws: the trial with id t uses seed + t - 1 (default 1)")
+    cluster = parser.add_argument_group("where the stages run (Dask distributed)")
+    cluster.add_argument(
+        "--workers",
+        type=int_in(1),
+        help="worker processes of the local cluster (default: one per core, at most one per graph stage; the plan "
+        "says how many)",
+    )
+    cluster.add_argument(
+        "--scheduler",
+        metavar="tcp://HOST:PORT",
+        help="run on the existing Dask cluster of this scheduler instead of a local one (its workers need the "
+        "project installed; docs/experiment.md)",
+    )
+    cluster.add_argument(
+        "--retries",
+        type=int_in(0),
+        help="how often a failed stage is run again, on another worker where there is one (default 2)",
+    )
+    cluster.add_argument(
+        "--dashboard", action="store_true", help="serve the local cluster's Dask dashboard on 127.0.0.1 (needs bokeh)"
+    )
 
 
 def _profile(args: argparse.Namespace):
@@ -84,32 +110,41 @@ def _interrupt(_signum, _frame) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from af_experiment.cluster import check_scheduler, default_workers, open_cluster
     from af_experiment.experiment import SOURCES, Experiment, ExperimentError, Interrupted, estimate_seconds
     from af_experiment.report import collect_runs, headline_table, write_report
+    from af_experiment.stages import RETRIES, run_stages
 
     profile = _profile(args)
     sources = tuple(s for s in SOURCES if s in args.sources)
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)
+        if args.workers is not None or args.dashboard:
+            raise UsageError("--workers and --dashboard are for the local cluster: drop them with --scheduler")
     out = output_dir(args.out or f"out/{profile.name}", "--out")
     experiment = Experiment(profile, out, sources)
     graphs, models = experiment.plan.graphs, experiment.plan.models
     trials = sum(s.per_combination * profile.combinations(s.study) for s in graphs)
+    workers, why = (args.workers, "--workers") if args.workers else default_workers(experiment.plan)
     print(
         f"af experiment {profile.name}: {profile.summary}\n"
         f"  {len(graphs)} graph runs ({trials} trials), {len(models)} models ({', '.join(sources)}; AF and EF); "
         f"estimated {estimate_seconds(profile, sources) / 60:.0f} minutes on a 2-core machine; writing {out}",
         flush=True,
     )
-    # SIGTERM between stages ends the run like Ctrl-C (during a stage the stage's command gets it first).
+    # SIGTERM between stages ends the run like Ctrl-C.
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
-        experiment.check_profile()
-        experiment.run_graphs()
-        experiment.run_models()
+        with open_cluster(workers, args.scheduler, args.dashboard) as cluster:
+            place = cluster.description if args.scheduler else f"{cluster.description} ({why})"
+            print(f"  running on {place}", flush=True)
+            experiment.check_profile()
+            retries = RETRIES if args.retries is None else args.retries
+            run_stages(experiment, cluster.client, retries)
         print("writing the report", flush=True)
         results = write_report(experiment, collect_runs(experiment), experiment.stage_seconds() / 60)
     except (Interrupted, KeyboardInterrupt) as stop:
-        # Ctrl-C during a stage reaches its command (Interrupted); between stages it is a KeyboardInterrupt.
-        what = stop if isinstance(stop, Interrupted) else "interrupted between stages"
+        what = stop if isinstance(stop, Interrupted) else "interrupted"
         print(f"af experiment: {what}: finished stages are kept in {out}; the same command resumes", file=sys.stderr)
         return 130
     except ExperimentError as error:
