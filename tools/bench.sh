@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Every benchmark under bench/ (bench_bag, bench_cli, bench_perception, bench_predictor, bench_sim), one after
-# the other. Each prints its own figures.
+# Every benchmark under bench/ (bench_bag, bench_cli, bench_experiment, bench_perception, bench_predictor,
+# bench_sim), one after the other. Each prints its own figures.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 shopt -s nullglob

@@ -94,7 +94,14 @@ class StageRun:
         self.experiment, self.client, self.retries = experiment, client, retries
         graphs = experiment.plan.graphs
         self.trials = {s.name: s.per_combination * experiment.profile.combinations(s.study) for s in graphs}
-        self.bar = tqdm(total=sum(self.trials.values()), unit="trial", desc="trials recorded", file=sys.stderr)
+        # Into a pipe or a log a redraw is a line of its own: one a minute there.
+        self.bar = tqdm(
+            total=sum(self.trials.values()),
+            unit="trial",
+            desc="trials recorded",
+            file=sys.stderr,
+            mininterval=0.1 if sys.stderr.isatty() else 60.0,
+        )
         self.say = say or self.bar.write
         self.recorded: dict[str, int] = {}
         self.lock = threading.Lock()
