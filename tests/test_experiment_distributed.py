@@ -68,6 +68,11 @@ def reference(tmp_path_factory) -> Path:
     return out
 
 
+RUN_TIMEOUT_S = 1800
+"""A miniature run takes 3-8 minutes on the shared 2-core machine; the first test also waits for the reference."""
+
+
+@pytest.mark.timeout(RUN_TIMEOUT_S)
 def test_two_workers_give_the_one_worker_results_and_listen_on_loopback_only(reference, tmp_path):
     out = tmp_path / "exp"
     run = subprocess.Popen(_experiment(out, "--workers", "2"), stdout=subprocess.PIPE, text=True)
@@ -100,6 +105,7 @@ def _graph_worker(experiment: int) -> psutil.Process | None:
     return None
 
 
+@pytest.mark.timeout(RUN_TIMEOUT_S)
 def test_a_worker_killed_in_the_middle_of_a_graph_has_its_stage_run_again(reference, tmp_path):
     out = tmp_path / "exp"
     run = subprocess.Popen(_experiment(out, "--workers", "2"), stdout=subprocess.PIPE, text=True)
@@ -123,6 +129,7 @@ def _free_port() -> int:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(RUN_TIMEOUT_S)
 def test_a_dask_scheduler_and_two_dask_workers_give_the_same_results(reference, processes, tmp_path):
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"

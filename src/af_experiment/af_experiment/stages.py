@@ -224,6 +224,8 @@ class StageRun:
             _install_dir(result.files or {}, bag)
             write_files(result.logs, x.out / "logs" / stage.name)
         x.finish(stage.name, self._graph_settings(stage), [bag], result.seconds)
+        for partial in bag.parent.glob(f".{stage.name}.*partial"):  # a failed attempt's, its graph long stopped
+            shutil.rmtree(partial, ignore_errors=True)
         self.done_graphs.add(stage.name)
         self._recorded(stage.name, self.trials[stage.name])
         for note in result.notes:
