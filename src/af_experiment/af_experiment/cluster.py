@@ -68,9 +68,10 @@ def _reach(address: str) -> None:
 
 
 def _quiet() -> None:
-    # The run prints its own lines; Dask's routine logging (worker start, closing comms) would bury them.
+    # The run prints its own lines, failures included; Dask's logging (worker start, closing comms, a failed
+    # task once more) would bury them.
     for name in ("distributed", "distributed.nanny", "distributed.scheduler", "distributed.worker"):
-        logging.getLogger(name).setLevel(logging.ERROR)
+        logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
 @contextlib.contextmanager
