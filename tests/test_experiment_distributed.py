@@ -165,3 +165,25 @@ def test_bad_cluster_options_exit_2(tmp_path, extra, message):
     result = subprocess.run(_experiment(tmp_path / "x", *extra), capture_output=True, text=True)
     assert result.returncode == 2 and message in result.stderr, result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_the_default_workers_are_one_per_core_and_no_more_than_the_graph_stages(monkeypatch):
+    from af_experiment import cluster
+    from af_experiment.experiment import PROFILES, plan
+
+    monkeypatch.setattr(cluster, "cores", lambda: 16)
+    assert cluster.default_workers(plan(PROFILES["quick"])) == (2, "16 cores, 2 graph stages: one graph per core")
+    assert cluster.default_workers(plan(PROFILES["multi"]))[0] == 6  # 2 studies x (2 training + 1 test chunks)
+    monkeypatch.setattr(cluster, "cores", lambda: 2)
+    assert cluster.default_workers(plan(PROFILES["thesis"])) == (2, "2 cores, 60 graph stages: one graph per core")
+
+
+def test_a_worker_shares_the_experiment_directory_only_when_it_reads_the_same_token(tmp_path):
+    from af_experiment.stages import share
+    from af_experiment.tasks import Storage
+
+    storage = share(tmp_path)
+    assert storage.shared()
+    assert not Storage(storage.out, "another run's token").shared()
+    assert not Storage(str(tmp_path / "elsewhere"), storage.token).shared()  # another machine: no such file
+    assert share(tmp_path).token != storage.token and not storage.shared()  # every run writes a fresh one
