@@ -41,6 +41,8 @@ from af_sim.names import STUDY_ACTIONS, STUDY_OBJECTS
 
 ACTOR = topics.ACTOR_VIEWPOINT
 FRAMES = ("af", "ef")
+"""The frame kinds an experiment trains by default (``af experiment --frames`` adds the baselines of
+``af_predictor.kinds``)."""
 SOURCES = ("sim", "depth")
 TICKS_PER_TRIAL = 21
 """Recorded samples of every trial: 20 equal intervals of the spline (thesis 4.3)."""
@@ -132,8 +134,8 @@ class Profile:
         return len(self.study_actions(study)) * len(self.study_objects(study))
 
 
-def profile_from_settings(settings: dict[str, Any]) -> tuple[Profile, tuple[str, ...]]:
-    """The profile and sources an experiment directory records (``profile.json``, ``results.json``'s
+def profile_from_settings(settings: dict[str, Any]) -> tuple[Profile, tuple[str, ...], tuple[str, ...]]:
+    """The profile, sources and frame kinds an experiment directory records (``profile.json``, ``results.json``'s
     ``settings``); raises ``ValueError`` naming what does not fit."""
     fields = {name: settings[name] for name in Profile.__dataclass_fields__ if name in settings}
     try:
@@ -141,7 +143,7 @@ def profile_from_settings(settings: dict[str, Any]) -> tuple[Profile, tuple[str,
         for name in ("seeds", "observers", "actions", "objects"):
             if name in fields:
                 fields[name] = tuple(fields[name])
-        return Profile(**fields), tuple(settings.get("sources", SOURCES))
+        return Profile(**fields), tuple(settings.get("sources", SOURCES)), tuple(settings.get("frames", FRAMES))
     except (KeyError, TypeError) as error:
         raise ValueError(f"the recorded settings do not describe a profile: {error}") from None
 
@@ -240,7 +242,7 @@ def _chunks(total: int, size: int) -> list[int]:
     return [min(size, total - start) for start in range(0, total, size)]
 
 
-def plan(profile: Profile, sources: Sequence[str] = SOURCES) -> Plan:
+def plan(profile: Profile, sources: Sequence[str] = SOURCES, frames: Sequence[str] = FRAMES) -> Plan:
     """Every stage of ``profile``: the graph runs in order, then the models."""
     result = Plan()
     for study in profile.studies:
@@ -256,12 +258,12 @@ def plan(profile: Profile, sources: Sequence[str] = SOURCES) -> Plan:
                 bags[split].append(stage.name)
                 next_id += size * profile.combinations(study)
         for source in sources:
-            for frame in FRAMES:
+            for frame in frames:
                 result.models.append(ModelStage(study, source, frame, tuple(bags["train"]), tuple(bags["test"])))
     return result
 
 
-def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES) -> float:
+def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES, frames: Sequence[str] = FRAMES) -> float:
     """Rough wall time on the 2-core development machine, from measured rates (docs/experiment.md)."""
     depth = "depth" in sources
     graph_s = 0.0
@@ -275,7 +277,7 @@ def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES) -> floa
     for study in profile.studies:
         epochs = profile.epochs or (4000 if study.study == "single" else 5000)
         samples = profile.train_trials * profile.combinations(study)
-        models = len(sources) * len(FRAMES)
+        models = len(sources) * len(frames)
         # A study's models train as one stack: every step advances all their members at once.
         members = models * len(profile.seeds)
         per_step = TRAIN_STEP_S + TRAIN_MEMBER_STEP_S * members
@@ -474,14 +476,15 @@ class Experiment:
         profile: Profile,
         out: Path,
         sources: Sequence[str] = SOURCES,
+        frames: Sequence[str] = FRAMES,
         runner: Runner = run_command,
         model_runner: Runner = run_in_process,
         study_trainer: StudyTrainer | None = None,
     ):
-        self.profile, self.out, self.sources = profile, Path(out), tuple(sources)
+        self.profile, self.out, self.sources, self.frames = profile, Path(out), tuple(sources), tuple(frames)
         self.runner, self.model_runner = runner, model_runner
         self.study_trainer = study_trainer or train_in_process
-        self.plan = plan(profile, self.sources)
+        self.plan = plan(profile, self.sources, self.frames)
 
     def bag(self, name: str) -> Path:
         return self.out / "bags" / name
@@ -555,6 +558,8 @@ class Experiment:
         """Refuse a directory written by another profile: resuming it would mix two experiments."""
         recorded = self.out / "profile.json"
         settings = {**asdict(self.profile), "sources": list(self.sources)}
+        if self.frames != FRAMES:  # recorded only where it differs, so that earlier runs still resume
+            settings["frames"] = list(self.frames)
         settings = json.loads(json.dumps(settings))
         if recorded.is_file() and json.loads(recorded.read_text()) != settings:
             raise ExperimentError(

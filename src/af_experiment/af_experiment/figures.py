@@ -69,3 +69,43 @@ def plot_camera_frames(views: list[Any], path: str | Path, title: str) -> Path:
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)
+
+
+RELIABILITY_VIEWS = ((0, "0 deg"), (180, "180 deg"), (None, "every viewpoint"))
+"""The reliability curves each panel of :func:`reliability_figure` draws: a viewpoint of the report axis, or all."""
+
+
+def reliability_figure(runs: list[dict[str, Any]]) -> Figure:
+    """Reliability diagrams (mean confidence against accuracy per confidence bin), a panel per run (frame kind and
+    source, ``af eval``'s ``calibration``), a line per viewpoint of ``RELIABILITY_VIEWS``; the diagonal is a
+    calibrated ensemble. ``runs``: results with a ``calibration`` entry."""
+    from af_core.topics import REPORT_AXIS_DEG
+
+    columns = min(4, len(runs))
+    rows = math.ceil(len(runs) / columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(3.2 * columns, 3.2 * rows), squeeze=False, layout="constrained")
+    for ax, run in zip(axes.flat, runs, strict=False):
+        calibration = run["calibration"]
+        for viewpoint, label in RELIABILITY_VIEWS:
+            group = (
+                calibration["all"] if viewpoint is None else calibration["viewpoints"][REPORT_AXIS_DEG.index(viewpoint)]
+            )
+            if group is None:
+                continue
+            diagram = group["reliability"]
+            points = [(c, a) for c, a in zip(diagram["confidence"], diagram["accuracy"], strict=True) if c is not None]
+            if points:
+                ece = "-" if group["ece"] is None else f"{group['ece']:.2f}"
+                ax.plot(*zip(*points, strict=True), marker="o", markersize=3, label=f"{label} (ECE {ece})")
+        ax.plot([0, 1], [0, 1], color="grey", linewidth=0.8, linestyle="--")
+        ax.set(xlim=(0, 1), ylim=(0, 1.02), title=f"{run['frame']}, {run['source']}", xlabel="confidence")
+        ax.set_ylabel("accuracy")
+        ax.legend(fontsize=6, loc="upper left")
+    for ax in list(axes.flat)[len(runs) :]:
+        ax.axis("off")
+    return fig
+
+
+def plot_reliability(runs: list[dict[str, Any]], path: Path) -> Path:
+    """:func:`reliability_figure` saved as ``path`` (PNG, SVG and PDF)."""
+    return save_figure(reliability_figure(runs), path)

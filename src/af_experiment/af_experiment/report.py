@@ -262,7 +262,7 @@ HEADLINE_NOTE = (
 def thesis_table(runs: list[dict[str, Any]]) -> list[str]:
     rows = []
     for run in runs:
-        text = THESIS[(run["frame"], run["source"])]
+        text = THESIS.get((run["frame"], run["source"]), "not in the thesis: a baseline (docs/predictor.md)")
         h = headline(run)["all_trials"] if "n_trials" in run else headline(run)["made"]
         form = "all trials" if "n_trials" in run else "windows made"
         ours = f"{form}: " + ", ".join(
@@ -272,6 +272,65 @@ def thesis_table(runs: list[dict[str, Any]]) -> list[str]:
         ours += f"; {_seeds(run)}"
         rows.append([f"{run['study']}-{run['setting']}", run["frame"].upper(), run["source"], text, ours])
     return _table(rows, ["study", "frame", "source", "thesis (text)", "this run"], ["---"] * 5)
+
+
+def frames_table(runs: list[dict[str, Any]]) -> list[str]:
+    """Frame kind x (min, mean, 0 deg, 180 deg) of the accuracy over all test trials (over the windows made for
+    runs without trial counts), a column group per source, a row per study and frame kind in the runs' order."""
+    sources = list(dict.fromkeys(run["source"] for run in runs))
+    rows: dict[tuple[str, str], dict[str, list[str]]] = {}
+    for run in runs:
+        h = headline(run)["all_trials"] if "n_trials" in run else headline(run)["made"]
+        cells = [interval_text(*h[key], 2) for key in ("min", "mean", "at_0", "at_180")]
+        rows.setdefault((f"{run['study']}-{run['setting']}", run["frame"]), {})[run["source"]] = cells
+    header = ["study", "frame"] + [
+        f"{source}: {name}" for source in sources for name in ("min", "mean", "0 deg", "180 deg")
+    ]
+    body = [
+        [study, frame] + [c for s in sources for c in cells.get(s, ["-"] * 4)] for (study, frame), cells in rows.items()
+    ]
+    return _table(body, header, ["---"] * 2 + ["---:"] * 4 * len(sources))
+
+
+def calibration_table(runs: list[dict[str, Any]]) -> list[str]:
+    """Per run with calibration figures: the ensemble's accuracy and mean confidence over all test windows, the
+    expected calibration error over all of them and at 0 and 180 deg, and the AUROC of the out-of-range flag,
+    of 1 - probability and of the members' disagreement as detectors of wrong predictions."""
+    rows = []
+    index = {v: topics.REPORT_AXIS_DEG.index(v) for v in (0, 180)}
+    for run in runs:
+        if "calibration" not in run:
+            continue
+        calibration, flag = run["calibration"], run["out_of_range"]
+
+        def ece(group: dict[str, Any] | None) -> str:
+            return "-" if group is None or group["ece"] is None else f"{group['ece']:.3f}"
+
+        def area(value: float | None) -> str:
+            return "-" if value is None else f"{value:.2f}"
+
+        whole = calibration["all"]
+        rows.append(
+            [
+                f"{run['study']}-{run['setting']}",
+                run["frame"],
+                run["source"],
+                f"{whole['accuracy']:.3f}" if whole["accuracy"] is not None else "-",
+                f"{whole['confidence']:.3f}" if whole["confidence"] is not None else "-",
+                ece(whole),
+                ece(calibration["viewpoints"][index[0]]),
+                ece(calibration["viewpoints"][index[180]]),
+                f"{flag['flagged']} / {flag['wrong']} / {flag['windows']}",
+                area(flag["auroc_flag"]),
+                area(flag["auroc_probability"]),
+                area(flag["auroc_disagreement"]),
+            ]
+        )
+    header = [
+        "study", "frame", "source", "ensemble accuracy", "mean confidence", "ECE", "ECE 0 deg", "ECE 180 deg",
+        "flagged / wrong / windows", "AUROC flag", "AUROC 1 - probability", "AUROC disagreement",
+    ]  # fmt: skip
+    return _table(rows, header, ["---"] * 3 + ["---:"] * 9)
 
 
 def trials_from_bag(bag: Path) -> list[dict[str, Any]]:
@@ -425,6 +484,37 @@ def effect_targets_line(runs: list[dict[str, Any]]) -> str:
     return "Effect targets: " + "; ".join(parts) + "."
 
 
+CALIBRATION_NOTE = (
+    "Per test window the ensemble's probability of the action it predicts (the members' action scores clipped "
+    "to [0, 1] and normalised, averaged over the members) against whether the prediction is right: the expected "
+    "calibration error (ECE, 10 equal-width bins; 0 is calibrated) and the reliability diagrams below. The "
+    "out-of-range flag (an input beyond the training range by more than 5 % of its span) and the ensemble's "
+    "doubt as detectors of the wrong predictions: AUROC 0.5 is chance, 1 a perfect detector (- where every "
+    "prediction is right or every one wrong)."
+)
+
+
+def calibration_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
+    """The report's section on calibrated confidence, with its reliability figure written under ``out``; empty
+    for runs evaluated before the figures existed."""
+    from af_experiment.figures import plot_reliability
+
+    scored = [run for run in runs if "calibration" in run]
+    if not scored:
+        return []
+    figure = plot_reliability(scored, out / "figures" / "reliability.png")
+    return [
+        "## Calibrated confidence",
+        "",
+        CALIBRATION_NOTE,
+        "",
+        *calibration_table(scored),
+        "",
+        f"![reliability diagrams]({figure.relative_to(out)})",
+        "",
+    ]
+
+
 def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: float) -> dict[str, Any]:
     """Write ``results.json``, ``report.md``, ``report.html`` and the figures from ``runs`` (the model stages'
     evaluations, :func:`collect_runs`) and the test bags; returns the results. ``minutes``: the wall time of the
@@ -509,6 +599,16 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
         "",
         *headline_table(runs),
         "",
+        "## Frame kinds side by side (accuracy over all test trials)",
+        "",
+        "The AF and EF of the thesis beside the baselines trained on the same windows (docs/predictor.md): "
+        "`ef-rot` (EF, training windows turned about z), `hand-af` (AF axes, origin at the hand at the vicinity "
+        "entry), `pca` (x along the window's principal horizontal direction), `view-adaptive` (a subnetwork "
+        "turns and shifts the EF window before the MLP).",
+        "",
+        *frames_table(runs),
+        "",
+        *calibration_lines(runs, out),
         "## Against the thesis",
         "",
         *thesis_table(runs),

@@ -19,13 +19,13 @@ import numpy as np
 
 from af_core.topics import ACTOR_VIEWPOINT
 from af_frame import observers
+from af_predictor.kinds import FRAME_KINDS
 from af_predictor.layout import Layout
 
 TRAIN, TEST = "train", "test"
 STUDY_SPLIT = "study"
 SPLITS = (STUDY_SPLIT, TRAIN, TEST)
 """How a data set's trials are split: as the study prescribes, or every trial in the training or the test split."""
-FRAME_KINDS = ("af", "ef")
 TEST_FRACTION = 0.2
 
 

@@ -21,10 +21,11 @@ from typing import Any
 import numpy as np
 
 from af_core.topics import REPORT_AXIS_DEG, canonical_viewpoint
+from af_predictor.calibration import auroc, calibration_summary, disagreement, ensemble_probabilities
 from af_predictor.dataset import Dataset
 from af_predictor.layout import Layout
 from af_predictor.modelfile import PredictorModel
-from af_predictor.predict import member_outputs
+from af_predictor.predict import member_outputs, out_of_range
 
 METRICS = ("accuracy", "angle_rmse_deg", "effect_rmse_cm")
 ACCOUNTING = ("accuracy_all_trials", "coverage")
@@ -102,7 +103,8 @@ def evaluate(model: PredictorModel, data: Dataset, setting: str = "") -> dict[st
     layout = model.layout
     if data.frame != model.frame:
         raise ValueError(f"data set is in frame {data.frame!r}, the model was trained in {model.frame!r}")
-    scores = sample_scores(layout, member_outputs(model, data.X), data.Y)
+    outputs = member_outputs(model, data.X)
+    scores = sample_scores(layout, outputs, data.Y)
     viewpoints = np.array([canonical_viewpoint(v) for v in data.viewpoint_deg])
     results: dict[str, Any] = {
         "study": layout.study,
@@ -142,7 +144,43 @@ def evaluate(model: PredictorModel, data: Dataset, setting: str = "") -> dict[st
                 for metric, (mean, std) in accounted.items():
                     results[metric][obj][action]["mean"].append(mean)
                     results[metric][obj][action]["std"].append(std)
+    results |= confidence_results(model, data, outputs, viewpoints)
     return results
+
+
+def confidence_results(
+    model: PredictorModel, data: Dataset, outputs: np.ndarray, viewpoints: np.ndarray
+) -> dict[str, Any]:
+    """The ensemble's calibration and the out-of-range flag as a detector of its wrong predictions, from the
+    member ``outputs`` (S, N, out) of ``data`` and the windows' canonical ``viewpoints`` (N,).
+
+    ``calibration``: ``all`` and per report viewpoint (13, None without windows) the
+    :func:`af_predictor.calibration.calibration_summary` of the ensemble's probability of its prediction.
+    ``out_of_range``: windows ``flagged``, ensemble predictions ``wrong``, and the AUROC (None without both
+    right and wrong predictions) of the flag, of ``1 - probability`` and of the disagreement as detectors of
+    the wrong ones.
+    """
+    layout = model.layout
+    scores = outputs[..., layout.action]
+    chosen = np.argmax(scores.mean(axis=0), axis=-1)
+    probability = ensemble_probabilities(scores)[np.arange(len(chosen)), chosen]
+    wrong = chosen != np.argmax(data.Y[:, layout.action], axis=-1)
+    flagged = out_of_range(model, data.X)
+    per_view = []
+    for axis_deg in REPORT_AXIS_DEG:
+        mask = viewpoints == canonical_viewpoint(axis_deg)
+        per_view.append(calibration_summary(probability[mask], ~wrong[mask]) if mask.any() else None)
+    return {
+        "calibration": {"all": calibration_summary(probability, ~wrong), "viewpoints": per_view},
+        "out_of_range": {
+            "flagged": int(flagged.sum()),
+            "wrong": int(wrong.sum()),
+            "windows": int(len(wrong)),
+            "auroc_flag": auroc(flagged.astype(float), wrong),
+            "auroc_probability": auroc(1.0 - probability, wrong),
+            "auroc_disagreement": auroc(disagreement(scores, chosen), wrong),
+        },
+    }
 
 
 def write_csv(results: dict[str, Any], path: str | Path) -> Path:

@@ -29,9 +29,11 @@ from typing import Any
 import numpy as np
 
 from af_core.untrusted import read_regular_file
+from af_predictor.kinds import FRAME_KINDS, VIEW_ADAPTIVE
 from af_predictor.layout import Layout
 from af_predictor.model import Ensemble, MinMaxScaler
 from af_predictor.train import TrainConfig, Trained
+from af_predictor.view_adaptive import ViewAdaptiveEnsemble, view_array_shapes
 
 FORMAT = "af_predictor model"
 FORMAT_VERSION = "2"
@@ -62,7 +64,7 @@ class ModelFileError(ValueError):
 class PredictorModel:
     """A trained ensemble ready to predict: its layout, frame kind, data source, scalers and provenance."""
 
-    ensemble: Ensemble
+    ensemble: Ensemble | ViewAdaptiveEnsemble
     x_scaler: MinMaxScaler
     y_scaler: MinMaxScaler
     layout: Layout
@@ -254,14 +256,17 @@ def _architecture(meta: dict[str, Any]) -> tuple[Layout, TrainConfig]:
     return Layout.from_dict(layout), config
 
 
-def _check_arrays(layout: Layout, config: TrainConfig, arrays: dict[str, np.ndarray]) -> None:
-    """Every array the architecture needs, of its dtype and shape and finite, and nothing else."""
+def _check_arrays(layout: Layout, config: TrainConfig, frame: str, arrays: dict[str, np.ndarray]) -> None:
+    """Every array the architecture needs (the view-adaptive kind's subnetwork too), of its dtype and shape and
+    finite, and nothing else."""
     sizes = [layout.n_inputs, *config.hidden, layout.n_outputs]
     seeds = len(config.seeds)
     expected = {}
     for i in range(len(sizes) - 1):
         expected[f"w{i}"] = ("<f4", (seeds, sizes[i], sizes[i + 1]))
         expected[f"b{i}"] = ("<f4", (seeds, 1, sizes[i + 1]))
+    if frame == VIEW_ADAPTIVE:
+        expected |= {name: ("<f4", shape) for name, shape in view_array_shapes(layout, seeds).items()}
     for name in _SCALERS:
         expected[name] = ("<f8", (layout.n_inputs if name[0] == "x" else layout.n_outputs,))
     if set(arrays) != set(expected):
@@ -310,15 +315,22 @@ def load_model(
     meta = header["metadata"]
     try:
         layout, config = _architecture(meta)
-        _check_arrays(layout, config, arrays)  # before anything is built from the declared sizes
+        if meta["frame"] not in FRAME_KINDS:
+            raise ValueError(f"unknown frame kind {meta['frame'][:20]!r}: expected one of {', '.join(FRAME_KINDS)}")
+        _check_arrays(layout, config, meta["frame"], arrays)  # before anything is built from the declared sizes
         if not isinstance(meta["extra"], dict):
             raise ValueError("extra is not a mapping")
-        ensemble = Ensemble(layout.n_inputs, layout.n_outputs, config.seeds, config.hidden)
-        ensemble.load_arrays(arrays)
+        x_scaler = MinMaxScaler(arrays["x_lo"], arrays["x_hi"])
+        y_scaler = MinMaxScaler(arrays["y_lo"], arrays["y_hi"])
+        if meta["frame"] == VIEW_ADAPTIVE:
+            ensemble = ViewAdaptiveEnsemble(layout, config.seeds, config.hidden, x_scaler, y_scaler)
+        else:
+            ensemble = Ensemble(layout.n_inputs, layout.n_outputs, config.seeds, config.hidden)
+        ensemble.load_arrays({k: v for k, v in arrays.items() if k not in _SCALERS})
         model = PredictorModel(
             ensemble=ensemble,
-            x_scaler=MinMaxScaler(arrays["x_lo"], arrays["x_hi"]),
-            y_scaler=MinMaxScaler(arrays["y_lo"], arrays["y_hi"]),
+            x_scaler=x_scaler,
+            y_scaler=y_scaler,
             layout=layout,
             frame=meta["frame"],
             source=meta["source"],

@@ -30,8 +30,10 @@ from af_core import node as af_node
 from af_core import topics
 from af_core.diagnostics import CountReport
 from af_core.node import reliable_qos
+from af_frame.errors import FrameError
 from af_msgs.msg import FrameWindow, Prediction
 from af_predictor.dataset import WindowError
+from af_predictor.kinds import kind, window_in
 from af_predictor.model import configure_torch
 from af_predictor.modelfile import load_model
 from af_predictor.predict import RANGE_MARGIN, EnsemblePrediction, predict_window
@@ -141,7 +143,7 @@ class PredictorNode(Node):
         if self.window_source and msg.source != self.window_source:
             self.counts["other_source"] += 1
             return
-        if msg.frame_kind != self.model.frame:
+        if msg.frame_kind != kind(self.model.frame).base:  # a baseline kind is made from its base's windows
             if self.strict:
                 self.counts["rejected_frame_kind"] += 1
                 self.get_logger().warning(
@@ -154,9 +156,11 @@ class PredictorNode(Node):
             return
         hand = np.array([[p.x, p.y, p.z] for p in msg.hand], dtype=float).reshape(-1, 3)
         try:
+            if hand.shape == (self.model.layout.window, 3) and np.isfinite(hand).all():  # else predict_window counts it
+                hand, _ = window_in(self.model.frame, hand)
             prediction = predict_window(self.model, hand, msg.object_type, self.margin)
-        except WindowError as error:
-            self.counts[error.reason] += 1
+        except (WindowError, FrameError) as error:
+            self.counts[getattr(error, "reason", "no_frame")] += 1
             self.get_logger().warning(
                 f"no prediction for trial {msg.trial_id} on {topics.observer_name(viewpoint)}: {error}",
                 throttle_duration_sec=THROTTLE_S,

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from af_predictor.calibration import disagreement, ensemble_probabilities
 from af_predictor.dataset import encode
 from af_predictor.modelfile import PredictorModel
 
@@ -23,10 +24,12 @@ def member_outputs(model: PredictorModel, X: np.ndarray) -> np.ndarray:
     return model.y_scaler.inverse(scaled)
 
 
-def out_of_range(model: PredictorModel, x: np.ndarray, margin: float = RANGE_MARGIN) -> bool:
-    """Whether any input of ``x`` (n_inputs,) lies beyond the training min/max by more than ``margin`` of its span."""
+def out_of_range(model: PredictorModel, X: np.ndarray, margin: float = RANGE_MARGIN) -> np.ndarray:
+    """Per row of ``X`` (N, n_inputs), whether any input lies beyond the training min/max by more than ``margin``
+    of its span: (N,) bool."""
     slack = margin * (model.x_scaler.hi - model.x_scaler.lo)
-    return bool(np.any(x < model.x_scaler.lo - slack) or np.any(x > model.x_scaler.hi + slack))
+    X = np.asarray(X)
+    return np.any((X < model.x_scaler.lo - slack) | (X > model.x_scaler.hi + slack), axis=-1)
 
 
 @dataclass(frozen=True)
@@ -34,8 +37,10 @@ class EnsemblePrediction:
     """The ensemble's prediction for one window: means over members and their spread (population std).
 
     ``action_scores`` (A,) is the mean action block; ``action`` its argmax; ``confidence`` the fraction of
-    members whose own argmax is ``action``. ``effect``, ``effect_std`` (3,) metres in the window's frame;
-    ``object_position``, ``object_position_std`` (3,) metres in the world frame.
+    members whose own argmax is ``action``; ``probability`` the ensemble's probability of ``action`` and
+    ``disagreement`` the share of members whose argmax is another action (:mod:`af_predictor.calibration`).
+    ``effect``, ``effect_std`` (3,) metres in the window's frame; ``object_position``, ``object_position_std``
+    (3,) metres in the world frame.
     """
 
     action_scores: np.ndarray
@@ -48,6 +53,8 @@ class EnsemblePrediction:
     object_position: np.ndarray
     object_position_std: np.ndarray
     out_of_range: bool
+    probability: float
+    disagreement: float
 
 
 def predict_window(
@@ -70,5 +77,7 @@ def predict_window(
         effect_std=out[:, layout.effect].std(axis=0),
         object_position=out[:, layout.position].mean(axis=0),
         object_position_std=out[:, layout.position].std(axis=0),
-        out_of_range=out_of_range(model, x, margin),
+        out_of_range=bool(out_of_range(model, x[None, :], margin)[0]),
+        probability=float(ensemble_probabilities(scores[:, None, :])[0, best]),
+        disagreement=float(disagreement(scores[:, None, :], np.array([best]))[0]),
     )

@@ -21,6 +21,7 @@ from af_core import topics
 from af_frame import errors as frame_errors
 from af_frame import frames, observers, windows
 from af_predictor.dataset import Record, perceived_effects, records_from_messages
+from af_predictor.kinds import derive, kind
 from af_predictor.names import EFFECT_TARGETS
 
 WINDOW_TOPICS = f"{topics.NAMESPACE}/observer_*/window"
@@ -84,16 +85,30 @@ def records_from_bags(
         raise ValueError(f"unknown effect targets {effect_targets!r}: expected one of {EFFECT_TARGETS}")
     rejected = Rejections()
     windows_seen, events = windows_and_events(bag_dirs, rejected)
-    wanted = [w for w in windows_seen if w.frame_kind == frame and w.source == source]
+    base = kind(frame).base
+    wanted = [w for w in windows_seen if w.frame_kind == base and w.source == source]
     perceived = source == "depth" and effect_targets == "perception"
     effects = perceived_effects(depth_detections(bag_dirs)) if perceived else None
     records, dropped = records_from_messages(wanted, events, effects=effects)
+    records = derived(records, frame, dropped)
     ends = [e for e in events if e.event == 1]
     ran = {int(e.trial_id): (str(e.action), str(e.object_type)) for e in ends}
     observers = {int(w.viewpoint_deg) for w in windows_seen}
     targets = "perception" if perceived else "simulator"
     studies, settings = {e.study for e in ends}, {e.setting for e in ends}
     return Source(records, dropped, studies, settings, ran, observers, rejected.describe(), targets)
+
+
+def derived(records: Iterable[Record], frame: str, dropped: Counter) -> list[Record]:
+    """``records`` of frame kind ``frame``'s base as records of ``frame`` (``af_predictor.kinds.derive``); a
+    window that defines no such frame is counted in ``dropped`` by its error's name."""
+    made = []
+    for record in records:
+        try:
+            made.append(derive(record, frame))
+        except frame_errors.FrameError as error:
+            dropped[type(error).__name__] += 1
+    return made
 
 
 def read_trials(path: str | Path) -> list[dict[str, Any]]:
@@ -140,9 +155,10 @@ def records_from_trial(
     initial, final = np.asarray(trial["object_initial"], float), np.asarray(trial["object_final"], float)
     dt = _sample_period(trial)
     records, dropped = [], Counter()
+    base = kind(frame).base
     for phi, view in observers.observer_views(hand, initial, viewpoints).items():
         try:
-            window = getattr(windows.frame_windows(view.hand, view.obj, dt, settings), frame)
+            window = getattr(windows.frame_windows(view.hand, view.obj, dt, settings), base)
         except frame_errors.FrameError as error:
             dropped[type(error).__name__] += 1
             continue
@@ -151,7 +167,7 @@ def records_from_trial(
             Record(
                 trial_id=trial_id,
                 viewpoint_deg=int(phi),
-                frame_kind=frame,
+                frame_kind=base,
                 source="sim",
                 action=str(trial["action"]),
                 object_type=str(trial["object"]),
@@ -161,7 +177,7 @@ def records_from_trial(
                 object_position=initial,
             )
         )
-    return records, dropped
+    return derived(records, frame, dropped), dropped
 
 
 def records_from_trials(

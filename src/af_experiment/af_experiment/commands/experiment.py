@@ -28,7 +28,8 @@ HELP = "run the experiment through the live graph (profiles quick, single, multi
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from af_experiment.experiment import PROFILES, SOURCES
+    from af_experiment.experiment import FRAMES, PROFILES, SOURCES
+    from af_predictor.kinds import FRAME_KINDS
 
     listing = "; ".join(f"{p.name}: {p.summary}" for p in PROFILES.values())
     parser.add_argument("--profile", choices=list(PROFILES), default="quick", help=f"what to run ({listing})")
@@ -45,6 +46,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--sources", type=name_list, default=SOURCES, help="perception sources, comma-separated (default sim,depth)"
     )
     parser.add_argument(
+        "--frames",
+        type=name_list,
+        default=FRAMES,
+        help=f"frame kinds to train and evaluate, comma-separated, of {','.join(FRAME_KINDS)} (default "
+        f"{','.join(FRAMES)}: the thesis's; the others are baselines, docs/predictor.md)",
+    )
+    parser.add_argument(
         "--hand-model",
         action=argparse.BooleanOptionalAction,
         default=None,
@@ -52,6 +60,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "points' median, 6-8 cm off)",
     )
     parser.add_argument("--seed", type=int_in(0), help="trial draws: the trial with id t uses seed + t - 1 (default 1)")
+
+
+def _frames(args: argparse.Namespace) -> tuple[str, ...]:
+    """The --frames in the order of ``af_predictor.kinds.FRAME_KINDS``, or UsageError naming a bad one."""
+    from af_predictor.kinds import FRAME_KINDS
+
+    bad = [f for f in args.frames if f not in FRAME_KINDS]
+    if bad or not args.frames:
+        raise UsageError(f"--frames: expected a comma-separated subset of {', '.join(FRAME_KINDS)}, got {args.frames}")
+    return tuple(f for f in FRAME_KINDS if f in args.frames)
 
 
 def _profile(args: argparse.Namespace):
@@ -89,14 +107,16 @@ def run(args: argparse.Namespace) -> int:
 
     profile = _profile(args)
     sources = tuple(s for s in SOURCES if s in args.sources)
+    frames = _frames(args)
     out = output_dir(args.out or f"out/{profile.name}", "--out")
-    experiment = Experiment(profile, out, sources)
+    experiment = Experiment(profile, out, sources, frames)
     graphs, models = experiment.plan.graphs, experiment.plan.models
     trials = sum(s.per_combination * profile.combinations(s.study) for s in graphs)
     print(
         f"af experiment {profile.name}: {profile.summary}\n"
-        f"  {len(graphs)} graph runs ({trials} trials), {len(models)} models ({', '.join(sources)}; AF and EF); "
-        f"estimated {estimate_seconds(profile, sources) / 60:.0f} minutes on a 2-core machine; writing {out}",
+        f"  {len(graphs)} graph runs ({trials} trials), {len(models)} models ({', '.join(sources)}; "
+        f"{', '.join(frames)}); "
+        f"estimated {estimate_seconds(profile, sources, frames) / 60:.0f} minutes on a 2-core machine; writing {out}",
         flush=True,
     )
     # SIGTERM between stages ends the run like Ctrl-C (during a stage the stage's command gets it first).

@@ -35,12 +35,12 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"{out} has no results.json: expected the directory of an 'af experiment' run")
     try:
         results = json.loads(path.read_text())
-        profile, sources = profile_from_settings(results["settings"])
+        profile, sources, frames = profile_from_settings(results["settings"])
         if not isinstance(results["runs"], list) or not isinstance(results["minutes"], (int, float)):
             raise ValueError("'runs' must be a list and 'minutes' a number")
     except (json.JSONDecodeError, KeyError, TypeError, ValueError) as error:
         raise UsageError(f"{path} is not the results file of an 'af experiment' run ({error!s})") from None
-    experiment = Experiment(profile, out, sources)
+    experiment = Experiment(profile, out, sources, frames)
     for bag in missing_bags(experiment):
         print(f"af report: no bag {bag}: its study's perception tables and trajectories are left out", file=sys.stderr)
     written = rebuild_report(experiment, results)

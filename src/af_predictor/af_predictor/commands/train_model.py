@@ -17,15 +17,17 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 from af_core.arguments import float_in, int_in, int_list, new_output_file
 from af_core.cli import UsageError
 from af_predictor.commands.data import add_input_arguments, load_dataset
+from af_predictor.kinds import FRAME_KINDS
 from af_predictor.layout import STUDIES
 
 if TYPE_CHECKING:
@@ -40,7 +42,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--split", choices=("study", "train"), default="study", help="which trials to train on (default study; above)"
     )
-    parser.add_argument("--frame", choices=("af", "ef"), required=True, help="representation to train in")
+    parser.add_argument(
+        "--frame",
+        choices=FRAME_KINDS,
+        required=True,
+        help="representation to train in: af, ef (the thesis's), or a baseline made from the same windows: ef-rot "
+        "(EF, training windows turned about z), hand-af (AF axes, origin at the hand at the vicinity entry), pca "
+        "(x along the window's principal horizontal direction), view-adaptive (a subnetwork learns the frame)",
+    )
     parser.add_argument("--source", choices=("sim", "depth"), default="sim", help="perception source (default sim)")
     parser.add_argument("--study", choices=STUDIES, help="study layout (default: the one the trials declare)")
     parser.add_argument("--out", required=True, metavar="MODEL", help="model file to write (must not exist)")
@@ -64,17 +73,19 @@ def check_split_seed(args: argparse.Namespace) -> int:
 
 @dataclass
 class _Job:
-    """One model to train: the parsed options, its training split, the trials' setting, the configuration and
-    the split seed."""
+    """One model to train: the parsed options, its training split, the trials' setting, the configuration, the
+    split seed and what the network is fitted on (the training split, turned copies of it for augmented kinds)."""
 
     args: argparse.Namespace
     train: Dataset
     setting: str
     config: TrainConfig
     split_seed: int
+    fit: Dataset
 
 
 def _prepare(args: argparse.Namespace) -> _Job:
+    from af_predictor.kinds import augmented, kind
     from af_predictor.model import THESIS_HIDDEN, THESIS_SEEDS
     from af_predictor.train import EPOCHS, TrainConfig
 
@@ -96,38 +107,67 @@ def _prepare(args: argparse.Namespace) -> _Job:
         )
     except ValueError as error:
         raise UsageError(str(error)) from None
-    return _Job(args, train, setting, config, split_seed)
+    fit = augmented(train) if kind(args.frame).augment else train
+    return _Job(args, train, setting, config, split_seed, fit)
+
+
+def _groups(jobs: Sequence[_Job]) -> list[tuple[list[_Job], bool, TrainConfig]]:
+    """The jobs trained together, whether they are a learned-frame kind, and their configuration: the kinds
+    without augmentation as one stack, the augmented MLP kinds as another, each learned kind alone. An augmented
+    kind trains ``ceil(epochs / copies)`` epochs over its turned copies: as many optimiser steps and windows seen
+    as the other kinds' epochs over the training windows."""
+    from af_predictor.kinds import AUGMENT_COPIES, kind
+
+    config = jobs[0].config
+    fewer = replace(config, epochs=math.ceil(config.epochs / AUGMENT_COPIES))
+    plain = [job for job in jobs if not kind(job.args.frame).augment]
+    turned = [job for job in jobs if kind(job.args.frame).augment and not kind(job.args.frame).learned]
+    learned = [([job], True, fewer) for job in jobs if kind(job.args.frame).learned]
+    return [(group, False, c) for group, c in ((plain, config), (turned, fewer)) if group] + learned
 
 
 def _fit(jobs: Sequence[_Job]) -> None:
-    """Train every job's ensemble as one stack (``train_study``) and write each model file."""
+    """Train every job's ensemble (the MLP kinds as stacks, ``train_study``; a learned kind alone,
+    ``train_view_adaptive``) and write each model file."""
     from tqdm import tqdm
 
-    from af_predictor.modelfile import PredictorModel, save_model
     from af_predictor.train import train_study
+    from af_predictor.view_adaptive import train_view_adaptive
 
-    config = jobs[0].config
     for job in jobs:
-        print(
-            f"training {len(config.seeds)} seeds on {len(job.train)} samples ({job.train.layout.n_inputs} -> "
-            f"{job.train.layout.n_outputs}, {job.train.frame}, {job.train.source}, {job.train.layout.study}), "
-            f"{config.epochs} epochs"
-        )
-        if job.config != config or job.train.layout != jobs[0].train.layout:
+        if job.config != jobs[0].config or job.train.layout != jobs[0].train.layout:
             raise UsageError(f"models trained together need one layout and configuration: {job.args.out} differs")
-    if len(jobs) > 1:
-        print(f"all {len(jobs)} models as one stack of {len(jobs) * len(config.seeds)} members")
-    bar = tqdm(total=config.epochs, desc="epochs", unit="epoch")
+    for group, learned, config in _groups(jobs):
+        for job in group:
+            augment = f" in {len(job.fit)} turned copies" if job.fit is not job.train else ""
+            print(
+                f"training {len(config.seeds)} seeds on {len(job.train)} samples{augment} ({job.train.layout.n_inputs}"
+                f" -> {job.train.layout.n_outputs}, {job.train.frame}, {job.train.source}, {job.train.layout.study}), "
+                f"{config.epochs} epochs"
+            )
+        if len(group) > 1:
+            print(f"{len(group)} models as one stack of {len(group) * len(config.seeds)} members")
+        bar = tqdm(total=config.epochs, desc="epochs", unit="epoch")
 
-    def on_epoch(epoch: int, loss) -> None:
-        bar.update()
-        if epoch % 20 == 0 or epoch == config.epochs - 1:
-            bar.set_postfix(loss=f"{loss.mean():.2e}", refresh=False)
+        def on_epoch(epoch: int, loss, bar=bar, last=config.epochs - 1) -> None:
+            bar.update()
+            if epoch % 20 == 0 or epoch == last:
+                bar.set_postfix(loss=f"{loss.mean():.2e}", refresh=False)
 
-    started = time.perf_counter()
-    results = train_study([(job.train.X, job.train.Y) for job in jobs], config, on_epoch=on_epoch)
-    bar.close()
-    print(f"trained in {time.perf_counter() - started:.1f} s")
+        started = time.perf_counter()
+        if learned:
+            (job,) = group
+            results = [train_view_adaptive(job.fit.X, job.fit.Y, job.fit.layout, config, on_epoch)]
+        else:
+            results = train_study([(job.fit.X, job.fit.Y) for job in group], config, on_epoch)
+        bar.close()
+        print(f"trained in {time.perf_counter() - started:.1f} s")
+        _save(group, results)
+
+
+def _save(jobs: Sequence[_Job], results: Sequence) -> None:
+    from af_predictor.modelfile import PredictorModel, save_model
+
     for job, trained in zip(jobs, results, strict=True):
         train = job.train
         model = PredictorModel.from_training(
@@ -135,6 +175,8 @@ def _fit(jobs: Sequence[_Job]) -> None:
         )
         model.extra["split_seed"] = job.split_seed
         model.extra["train_windows"] = train.window_digests()
+        if job.fit is not train:
+            model.extra["augmented_copies"] = len(job.fit) // len(train)
         path = save_model(model, job.args.out)
         loss = trained.loss[-1]
         print(f"model: {path}; final scaled MSE {loss.min():.2e}..{loss.max():.2e}")
