@@ -478,10 +478,12 @@ class Experiment:
         sources: Sequence[str] = SOURCES,
         frames: Sequence[str] = FRAMES,
         runner: Runner = run_command,
+        early: bool = False,
         model_runner: Runner = run_in_process,
         study_trainer: StudyTrainer | None = None,
     ):
         self.profile, self.out, self.sources, self.frames = profile, Path(out), tuple(sources), tuple(frames)
+        self.early = early  # the models' early-recognition ensembles (af train --early)
         self.runner, self.model_runner = runner, model_runner
         self.study_trainer = study_trainer or train_in_process
         self.plan = plan(profile, self.sources, self.frames)
@@ -612,7 +614,8 @@ class Experiment:
         """What a model stage's result depends on: the stage, seeds and epochs, and the digests of its bags
         (training bags only with ``test=False``): a re-recorded bag makes the models built on it stale."""
         bags = (*stage.train_bags, *stage.test_bags) if test else stage.train_bags
-        return {
+        early = {"early": True} if self.early else {}  # absent when off, so that earlier runs still resume
+        return early | {
             **json.loads(json.dumps(asdict(stage))),
             "seeds": list(self.profile.seeds),
             "epochs": self.profile.epochs,
@@ -628,6 +631,8 @@ class Experiment:
         train += ["--seeds", ",".join(map(str, self.profile.seeds))]
         if self.profile.epochs is not None:
             train += ["--epochs", str(self.profile.epochs)]
+        if self.early:
+            train.append("--early")
         return train
 
     def run_models(self, progress: Callable[[str], None] = print) -> None:

@@ -23,6 +23,7 @@ import numpy as np
 from af_core.topics import REPORT_AXIS_DEG, canonical_viewpoint
 from af_predictor.calibration import auroc, calibration_summary, disagreement, ensemble_probabilities
 from af_predictor.dataset import Dataset
+from af_predictor.early import early_outputs
 from af_predictor.layout import Layout
 from af_predictor.modelfile import PredictorModel
 from af_predictor.predict import member_outputs, out_of_range
@@ -145,7 +146,30 @@ def evaluate(model: PredictorModel, data: Dataset, setting: str = "") -> dict[st
                     results[metric][obj][action]["mean"].append(mean)
                     results[metric][obj][action]["std"].append(std)
     results |= confidence_results(model, data, outputs, viewpoints)
+    if model.prefixes:
+        results["early"] = early_results(model, data, viewpoints)
     return results
+
+
+def early_results(model: PredictorModel, data: Dataset, viewpoints: np.ndarray) -> dict[str, Any]:
+    """Accuracy after ``k`` samples past the vicinity entry (``af_predictor.early``), over the windows made:
+    ``samples`` the prefix lengths k (the last is the full window), ``accuracy`` per k the mean over members of
+    the share of all windows recognised, ``viewpoints`` per k the same per report viewpoint (13, None without
+    windows), and ``windows`` the windows per report viewpoint."""
+    outputs = early_outputs(model, data.X)
+    truth = np.argmax(data.Y[:, model.layout.action], axis=-1)
+    masks = [viewpoints == canonical_viewpoint(v) for v in REPORT_AXIS_DEG]
+    accuracy, per_view = [], []
+    for out in outputs.values():
+        correct = np.argmax(out[..., model.layout.action], axis=-1) == truth[None, :]  # (S, N)
+        accuracy.append(float(correct.mean()))
+        per_view.append([float(correct[:, m].mean()) if m.any() else None for m in masks])
+    return {
+        "samples": list(outputs),
+        "accuracy": accuracy,
+        "viewpoints": per_view,
+        "windows": [int(m.sum()) for m in masks],
+    }
 
 
 def confidence_results(

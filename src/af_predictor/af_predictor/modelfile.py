@@ -21,7 +21,7 @@ import hashlib
 import json
 import struct
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -74,6 +74,9 @@ class PredictorModel:
     data_sha256: str
     setting: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    prefixes: dict[int, PredictorModel] = field(default_factory=dict)
+    """Early recognition (``af_predictor.early``): by ``k``, a plain MLP ensemble of the same kind that sees only
+    the first ``k`` window samples (its layout's ``window`` is ``k``); empty when not trained."""
 
     @classmethod
     def from_training(
@@ -128,14 +131,28 @@ def _metadata(model: PredictorModel, arrays: dict[str, np.ndarray]) -> dict[str,
     return {**text, **{key: json.dumps(value, sort_keys=True) for key, value in structured.items()}}
 
 
-def save_model(model: PredictorModel, path: str | Path) -> Path:
-    """Write ``model`` to ``path`` (written to a temporary name first, so a crash never leaves half a file)."""
-    from safetensors.numpy import save
+PREFIX = "p{k}_"
+"""Prefix of the arrays of the early-recognition ensemble that sees ``k`` samples (``p1_w0``, ``p1_x_lo``, ...)."""
 
+
+def _arrays(model: PredictorModel) -> dict[str, np.ndarray]:
+    """The ensemble's parameters (float32) and the scalers' bounds (float64) of ``model``, by file name."""
     arrays = {name: np.ascontiguousarray(a, dtype="<f4") for name, a in model.ensemble.arrays().items()}
     for name, scaler in (("x", model.x_scaler), ("y", model.y_scaler)):
         arrays[f"{name}_lo"] = np.ascontiguousarray(scaler.lo, dtype="<f8")
         arrays[f"{name}_hi"] = np.ascontiguousarray(scaler.hi, dtype="<f8")
+    return arrays
+
+
+def save_model(model: PredictorModel, path: str | Path) -> Path:
+    """Write ``model`` to ``path`` (written to a temporary name first, so a crash never leaves half a file)."""
+    from safetensors.numpy import save
+
+    arrays = _arrays(model)
+    for k, prefix in model.prefixes.items():
+        arrays |= {f"{PREFIX.format(k=k)}{name}": a for name, a in _arrays(prefix).items()}
+    if model.prefixes:
+        model.extra["prefixes"] = sorted(model.prefixes)
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_bytes(save(arrays, metadata=_metadata(model, arrays)))
@@ -298,6 +315,33 @@ def _check_known(path: Path, what: str, known: Iterable[str], expected: Iterable
         raise ModelFileError(f"model {path} does not know the {what} {unknown}: it was trained on {list(known)}")
 
 
+def _build(
+    layout: Layout, config: TrainConfig, frame: str, arrays: dict[str, np.ndarray], meta: dict
+) -> PredictorModel:
+    """The model of ``arrays`` (checked first against the architecture; ``frame`` "" for an early-recognition
+    ensemble, a plain MLP) with the metadata's provenance."""
+    _check_arrays(layout, config, frame, arrays)
+    x_scaler = MinMaxScaler(arrays["x_lo"], arrays["x_hi"])
+    y_scaler = MinMaxScaler(arrays["y_lo"], arrays["y_hi"])
+    if frame == VIEW_ADAPTIVE:
+        ensemble = ViewAdaptiveEnsemble(layout, config.seeds, config.hidden, x_scaler, y_scaler)
+    else:
+        ensemble = Ensemble(layout.n_inputs, layout.n_outputs, config.seeds, config.hidden)
+    ensemble.load_arrays({k: v for k, v in arrays.items() if k not in _SCALERS})
+    return PredictorModel(
+        ensemble=ensemble,
+        x_scaler=x_scaler,
+        y_scaler=y_scaler,
+        layout=layout,
+        frame=meta["frame"],
+        source=meta["source"],
+        config=config,
+        data_sha256=meta["data_sha256"],
+        setting=meta["setting"],
+        extra=meta["extra"] if frame else {},
+    )
+
+
 def load_model(
     path: str | Path,
     expect_frame: str | None = None,
@@ -317,28 +361,17 @@ def load_model(
         layout, config = _architecture(meta)
         if meta["frame"] not in FRAME_KINDS:
             raise ValueError(f"unknown frame kind {meta['frame'][:20]!r}: expected one of {', '.join(FRAME_KINDS)}")
-        _check_arrays(layout, config, meta["frame"], arrays)  # before anything is built from the declared sizes
         if not isinstance(meta["extra"], dict):
             raise ValueError("extra is not a mapping")
-        x_scaler = MinMaxScaler(arrays["x_lo"], arrays["x_hi"])
-        y_scaler = MinMaxScaler(arrays["y_lo"], arrays["y_hi"])
-        if meta["frame"] == VIEW_ADAPTIVE:
-            ensemble = ViewAdaptiveEnsemble(layout, config.seeds, config.hidden, x_scaler, y_scaler)
-        else:
-            ensemble = Ensemble(layout.n_inputs, layout.n_outputs, config.seeds, config.hidden)
-        ensemble.load_arrays({k: v for k, v in arrays.items() if k not in _SCALERS})
-        model = PredictorModel(
-            ensemble=ensemble,
-            x_scaler=x_scaler,
-            y_scaler=y_scaler,
-            layout=layout,
-            frame=meta["frame"],
-            source=meta["source"],
-            config=config,
-            data_sha256=meta["data_sha256"],
-            setting=meta["setting"],
-            extra=meta["extra"],
-        )
+        prefixes = meta["extra"].get("prefixes", [])
+        if prefixes:
+            prefixes = _int_list("prefixes", prefixes, layout.window - 1, layout.window - 1)
+        groups = {k: PREFIX.format(k=k) for k in prefixes}
+        main = {n: a for n, a in arrays.items() if not any(n.startswith(p) for p in groups.values())}
+        model = _build(layout, config, meta["frame"], main, meta)  # checks the arrays before building anything
+        for k, prefix in groups.items():
+            sub = {n[len(prefix) :]: a for n, a in arrays.items() if n.startswith(prefix)}
+            model.prefixes[k] = _build(replace(layout, window=k), config, "", sub, meta)
     except (KeyError, TypeError, ValueError) as error:
         raise ModelFileError(f"model file {path} has inconsistent contents: {error}") from None
     _check(path, "frame kind", model.frame, expect_frame)

@@ -53,6 +53,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         f"{','.join(FRAMES)}: the thesis's; the others are baselines, docs/predictor.md)",
     )
     parser.add_argument(
+        "--early",
+        action="store_true",
+        help="also train and evaluate the early-recognition ensembles (predictions after 1..4 samples past the "
+        "vicinity entry; about 5 times the training time)",
+    )
+    parser.add_argument(
         "--hand-model",
         action=argparse.BooleanOptionalAction,
         default=None,
@@ -109,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
     sources = tuple(s for s in SOURCES if s in args.sources)
     frames = _frames(args)
     out = output_dir(args.out or f"out/{profile.name}", "--out")
-    experiment = Experiment(profile, out, sources, frames)
+    experiment = Experiment(profile, out, sources, frames, early=args.early)
     graphs, models = experiment.plan.graphs, experiment.plan.models
     trials = sum(s.per_combination * profile.combinations(s.study) for s in graphs)
     print(

@@ -22,7 +22,7 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from af_core.arguments import float_in, int_in, int_list, new_output_file
 from af_core.cli import UsageError
@@ -60,6 +60,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lr", type=float_in(0, open_low=True), default=1e-3, help="Adam learning rate (default 1e-3)")
     parser.add_argument(
         "--split-seed", type=int_in(0), default=None, help="seed of the single-object study's random split (default 0)"
+    )
+    parser.add_argument(
+        "--early",
+        action="store_true",
+        help="also train the early-recognition ensembles that predict after 1..4 samples past the vicinity entry "
+        "(one per prefix length; not for view-adaptive)",
     )
     parser.add_argument("--threads", type=int_in(1), default=1, help="torch CPU threads (default 1: fastest here)")
 
@@ -126,17 +132,33 @@ def _groups(jobs: Sequence[_Job]) -> list[tuple[list[_Job], bool, TrainConfig]]:
     return [(group, False, c) for group, c in ((plain, config), (turned, fewer)) if group] + learned
 
 
-def _fit(jobs: Sequence[_Job]) -> None:
-    """Train every job's ensemble (the MLP kinds as stacks, ``train_study``; a learned kind alone,
-    ``train_view_adaptive``) and write each model file."""
+def _progress(config: TrainConfig, what: str):
+    """A tqdm bar over ``config.epochs`` and the ``on_epoch`` callback that advances it."""
     from tqdm import tqdm
 
+    bar = tqdm(total=config.epochs, desc=what, unit="epoch")
+
+    def on_epoch(epoch: int, loss) -> None:
+        bar.update()
+        if epoch % 20 == 0 or epoch == config.epochs - 1:
+            bar.set_postfix(loss=f"{loss.mean():.2e}", refresh=False)
+
+    return bar, on_epoch
+
+
+def _fit(jobs: Sequence[_Job]) -> None:
+    """Train every job's ensemble (the MLP kinds as stacks, ``train_study``; a learned kind alone,
+    ``train_view_adaptive``), the early-recognition ensembles of the jobs that ask for them, and write each
+    model file."""
+    from af_predictor.early import prefix_dataset, prefix_lengths
     from af_predictor.train import train_study
     from af_predictor.view_adaptive import train_view_adaptive
 
     for job in jobs:
         if job.config != jobs[0].config or job.train.layout != jobs[0].train.layout:
             raise UsageError(f"models trained together need one layout and configuration: {job.args.out} differs")
+    trained: dict[int, Any] = {}
+    prefixes: dict[int, dict[int, Any]] = {id(job): {} for job in jobs}
     for group, learned, config in _groups(jobs):
         for job in group:
             augment = f" in {len(job.fit)} turned copies" if job.fit is not job.train else ""
@@ -147,13 +169,7 @@ def _fit(jobs: Sequence[_Job]) -> None:
             )
         if len(group) > 1:
             print(f"{len(group)} models as one stack of {len(group) * len(config.seeds)} members")
-        bar = tqdm(total=config.epochs, desc="epochs", unit="epoch")
-
-        def on_epoch(epoch: int, loss, bar=bar, last=config.epochs - 1) -> None:
-            bar.update()
-            if epoch % 20 == 0 or epoch == last:
-                bar.set_postfix(loss=f"{loss.mean():.2e}", refresh=False)
-
+        bar, on_epoch = _progress(config, "epochs")
         started = time.perf_counter()
         if learned:
             (job,) = group
@@ -162,24 +178,41 @@ def _fit(jobs: Sequence[_Job]) -> None:
             results = train_study([(job.fit.X, job.fit.Y) for job in group], config, on_epoch)
         bar.close()
         print(f"trained in {time.perf_counter() - started:.1f} s")
-        _save(group, results)
+        trained |= {id(job): result for job, result in zip(group, results, strict=True)}
+        early = [job for job in group if job.args.early and not learned]
+        for k in prefix_lengths(jobs[0].train.layout) if early else ():
+            bar, on_epoch = _progress(config, f"{k} of {jobs[0].train.layout.window} samples")
+            data = [prefix_dataset(job.fit, k) for job in early]
+            results = train_study([(d.X, d.Y) for d in data], config, on_epoch)
+            for job, result, cut in zip(early, results, data, strict=True):
+                prefixes[id(job)][k] = (result, cut.layout)
+            bar.close()
+        if early:
+            print(f"early-recognition ensembles (1..{jobs[0].train.layout.window - 1} samples) trained")
+    for job in jobs:
+        _save(job, trained[id(job)], prefixes[id(job)])
 
 
-def _save(jobs: Sequence[_Job], results: Sequence) -> None:
+def _save(job: _Job, trained, prefixes: dict) -> None:
+    """Write ``job``'s model file: the ``trained`` ensemble, and by prefix length (trained ensemble, layout) its
+    early-recognition ensembles."""
     from af_predictor.modelfile import PredictorModel, save_model
 
-    for job, trained in zip(jobs, results, strict=True):
-        train = job.train
-        model = PredictorModel.from_training(
-            trained, train.layout, train.frame, train.source, train.sha256(), len(train), job.setting
+    train = job.train
+    model = PredictorModel.from_training(
+        trained, train.layout, train.frame, train.source, train.sha256(), len(train), job.setting
+    )
+    model.extra["split_seed"] = job.split_seed
+    model.extra["train_windows"] = train.window_digests()
+    if job.fit is not train:
+        model.extra["augmented_copies"] = len(job.fit) // len(train)
+    for k, (result, layout) in prefixes.items():
+        model.prefixes[k] = PredictorModel.from_training(
+            result, layout, train.frame, train.source, train.sha256(), len(train), job.setting
         )
-        model.extra["split_seed"] = job.split_seed
-        model.extra["train_windows"] = train.window_digests()
-        if job.fit is not train:
-            model.extra["augmented_copies"] = len(job.fit) // len(train)
-        path = save_model(model, job.args.out)
-        loss = trained.loss[-1]
-        print(f"model: {path}; final scaled MSE {loss.min():.2e}..{loss.max():.2e}")
+    path = save_model(model, job.args.out)
+    loss = trained.loss[-1]
+    print(f"model: {path}; final scaled MSE {loss.min():.2e}..{loss.max():.2e}")
 
 
 def _configure(threads: int) -> None:
