@@ -64,3 +64,30 @@ def test_recognition_improves_as_the_samples_that_tell_the_actions_apart_arrive(
     # the first sample lies on the straight line to the object for both bends: nothing to tell them apart yet
     assert accuracy[1] < 0.75, accuracy
     assert accuracy[3] > 0.95 and accuracy[5] > 0.95, accuracy
+
+
+def test_the_transformer_logic_publishes_each_prefix_window_as_its_sample_arrives_and_never_changes_it():
+    from collections import Counter
+
+    from af_frame import WindowSettings, frame_windows
+    from af_frame.assembly import TrackKey, TrialAssembler, TrialInfo
+    from af_frame.synthetic import reach_trajectory
+
+    obj, info = np.array([0.47, 0.0, 1.08]), TrialInfo(1 / 16, "vertical_cylinder")
+    hand = reach_trajectory(obj, -30.0)
+    full = frame_windows(hand, obj, info.sample_period)
+    entry = full.af.entry_index
+    asm = TrialAssembler(WindowSettings(), Counter(), prefix_windows=True)
+    asm.start(1, info, 0.0)
+    arrived = {}
+    for index in range(len(hand)):
+        for result in asm.add(TrackKey(1, 0, "sim"), index, index, hand[index], obj, 0.0):
+            arrived[len(result.windows.af.points)] = (index, result)
+    # after k samples past the entry (index entry + k - 1) the window of k samples is out, and it is the first k
+    # samples of the full window: what later samples bring changes nothing already published
+    assert sorted(arrived) == [1, 2, 3, 4, 5]
+    for k, (index, result) in arrived.items():
+        assert index == max(entry + k - 1, 4)  # the origin waits for 5 object samples
+        np.testing.assert_allclose(result.windows.af.points, full.af.points[:k], atol=1e-12)
+        np.testing.assert_allclose(result.windows.ef.points, full.ef.points[:k], atol=1e-12)
+    assert asm.counts["prefix_windows_published"] == 4 and asm.counts["windows_published"] == 1

@@ -37,6 +37,7 @@ from typing import Any
 
 from af_core import launcher, ros_env, topics
 from af_core.lifeline import Lifeline
+from af_predictor import kinds as frame_kinds
 from af_sim.names import STUDY_ACTIONS, STUDY_OBJECTS
 
 ACTOR = topics.ACTOR_VIEWPOINT
@@ -55,6 +56,8 @@ TRAIN_MEMBER_STEP_S = 2.6e-5
 """Training time per optimiser step of a study's stack: a fixed part and a part per member (seed and model),
 from bench/bench_predictor.py's CPU times (docs/predictor.md: 1.13 ms a step for 40 members, 0.34 ms for 10)."""
 TRAIN_LOAD_S = 3.0
+VIEW_ADAPTIVE_STEP_S = 5.0e-3
+"""Training time per autograd step of one view-adaptive model of three seeds (docs/experiment.md)."""
 """Reading a model's training bags and writing its model file (in process)."""
 
 
@@ -277,11 +280,18 @@ def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES, frames:
     for study in profile.studies:
         epochs = profile.epochs or (4000 if study.study == "single" else 5000)
         samples = profile.train_trials * profile.combinations(study)
-        models = len(sources) * len(frames)
-        # A study's models train as one stack: every step advances all their members at once.
-        members = models * len(profile.seeds)
-        per_step = TRAIN_STEP_S + TRAIN_MEMBER_STEP_S * members
-        train_s += models * TRAIN_LOAD_S + epochs * math.ceil(samples / 64) * per_step
+        # A study's models train as stacks (the plain kinds, the augmented MLP kinds), every step advancing all
+        # their members; each view-adaptive model alone. The augmented kinds train epochs / copies epochs over
+        # their turned copies: as many steps as the others.
+        steps = epochs * math.ceil(samples / 64)
+        stacks = [
+            [f for f in frames if not frame_kinds.kind(f).augment],
+            [f for f in frames if frame_kinds.kind(f).augment and not frame_kinds.kind(f).learned],
+        ]
+        for stack in filter(None, stacks):
+            train_s += steps * (TRAIN_STEP_S + TRAIN_MEMBER_STEP_S * len(stack) * len(sources) * len(profile.seeds))
+        learned = sum(frame_kinds.kind(f).learned for f in frames) * len(sources)
+        train_s += len(sources) * len(frames) * TRAIN_LOAD_S + steps * VIEW_ADAPTIVE_STEP_S * learned
     return graph_s + train_s + 30.0
 
 

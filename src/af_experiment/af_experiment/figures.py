@@ -109,3 +109,22 @@ def reliability_figure(runs: list[dict[str, Any]]) -> Figure:
 def plot_reliability(runs: list[dict[str, Any]], path: Path) -> Path:
     """:func:`reliability_figure` saved as ``path`` (PNG, SVG and PDF)."""
     return save_figure(reliability_figure(runs), path)
+
+
+def early_figure(runs: list[dict[str, Any]]) -> Figure:
+    """Accuracy over the test windows against the samples seen past the vicinity entry (``af eval``'s
+    ``early``), a panel per source, a line per frame kind. ``runs``: results with an ``early`` entry."""
+    sources = list(dict.fromkeys(run["source"] for run in runs))
+    fig, axes = plt.subplots(1, len(sources), figsize=(4.5 * len(sources), 3.6), squeeze=False, layout="constrained")
+    for ax, source in zip(axes[0], sources, strict=True):
+        for run in (r for r in runs if r["source"] == source):
+            ax.plot(run["early"]["samples"], run["early"]["accuracy"], marker="o", markersize=3, label=run["frame"])
+        ax.set(ylim=(0, 1.02), title=f"{source} data", xlabel="samples seen past the vicinity entry")
+        ax.set_ylabel("accuracy (all viewpoints)")
+        ax.legend(fontsize=7)
+    return fig
+
+
+def plot_early(runs: list[dict[str, Any]], path: Path) -> Path:
+    """:func:`early_figure` saved as ``path`` (PNG, SVG and PDF)."""
+    return save_figure(early_figure(runs), path)

@@ -515,6 +515,41 @@ def calibration_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
     ]
 
 
+def early_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
+    """The report's section on early recognition (runs trained with ``--early``), with its figure written under
+    ``out``: per run the accuracy over all test windows after each number of samples, and at 0 and 180 deg."""
+    from af_experiment.figures import plot_early
+
+    scored = [run for run in runs if "early" in run]
+    if not scored:
+        return []
+    samples = scored[0]["early"]["samples"]
+    index = {v: topics.REPORT_AXIS_DEG.index(v) for v in (0, 180)}
+    rows = []
+    for run in scored:
+        early = run["early"]
+        cells = [f"{a:.3f}" for a in early["accuracy"]]
+        for v in (0, 180):
+            values = [per_view[index[v]] for per_view in early["viewpoints"]]
+            cells.append(" / ".join("-" if a is None else f"{a:.2f}" for a in values))
+        rows.append([f"{run['study']}-{run['setting']}", run["frame"], run["source"], *cells])
+    header = ["study", "frame", "source", *[f"{k} samples" for k in samples], "at 0 deg (1..5)", "at 180 deg (1..5)"]
+    figure = plot_early(scored, out / "figures" / "early.png")
+    return [
+        "## Early recognition: accuracy against samples seen",
+        "",
+        "One ensemble per number of samples seen past the vicinity entry (the last column is the full window, the "
+        "model itself), each trained on the training windows cut to their first samples: a prediction after k "
+        "samples never depends on a later one. Accuracy over every test window made (mean over the seeds), from "
+        "all viewpoints, and at 0 and 180 deg for 1..5 samples.",
+        "",
+        *_table(rows, header, ["---"] * 3 + ["---:"] * (len(samples) + 2)),
+        "",
+        f"![early recognition]({figure.relative_to(out)})",
+        "",
+    ]
+
+
 def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: float) -> dict[str, Any]:
     """Write ``results.json``, ``report.md``, ``report.html`` and the figures from ``runs`` (the model stages'
     evaluations, :func:`collect_runs`) and the test bags; returns the results. ``minutes``: the wall time of the
@@ -609,6 +644,7 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
         *frames_table(runs),
         "",
         *calibration_lines(runs, out),
+        *early_lines(runs, out),
         "## Against the thesis",
         "",
         *thesis_table(runs),

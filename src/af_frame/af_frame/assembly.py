@@ -12,7 +12,7 @@ its END event, so that detections still in flight are included. Problems are cou
 from __future__ import annotations
 
 from collections import Counter, deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -76,6 +76,7 @@ class TrackFailure:
 class _Track:
     samples: dict[int, tuple[int, np.ndarray, np.ndarray]] = field(default_factory=dict)  # tick: stamp, hand, obj
     published: bool = False
+    prefixes: set[int] = field(default_factory=set)  # the lengths of the prefix windows published
 
 
 @dataclass
@@ -114,6 +115,7 @@ class TrialAssembler:
         unknown_trial_timeout_s: float = 5.0,
         max_open_trials: int = 4,
         max_trial_samples: int = 10_000,
+        prefix_windows: bool = False,
     ) -> None:
         self.settings = settings
         self.counts = counts
@@ -122,6 +124,7 @@ class TrialAssembler:
         self.unknown_trial_timeout_s = checks.positive("unknown_trial_timeout_s", unknown_trial_timeout_s, "s")
         self.max_open_trials = checks.count("max_open_trials", max_open_trials, 1)
         self.max_trial_samples = checks.count("max_trial_samples", max_trial_samples, 1)
+        self.prefix_windows = bool(prefix_windows)
         self._trials: dict[int, _Trial] = {}
         self._finished: deque[int] = deque(maxlen=1000)
 
@@ -202,10 +205,17 @@ class TrialAssembler:
         visible_objects = int(valid_rows(np.array([obj for _, _, obj in track.samples.values()])).sum())
         if not complete or visible_objects < self.object_samples:
             return []
+        results: list[Result] = []
+        for k in range(1, self.settings.length) if self.prefix_windows else ():
+            if k not in track.prefixes:
+                try:
+                    results.append(self._publish(trial, key, first, k))
+                except FrameError:
+                    break  # not there yet; a longer prefix cannot be either
         try:
-            return [self._publish(trial, key, first)]
+            return [*results, self._publish(trial, key, first)]
         except FrameError:
-            return []  # not there yet (the hand has not entered, the window is not full): try again later
+            return results  # not there yet (the hand has not entered, the window is not full): try again later
 
     def _finish(self, trial_id: int) -> list[Result]:
         trial = self._trials.pop(trial_id)
@@ -222,7 +232,9 @@ class TrialAssembler:
                 results.append(TrackFailure(key, reason, str(error)))
         return results
 
-    def _publish(self, trial: _Trial, key: TrackKey, first_tick: int) -> TrackWindows:
+    def _publish(self, trial: _Trial, key: TrackKey, first_tick: int, prefix: int | None = None) -> TrackWindows:
+        """The track's windows, or with ``prefix`` its windows of the first ``prefix`` samples past the vicinity
+        entry (early recognition: published as they arrive, before the full window)."""
         track = trial.tracks[key]
         length = max(track.samples) - first_tick + 1
         hand = np.full((length, 3), np.nan)
@@ -232,8 +244,15 @@ class TrialAssembler:
             index = tick - first_tick
             stamps[index], hand[index], obj[index] = stamp_ns, hand_point, obj_point
         origin = object_origin(obj, self.object_samples)
-        windows = frame_windows(hand, origin, trial.info.sample_period, self.settings)
-        stop = windows.af.entry_index + self.settings.length
-        track.published = True
-        self.counts["windows_published"] += 1
+        settings = self.settings
+        if prefix is not None:  # at most prefix - 1 filled samples: one at least is measured
+            settings = replace(settings, length=prefix, max_filled=min(settings.max_filled, prefix - 1))
+        windows = frame_windows(hand, origin, trial.info.sample_period, settings)
+        stop = windows.af.entry_index + settings.length
+        if prefix is None:
+            track.published = True
+            self.counts["windows_published"] += 1
+        else:
+            track.prefixes.add(prefix)
+            self.counts["prefix_windows_published"] += 1
         return TrackWindows(key, trial.info, windows, int(stamps[windows.af.entry_index : stop].max()))

@@ -31,7 +31,9 @@ from af_frame.windows import Window, WindowSettings
 from af_msgs.msg import Detection, FrameWindow, TrialEvent
 
 NODE_NAME = "af_transformer"
-INFORMATION_COUNTS = frozenset({"windows_published", "hand_occluded", "object_occluded", "out_of_order"})
+INFORMATION_COUNTS = frozenset(
+    {"windows_published", "prefix_windows_published", "hand_occluded", "object_occluded", "out_of_order"}
+)
 """Counts that describe normal data; every other count is a dropped or unusable input."""
 AXIS_COLOURS = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 """Red x, green y, blue z, as in thesis figure 11 and RViz."""
@@ -130,6 +132,12 @@ class TransformerNode(Node):
                 ),
                 max_open_trials=af_node.declare(
                     self, "max_open_trials", 4, "Trials buffered at once; the oldest is ended."
+                ),
+                prefix_windows=af_node.declare(
+                    self,
+                    "prefix_windows",
+                    False,
+                    "Also publish the windows of 1..window_length-1 samples as they arrive (early recognition).",
                 ),
             )
         except FrameError as error:  # the library names the setting: same name as the parameter

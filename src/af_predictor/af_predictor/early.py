@@ -8,7 +8,8 @@ sample (causal by construction). A mask would share one network between the pref
 thesis's network for the full window, which the AF/EF comparison rests on; five small networks cost about five
 times the training time of one (af_predictor.stack trains each prefix length's models as one stack).
 
-The view-adaptive kind has no early ensembles (its subnetwork needs the whole window to learn a frame).
+The pca and view-adaptive kinds have no early ensembles: their frame comes from the whole window, so a prefix
+of it would depend on the samples after it.
 """
 
 from __future__ import annotations

@@ -32,12 +32,15 @@ if TYPE_CHECKING:
 @dataclass(frozen=True)
 class FrameKind:
     """One frame kind: its ``name``, the transformer window it is made from (``base``), whether its training
-    windows are augmented by random rotations about z, and whether a subnetwork learns the frame."""
+    windows are augmented by random rotations about z, whether a subnetwork learns the frame, and whether the
+    first samples of its window are a window of that kind themselves (``early``: then early recognition is
+    causal; a frame made from the whole window is not)."""
 
     name: str
     base: str
     augment: bool = False
     learned: bool = False
+    early: bool = True
 
 
 KINDS: dict[str, FrameKind] = {
@@ -47,8 +50,8 @@ KINDS: dict[str, FrameKind] = {
         FrameKind("ef", "ef"),
         FrameKind("ef-rot", "ef", augment=True),
         FrameKind("hand-af", "af"),
-        FrameKind("pca", "ef"),
-        FrameKind("view-adaptive", "ef", augment=True, learned=True),
+        FrameKind("pca", "ef", early=False),  # the principal direction comes from the whole window
+        FrameKind("view-adaptive", "ef", augment=True, learned=True, early=False),
     )
 }
 FRAME_KINDS: tuple[str, ...] = tuple(KINDS)

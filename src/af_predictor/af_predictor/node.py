@@ -155,10 +155,12 @@ class PredictorNode(Node):
                 self.counts["other_frame_kind"] += 1
             return
         hand = np.array([[p.x, p.y, p.z] for p in msg.hand], dtype=float).reshape(-1, 3)
+        # early recognition: a window of fewer samples (transformer prefix_windows) goes to the ensemble of its length
+        model = self.model.prefixes.get(len(hand), self.model)
         try:
-            if hand.shape == (self.model.layout.window, 3) and np.isfinite(hand).all():  # else predict_window counts it
-                hand, _ = window_in(self.model.frame, hand)
-            prediction = predict_window(self.model, hand, msg.object_type, self.margin)
+            if hand.shape == (model.layout.window, 3) and np.isfinite(hand).all():  # else predict_window counts it
+                hand, _ = window_in(model.frame, hand)
+            prediction = predict_window(model, hand, msg.object_type, self.margin)
         except (WindowError, FrameError) as error:
             self.counts[getattr(error, "reason", "no_frame")] += 1
             self.get_logger().warning(

@@ -89,8 +89,13 @@ def records_from_bags(
     wanted = [w for w in windows_seen if w.frame_kind == base and w.source == source]
     perceived = source == "depth" and effect_targets == "perception"
     effects = perceived_effects(depth_detections(bag_dirs)) if perceived else None
-    records, dropped = records_from_messages(wanted, events, effects=effects)
+    # windows of fewer samples than the rest are the transformer's early-recognition prefixes (prefix_windows)
+    full = max((len(w.hand) for w in wanted), default=0)
+    prefixes = sum(len(w.hand) < full for w in wanted)
+    records, dropped = records_from_messages([w for w in wanted if len(w.hand) == full], events, effects=effects)
     records = derived(records, frame, dropped)
+    if prefixes:
+        dropped["prefix window (early recognition)"] += prefixes
     ends = [e for e in events if e.event == 1]
     ran = {int(e.trial_id): (str(e.action), str(e.object_type)) for e in ends}
     observers = {int(w.viewpoint_deg) for w in windows_seen}

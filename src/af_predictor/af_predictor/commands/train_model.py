@@ -65,7 +65,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--early",
         action="store_true",
         help="also train the early-recognition ensembles that predict after 1..4 samples past the vicinity entry "
-        "(one per prefix length; not for view-adaptive)",
+        "(one per prefix length; not for pca and view-adaptive, whose frame needs the whole window)",
     )
     parser.add_argument("--threads", type=int_in(1), default=1, help="torch CPU threads (default 1: fastest here)")
 
@@ -151,6 +151,7 @@ def _fit(jobs: Sequence[_Job]) -> None:
     ``train_view_adaptive``), the early-recognition ensembles of the jobs that ask for them, and write each
     model file."""
     from af_predictor.early import prefix_dataset, prefix_lengths
+    from af_predictor.kinds import kind
     from af_predictor.train import train_study
     from af_predictor.view_adaptive import train_view_adaptive
 
@@ -179,7 +180,7 @@ def _fit(jobs: Sequence[_Job]) -> None:
         bar.close()
         print(f"trained in {time.perf_counter() - started:.1f} s")
         trained |= {id(job): result for job, result in zip(group, results, strict=True)}
-        early = [job for job in group if job.args.early and not learned]
+        early = [job for job in group if job.args.early and kind(job.args.frame).early]
         for k in prefix_lengths(jobs[0].train.layout) if early else ():
             bar, on_epoch = _progress(config, f"{k} of {jobs[0].train.layout.window} samples")
             data = [prefix_dataset(job.fit, k) for job in early]
