@@ -54,3 +54,24 @@ def test_auroc_counts_pairs_and_ties_by_hand():
     flag = np.array([1.0, 0.0, 1.0, 0.0, 0.0])
     assert auroc(flag, wrong) == pytest.approx((2 + 0.5 + 1.0) / 6)
     assert auroc(flag, np.zeros(5, bool)) is None
+
+
+def test_every_window_gets_its_prediction_probability_and_disagreement(tmp_path):
+    import csv
+
+    from test_baselines import LAYOUT, synthetic
+
+    from af_predictor.evaluate import PREDICTION_COLUMNS, write_predictions
+    from af_predictor.modelfile import PredictorModel
+    from af_predictor.train import TrainConfig, train_ensemble
+
+    data = synthetic(12, (-20.0, 20.0), seed=3)
+    config = TrainConfig(epochs=5, seeds=(7, 13, 26))
+    t = train_ensemble(data.X, data.Y, config)
+    model = PredictorModel(t.ensemble, t.x_scaler, t.y_scaler, LAYOUT, "ef", "sim", config, "")
+    with write_predictions(model, data, tmp_path / "p.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert tuple(rows[0]) == PREDICTION_COLUMNS and len(rows) == 12
+    assert all(0.0 <= float(r["probability"]) <= 1.0 for r in rows)
+    assert all(abs(3 * float(r["disagreement"]) - round(3 * float(r["disagreement"]))) < 1e-3 for r in rows)  # of 3
+    assert {r["predicted"] for r in rows} <= set(LAYOUT.actions) and [r["action"] for r in rows] == list(data.action)

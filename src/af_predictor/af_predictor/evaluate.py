@@ -151,6 +151,39 @@ def evaluate(model: PredictorModel, data: Dataset, setting: str = "") -> dict[st
     return results
 
 
+PREDICTION_COLUMNS = (
+    "trial_id", "viewpoint_deg", "object", "action", "predicted", "probability", "disagreement", "out_of_range",
+)  # fmt: skip
+
+
+def write_predictions(model: PredictorModel, data: Dataset, path: str | Path) -> Path:
+    """One row per window of ``data``: its trial, viewpoint, object and true action, the ensemble's prediction,
+    its probability and the members' disagreement (:mod:`af_predictor.calibration`) and the out-of-range flag."""
+    layout = model.layout
+    scores = member_outputs(model, data.X)[..., layout.action]
+    chosen = np.argmax(scores.mean(axis=0), axis=-1)
+    probability = ensemble_probabilities(scores)[np.arange(len(chosen)), chosen]
+    doubt, flagged = disagreement(scores, chosen), out_of_range(model, data.X)
+    path = Path(path)
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(PREDICTION_COLUMNS)
+        for i in range(len(chosen)):
+            writer.writerow(
+                [
+                    int(data.trial_id[i]),
+                    int(data.viewpoint_deg[i]),
+                    data.object[i],
+                    data.action[i],
+                    layout.actions[chosen[i]],
+                    f"{probability[i]:.4f}",
+                    f"{doubt[i]:.4f}",
+                    int(flagged[i]),
+                ]
+            )
+    return path
+
+
 def early_results(model: PredictorModel, data: Dataset, viewpoints: np.ndarray) -> dict[str, Any]:
     """Accuracy after ``k`` samples past the vicinity entry (``af_predictor.early``), over the windows made:
     ``samples`` the prefix lengths k (the last is the full window), ``accuracy`` per k the mean over members of

@@ -7,9 +7,11 @@ the transformer could not complete, the model's training trials). --split study 
 split of the input, --split test the whole input; both are refused (exit 2) where they would evaluate a
 training window.
 
-Writes DIR/results.json (the results structure, with "windows": what was evaluated), DIR/results.csv (long
-form) and DIR/results.png (rows accuracy, angle RMSE, effect RMSE; a column per object; mean and std over
-the ensemble's seeds). DIR may exist; its results files are replaced.
+Writes DIR/results.json (the results structure, with "windows": what was evaluated; with the calibration and
+early-recognition figures), DIR/results.csv (long form), DIR/predictions.csv (per window the ensemble's
+prediction, probability, members' disagreement and out-of-range flag) and DIR/results.png (rows accuracy,
+angle RMSE, effect RMSE; a column per object; mean and std over the ensemble's seeds). DIR may exist; its
+results files are replaced.
 
 Examples:
   af eval --model out/quick/models/multi-fixed-depth-af.afm --bags out/quick/bags/multi-fixed-test-000 --out /tmp/ev
@@ -68,7 +70,7 @@ def _text(value: float | None) -> str:
 def run(args: argparse.Namespace) -> int:
     import json
 
-    from af_predictor.evaluate import evaluate, write_csv
+    from af_predictor.evaluate import evaluate, write_csv, write_predictions
     from af_predictor.held_out import SelectionError, select
     from af_predictor.model import configure_torch
     from af_predictor.modelfile import ModelFileError, load_model
@@ -94,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
     results["windows"] = selection.to_json()
     (out / "results.json").write_text(json.dumps(results, indent=1, allow_nan=False) + "\n")
     write_csv(results, out / "results.csv")
+    write_predictions(model, selection.data, out / "predictions.csv")
     plot_results(results, out / "results.png")
     print(_summary(results))
     print(f"results: {out / 'results.json'}, {out / 'results.csv'}, {out / 'results.png'}")
