@@ -14,6 +14,7 @@ from af_experiment.report import headline, headline_table, interval_text, shortf
 from af_predictor import evaluate as evaluation
 from af_predictor.dataset import TEST, Record, build_dataset
 from af_predictor.layout import study_layout
+from af_predictor.model import MinMaxScaler
 
 
 def _record(trial_id: int, viewpoint: int, action: str = "push") -> Record:
@@ -25,7 +26,11 @@ def _record(trial_id: int, viewpoint: int, action: str = "push") -> Record:
 def _evaluate_perfectly(monkeypatch, data):
     """``evaluate`` with two members that both recognise every window made (their outputs are the targets)."""
     monkeypatch.setattr(evaluation, "member_outputs", lambda model, X: np.stack([data.Y, data.Y]))
-    model = SimpleNamespace(layout=data.layout, frame="af", setting="fixed", config=SimpleNamespace(seeds=(7, 13)))
+    config = SimpleNamespace(seeds=(7, 13))
+    scaler = MinMaxScaler.fit(data.X)  # the out-of-range flag's training range
+    model = SimpleNamespace(
+        layout=data.layout, frame="af", setting="fixed", config=config, x_scaler=scaler, prefixes={}
+    )
     return evaluation.evaluate(model, data)
 
 

@@ -68,29 +68,15 @@ def expected_calibration_error(confidence: np.ndarray, correct: np.ndarray, bins
 
 def auroc(score: np.ndarray, positive: np.ndarray) -> float | None:
     """Area under the ROC curve of ``score`` (N,) as a detector of ``positive`` (N,) bool: the probability that
-    a positive scores above a negative, ties counting one half (Mann-Whitney); None without both classes."""
+    a positive scores above a negative, ties counting one half (the Mann-Whitney U statistic over the pairs);
+    None without both classes."""
+    from scipy.stats import mannwhitneyu
+
     score, positive = np.asarray(score, dtype=np.float64), np.asarray(positive, dtype=bool)
     pos, neg = score[positive], score[~positive]
     if len(pos) == 0 or len(neg) == 0:
         return None
-    order = np.concatenate([pos, neg])
-    ranks = _average_ranks(order)
-    return float((ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))
-
-
-def _average_ranks(values: np.ndarray) -> np.ndarray:
-    """Ranks 1..N of ``values``, ties given their mean rank."""
-    order = np.argsort(values, kind="mergesort")
-    sorted_values = values[order]
-    ranks = np.empty(len(values))
-    start = 0
-    while start < len(values):
-        stop = start
-        while stop + 1 < len(values) and sorted_values[stop + 1] == sorted_values[start]:
-            stop += 1
-        ranks[order[start : stop + 1]] = (start + stop) / 2 + 1
-        start = stop + 1
-    return ranks
+    return float(mannwhitneyu(pos, neg, method="asymptotic").statistic / (len(pos) * len(neg)))
 
 
 def calibration_summary(confidence: np.ndarray, correct: np.ndarray, bins: int = BINS) -> dict[str, Any]:
