@@ -39,9 +39,12 @@ from af_core import topics
 from af_core.files import write_atomic
 from af_core.lifeline import Lifeline
 from af_core.study import STUDY_ACTIONS, STUDY_OBJECTS
+from af_predictor import kinds as frame_kinds
 
 ACTOR = topics.ACTOR_VIEWPOINT
 FRAMES = ("af", "ef")
+"""The frame kinds an experiment trains by default (``af experiment --frames`` adds the baselines of
+``af_predictor.kinds``)."""
 SOURCES = ("sim", "depth")
 TICKS_PER_TRIAL = 21
 """Recorded samples of every trial: 20 equal intervals of the spline (thesis 4.3)."""
@@ -54,6 +57,8 @@ TRAIN_MEMBER_STEP_S = 2.6e-5
 """Training time per optimiser step of a study's stack: a fixed part and a part per member (seed and model),
 from bench/bench_predictor.py's CPU times (docs/predictor.md: 1.13 ms a step for 40 members, 0.34 ms for 10)."""
 TRAIN_LOAD_S = 3.0
+VIEW_ADAPTIVE_STEP_S = 5.0e-3
+"""Training time per autograd step of one view-adaptive model of three seeds (docs/experiment.md)."""
 """Reading a model's training bags and writing its model file (in process)."""
 
 
@@ -133,8 +138,8 @@ class Profile:
         return len(self.study_actions(study)) * len(self.study_objects(study))
 
 
-def profile_from_settings(settings: dict[str, Any]) -> tuple[Profile, tuple[str, ...]]:
-    """The profile and sources an experiment directory records (``profile.json``, ``results.json``'s
+def profile_from_settings(settings: dict[str, Any]) -> tuple[Profile, tuple[str, ...], tuple[str, ...]]:
+    """The profile, sources and frame kinds an experiment directory records (``profile.json``, ``results.json``'s
     ``settings``); raises ``ValueError`` naming what does not fit."""
     fields = {name: settings[name] for name in Profile.__dataclass_fields__ if name in settings}
     try:
@@ -142,7 +147,7 @@ def profile_from_settings(settings: dict[str, Any]) -> tuple[Profile, tuple[str,
         for name in ("seeds", "observers", "actions", "objects"):
             if name in fields:
                 fields[name] = tuple(fields[name])
-        return Profile(**fields), tuple(settings.get("sources", SOURCES))
+        return Profile(**fields), tuple(settings.get("sources", SOURCES)), tuple(settings.get("frames", FRAMES))
     except (KeyError, TypeError) as error:
         raise ValueError(f"the recorded settings do not describe a profile: {error}") from None
 
@@ -241,7 +246,7 @@ def _chunks(total: int, size: int) -> list[int]:
     return [min(size, total - start) for start in range(0, total, size)]
 
 
-def plan(profile: Profile, sources: Sequence[str] = SOURCES) -> Plan:
+def plan(profile: Profile, sources: Sequence[str] = SOURCES, frames: Sequence[str] = FRAMES) -> Plan:
     """Every stage of ``profile``: the graph runs in order, then the models."""
     result = Plan()
     for study in profile.studies:
@@ -257,12 +262,12 @@ def plan(profile: Profile, sources: Sequence[str] = SOURCES) -> Plan:
                 bags[split].append(stage.name)
                 next_id += size * profile.combinations(study)
         for source in sources:
-            for frame in FRAMES:
+            for frame in frames:
                 result.models.append(ModelStage(study, source, frame, tuple(bags["train"]), tuple(bags["test"])))
     return result
 
 
-def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES) -> float:
+def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES, frames: Sequence[str] = FRAMES) -> float:
     """Rough wall time on the 2-core development machine, from measured rates (docs/experiment.md)."""
     depth = "depth" in sources
     graph_s = 0.0
@@ -276,11 +281,18 @@ def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES) -> floa
     for study in profile.studies:
         epochs = profile.epochs or (4000 if study.study == "single" else 5000)
         samples = profile.train_trials * profile.combinations(study)
-        models = len(sources) * len(FRAMES)
-        # A study's models train as one stack: every step advances all their members at once.
-        members = models * len(profile.seeds)
-        per_step = TRAIN_STEP_S + TRAIN_MEMBER_STEP_S * members
-        train_s += models * TRAIN_LOAD_S + epochs * math.ceil(samples / 64) * per_step
+        # A study's models train as stacks (the plain kinds, the augmented MLP kinds), every step advancing all
+        # their members; each view-adaptive model alone. The augmented kinds train epochs / copies epochs over
+        # their turned copies: as many steps as the others.
+        steps = epochs * math.ceil(samples / 64)
+        stacks = [
+            [f for f in frames if not frame_kinds.kind(f).augment],
+            [f for f in frames if frame_kinds.kind(f).augment and not frame_kinds.kind(f).learned],
+        ]
+        for stack in filter(None, stacks):
+            train_s += steps * (TRAIN_STEP_S + TRAIN_MEMBER_STEP_S * len(stack) * len(sources) * len(profile.seeds))
+        learned = sum(frame_kinds.kind(f).learned for f in frames) * len(sources)
+        train_s += len(sources) * len(frames) * TRAIN_LOAD_S + steps * VIEW_ADAPTIVE_STEP_S * learned
     return graph_s + train_s + 30.0
 
 
@@ -457,14 +469,17 @@ class Experiment:
         profile: Profile,
         out: Path,
         sources: Sequence[str] = SOURCES,
+        frames: Sequence[str] = FRAMES,
         runner: Runner = run_command,
+        early: bool = False,
         model_runner: Runner = run_in_process,
         study_trainer: StudyTrainer | None = None,
     ):
-        self.profile, self.out, self.sources = profile, Path(out), tuple(sources)
+        self.profile, self.out, self.sources, self.frames = profile, Path(out), tuple(sources), tuple(frames)
+        self.early = early  # the models' early-recognition ensembles (af train --early)
         self.runner, self.model_runner = runner, model_runner
         self.study_trainer = study_trainer or train_in_process
-        self.plan = plan(profile, self.sources)
+        self.plan = plan(profile, self.sources, self.frames)
 
     def bag(self, name: str) -> Path:
         return self.out / "bags" / name
@@ -533,6 +548,8 @@ class Experiment:
         """Refuse a directory written by another profile: resuming it would mix two experiments."""
         recorded = self.out / "profile.json"
         settings = {**asdict(self.profile), "sources": list(self.sources)}
+        if self.frames != FRAMES:  # recorded only where it differs, so that earlier runs still resume
+            settings["frames"] = list(self.frames)
         settings = json.loads(json.dumps(settings))
         if recorded.is_file() and json.loads(recorded.read_text()) != settings:
             raise ExperimentError(
@@ -545,7 +562,8 @@ class Experiment:
         """What a model stage's result depends on: the stage, seeds and epochs, and the digests of its bags
         (training bags only with ``test=False``): a re-recorded bag makes the models built on it stale."""
         bags = (*stage.train_bags, *stage.test_bags) if test else stage.train_bags
-        return {
+        early = {"early": True} if self.early else {}  # absent when off, so that earlier runs still resume
+        return early | {
             **json.loads(json.dumps(asdict(stage))),
             "seeds": list(self.profile.seeds),
             "epochs": self.profile.epochs,
@@ -562,6 +580,8 @@ class Experiment:
         train += ["--seeds", ",".join(map(str, self.profile.seeds))]
         if self.profile.epochs is not None:
             train += ["--epochs", str(self.profile.epochs)]
+        if self.early:
+            train.append("--early")
         return train
 
     def eval_argv(self, stage: ModelStage) -> list[str]:

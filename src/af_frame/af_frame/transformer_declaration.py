@@ -44,6 +44,12 @@ TRANSFORMER = NodeKind(
         Parameter("end_grace_s", float, 0.5, "Wait after a trial END for detections in flight, s."),
         Parameter("unknown_trial_timeout_s", float, 5.0, "Drop detections of a trial no event announced after, s."),
         Parameter("max_open_trials", int, 4, "Trials buffered at once; the oldest is ended."),
+        Parameter(
+            "prefix_windows",
+            bool,
+            False,
+            "Also publish the windows of 1..window_length-1 samples as they arrive (early recognition).",
+        ),
         Parameter("queue_depth", int, 100, "Reliable keep-last depth of the subscriptions.", above(0)),
         Parameter("marker_length", float, 0.10, "Length of the action-frame marker arrows, m.", above(0.0)),
         Parameter("summary_period_s", float, 10.0, "Period of the count log line and /diagnostics, s.", above(0.0)),

@@ -31,7 +31,9 @@ from af_frame.transformer_declaration import TRANSFORMER
 from af_frame.windows import Window
 from af_msgs.msg import Detection, FrameWindow, TrialEvent
 
-INFORMATION_COUNTS = frozenset({"windows_published", "hand_occluded", "object_occluded", "out_of_order"})
+INFORMATION_COUNTS = frozenset(
+    {"windows_published", "prefix_windows_published", "hand_occluded", "object_occluded", "out_of_order"}
+)
 """Counts that describe normal data; every other count is a dropped or unusable input."""
 AXIS_COLOURS = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 """Red x, green y, blue z, as in thesis figure 11 and RViz."""
@@ -108,6 +110,7 @@ class TransformerNode(Node):
                 end_grace_s=values["end_grace_s"],
                 unknown_trial_timeout_s=values["unknown_trial_timeout_s"],
                 max_open_trials=values["max_open_trials"],
+                prefix_windows=values["prefix_windows"],
             )
         except FrameError as error:  # the library names the setting: same name as the parameter
             raise ValueError(f"bad parameter: {error}") from None

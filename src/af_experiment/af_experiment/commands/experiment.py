@@ -33,7 +33,8 @@ HELP = "run the experiment through the live graph (profiles quick, single, multi
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from af_experiment.experiment import PROFILES, SOURCES
+    from af_experiment.experiment import FRAMES, PROFILES, SOURCES
+    from af_predictor.kinds import FRAME_KINDS
 
     listing = "; ".join(f"{p.name}: {p.summary}" for p in PROFILES.values())
     parser.add_argument("--profile", choices=list(PROFILES), default="quick", help=f"what to run ({listing})")
@@ -48,6 +49,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objects", type=name_list, help="comma-separated subset of the studies' objects")
     parser.add_argument(
         "--sources", type=name_list, default=SOURCES, help="perception sources, comma-separated (default sim,depth)"
+    )
+    parser.add_argument(
+        "--frames",
+        type=name_list,
+        default=FRAMES,
+        help=f"frame kinds to train and evaluate, comma-separated, of {','.join(FRAME_KINDS)} (default "
+        f"{','.join(FRAMES)}: the thesis's; the others are baselines, docs/predictor.md)",
+    )
+    parser.add_argument(
+        "--early",
+        action="store_true",
+        help="also train and evaluate the early-recognition ensembles (predictions after 1..4 samples past the "
+        "vicinity entry; about 5 times the training time)",
     )
     parser.add_argument(
         "--hand-model",
@@ -78,6 +92,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     cluster.add_argument(
         "--dashboard", action="store_true", help="serve the local cluster's Dask dashboard on 127.0.0.1 (needs bokeh)"
     )
+
+
+def _frames(args: argparse.Namespace) -> tuple[str, ...]:
+    """The --frames in the order of ``af_predictor.kinds.FRAME_KINDS``, or UsageError naming a bad one."""
+    from af_predictor.kinds import FRAME_KINDS
+
+    bad = [f for f in args.frames if f not in FRAME_KINDS]
+    if bad or not args.frames:
+        raise UsageError(f"--frames: expected a comma-separated subset of {', '.join(FRAME_KINDS)}, got {args.frames}")
+    return tuple(f for f in FRAME_KINDS if f in args.frames)
 
 
 def _profile(args: argparse.Namespace):
@@ -121,15 +145,17 @@ def run(args: argparse.Namespace) -> int:
         check_scheduler(args.scheduler)
         if args.workers is not None or args.dashboard:
             raise UsageError("--workers and --dashboard are for the local cluster: drop them with --scheduler")
+    frames = _frames(args)
     out = output_dir(args.out or f"out/{profile.name}", "--out")
-    experiment = Experiment(profile, out, sources)
+    experiment = Experiment(profile, out, sources, frames, early=args.early)
     graphs, models = experiment.plan.graphs, experiment.plan.models
     trials = sum(s.per_combination * profile.combinations(s.study) for s in graphs)
     workers, why = (args.workers, "--workers") if args.workers else default_workers(experiment.plan)
     print(
         f"af experiment {profile.name}: {profile.summary}\n"
-        f"  {len(graphs)} graph runs ({trials} trials), {len(models)} models ({', '.join(sources)}; AF and EF); "
-        f"estimated {estimate_seconds(profile, sources) / 60:.0f} minutes on a 2-core machine; writing {out}",
+        f"  {len(graphs)} graph runs ({trials} trials), {len(models)} models ({', '.join(sources)}; "
+        f"{', '.join(frames)}); "
+        f"estimated {estimate_seconds(profile, sources, frames) / 60:.0f} minutes on a 2-core machine; writing {out}",
         flush=True,
     )
     # SIGTERM between stages ends the run like Ctrl-C.
