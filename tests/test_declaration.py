@@ -100,6 +100,14 @@ def _call(node, executor, service_type, name: str, request):
     return future.result()
 
 
+ROS_OWN_TOPICS = frozenset({"/rosout", "/parameter_events"})
+"""Topics every rclpy node has by itself."""
+
+
+def _endpoints(names_and_types) -> set[tuple[str, str]]:
+    return {(name, kind) for name, kinds in names_and_types if name not in ROS_OWN_TOPICS for kind in kinds}
+
+
 def _given(kind: str, tmp_path) -> dict:
     """What each kind needs to start (and to stay up while it is asked)."""
     if kind == "predictor":
@@ -152,6 +160,16 @@ def test_each_node_declares_exactly_its_table(kind, processes, rclpy_context, tm
             got = parameter_value_to_python(value)
             got = list(got) if isinstance(got, (tuple, array.array)) else got
             assert got == expected[parameter.name], parameter.name
+        # The topics the node really has are its declaration's: readiness counts on them.
+        declared = declaration.topics(given)
+        publishes = {(t.name, t.type) for t in declared.publishes}
+        subscribes = set() if declared.records else {(t.name, t.type) for t in declared.subscribes}
+        assert wait_until(
+            lambda: _endpoints(probe.get_publisher_names_and_types_by_node(name, "/")) == publishes, timeout=30
+        ), (_endpoints(probe.get_publisher_names_and_types_by_node(name, "/")), publishes)
+        assert wait_until(
+            lambda: _endpoints(probe.get_subscriber_names_and_types_by_node(name, "/")) == subscribes, timeout=30
+        ), (_endpoints(probe.get_subscriber_names_and_types_by_node(name, "/")), subscribes)
     finally:
         executor.shutdown()
         probe.destroy_node()
