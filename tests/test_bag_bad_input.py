@@ -85,7 +85,8 @@ def test_replay_of_topics_the_bag_does_not_have(good_bag):
 def test_recorder_rejects_bad_parameters_and_existing_output(good_bag):
     node = [PYTHON, "-m", "af_bag.recorder_node", "--ros-args", "-p"]
     result = subprocess.run([*node, "depth:=0", "-p", "flush_period:=-1.0"], capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2 and "depth must be >= 1" in result.stderr and "flush_period" in result.stderr
+    assert result.returncode == 2 and "bad parameter 'depth': must be >= 1, got 0" in result.stderr, result.stderr
+    assert "bad parameter 'flush_period'" in result.stderr  # every bad parameter, in one line
     result = subprocess.run([*node, f"output:={good_bag}"], capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and f"{good_bag}: already exists" in result.stderr
     assert "Traceback" not in result.stderr

@@ -8,7 +8,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from af_core import lifeline, ros_env
-from af_core.declaration import NodeKind
+from af_core.declaration import NodeKind, ParameterError
 
 MATCH_SETTLE_S = 1.0
 """Seconds a publisher waits after its subscriptions matched before it publishes what nobody may miss: a match is
@@ -20,8 +20,8 @@ def declare_parameters(node: Any, kind: NodeKind) -> dict[str, Any]:
     """Declare every parameter of ``kind``'s table on ``node`` (type, description, read-only) and return their
     values, checked against the table.
 
-    An override of another type, or a value outside its check, raises ``ValueError`` naming the parameter, which
-    :func:`run` turns into exit code 2.
+    Overrides of another type, or values outside their checks, raise one ``ValueError`` naming every such
+    parameter, which :func:`run` turns into exit code 2.
     """
     from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.exceptions import ParameterException
@@ -30,6 +30,7 @@ def declare_parameters(node: Any, kind: NodeKind) -> dict[str, Any]:
     arrays = {bool: Parameter.Type.BOOL_ARRAY, int: Parameter.Type.INTEGER_ARRAY}
     arrays.update({float: Parameter.Type.DOUBLE_ARRAY, str: Parameter.Type.STRING_ARRAY})
     values: dict[str, Any] = {}
+    problems: list[str] = []
     for parameter in kind.parameters:
         default = parameter.default_for(values)
         descriptor = ParameterDescriptor(description=parameter.description, read_only=parameter.read_only)
@@ -37,16 +38,21 @@ def declare_parameters(node: Any, kind: NodeKind) -> dict[str, Any]:
         # its type alone, then set to the empty list, which rclpy allows only for one that is not read-only.
         empty = default == [] and parameter.element is not None
         initial = arrays[parameter.element] if empty else default
+        values[parameter.name] = default  # what later defaults derive from, should this one be bad
         try:
             value = node.declare_parameter(parameter.name, initial, descriptor).value
             if value is None:
                 node.set_parameters([Parameter(parameter.name, initial, [])])
                 value = []
+            if isinstance(value, (tuple, array.array)):
+                value = list(value)  # ROS arrays come back as tuples or array.array
+            values[parameter.name] = parameter.value(value)
         except ParameterException as error:
-            raise ValueError(f"bad parameter {parameter.name!r}: {error}") from None
-        if isinstance(value, (tuple, array.array)):
-            value = list(value)  # ROS arrays come back as tuples or array.array
-        values[parameter.name] = parameter.value(value)
+            problems.append(f"bad parameter {parameter.name!r}: {error}")
+        except ParameterError as error:
+            problems.append(str(error))
+    if problems:
+        raise ValueError("; ".join(problems))
     return values
 
 
