@@ -24,9 +24,24 @@ ros_env.configure()
 
 GRAPH_FIXTURES = frozenset({"processes", "rclpy_context"})
 """Fixtures that start processes or join a ROS graph in this process."""
-STARTS_PROCESSES = re.compile(r"\bsubprocess\.|\bPopen\(")
+STARTS_PROCESSES = re.compile(r"\bsubprocess\.|\bPopen\(|\bProcessGroup\(")
 """Code that starts a process itself, without :data:`GRAPH_FIXTURES` (``af`` commands, a fresh interpreter)."""
-SLOW = frozenset()
+SLOW = frozenset(
+    {
+        "test_bag_fuzz.py",
+        "test_cli_bad_input.py::test_bad_input_exits_2_with_one_line",
+        "test_frame_noise.py",
+        "test_frame_properties.py",
+        "test_modelfile_hostile.py",
+        "test_perception_gripper.py::test_fit_recovers_the_centre_point_from_the_visible_surface",
+        "test_perception_kernels.py::test_medians_are_numpys",
+        "test_predictor_core.py::test_every_ensemble_member_equals_its_seed_trained_alone",
+        "test_predictor_pipeline.py",
+        "test_report.py",
+        "test_sim_actions.py",
+        "test_sim_statistics.py",
+    }
+)
 """Tests (``module.py::name`` without parameters, or a whole ``module.py``) that take more than a few seconds on
 the 2-core machine."""
 
