@@ -26,6 +26,7 @@ from rosbags.typesys import Stores, get_typestore
 from af_core import launcher
 from af_core.processes import wait_until
 from af_core.topics import REPORT_AXIS_DEG, VIEWPOINTS_DEG, canonical_viewpoint
+from af_core.trial_events import END
 from af_experiment.experiment import (
     PROFILES,
     SOURCES,
@@ -365,7 +366,7 @@ def test_shortfalls_say_how_far_the_depth_windows_lie_from_the_simulators():
         window(3, "depth", sim, 6, 0.0),  # no simulator window: not compared
         SimpleNamespace(**{**vars(window(2, "depth", sim, 6, 0.0)), "frame_kind": "ef"}),
     ]
-    events = [SimpleNamespace(event=1, trial_id=t, action="push") for t in (1, 2, 3)]
+    events = [SimpleNamespace(event=END, trial_id=t, action="push") for t in (1, 2, 3)]
     found = window_deviations(windows, events)
     assert set(found) == {("sphere", "push", 90)}
     cell = found[("sphere", "push", 90)]
@@ -389,7 +390,7 @@ def _windows(bags: list[Path]) -> list:
         for connection, _, data in reader.messages(connections=connections):
             msg = reader.deserialize(data, connection.msgtype)
             if connection.topic == "/af/trial_events":
-                if msg.event == 1:
+                if msg.event == END:
                     ends[msg.trial_id] = msg
             else:
                 found.append(msg)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from af_core.topics import REPORT_AXIS_DEG
+from af_core.trial_events import END
 from af_perception.errors import table_from_messages
 from af_perception.geometry import ObserverGeometry, Pose
 
@@ -42,8 +43,8 @@ def test_each_detection_is_measured_against_its_own_trials_world_state(geometry)
     # Two graph runs both count ticks from 1: trial 1 and trial 31 each have a tick 1, at different places.
     states = [_state(1, 1, (0.3, 0.1, 1.1), (0.5, 0.0, 1.0)), _state(31, 1, (0.2, -0.2, 1.2), (0.5, 0.0, 1.0))]
     events = [
-        Msg(event=1, trial_id=1, object_type="sphere", action="push"),
-        Msg(event=1, trial_id=31, object_type="sphere", action="bring_left"),
+        Msg(event=END, trial_id=1, object_type="sphere", action="push"),
+        Msg(event=END, trial_id=31, object_type="sphere", action="bring_left"),
     ]
     detections = []
     for state in states:

@@ -101,7 +101,7 @@ def test_error_tables_count_the_placeholder_as_unseen():
 
     state = WorldState(trial_id=1, tick=1)
     state.gripper_pose.position.x, state.object_pose.position.x = 0.4, 0.5
-    event = TrialEvent(trial_id=1, event=1, object_type="sphere", action="push")
+    event = TrialEvent(trial_id=1, event=TrialEvent.END, object_type="sphere", action="push")
     message = Detection(trial_id=1, tick=1, viewpoint_deg=0, source="depth", hand_visible=True, object_visible=True)
     message.hand.x = 0.41
     geometry = ObserverGeometry(CAMERA, np.array([0.5, 0.0, 1.0]))

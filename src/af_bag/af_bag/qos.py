@@ -13,12 +13,14 @@ import yaml
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
+from af_core.stamps import NS_PER_S
+
 # rmw's "infinite" durations are stored by rosbag2 as these (sec, nsec) values.
 _INFINITE_SEC, _INFINITE_NSEC = 2147483647, 4294967295
 
 
 def _duration(value: Duration) -> dict[str, int]:
-    sec, nsec = divmod(value.nanoseconds, 1_000_000_000)
+    sec, nsec = divmod(value.nanoseconds, NS_PER_S)
     if sec >= _INFINITE_SEC or value.nanoseconds >= 0x7FFFFFFFFFFFFFFF:
         return {"sec": _INFINITE_SEC, "nsec": _INFINITE_NSEC}
     return {"sec": int(sec), "nsec": int(nsec)}
