@@ -21,6 +21,18 @@ PYTHON = sys.executable
 SPIN_PERIOD_S = 0.05
 
 
+def probe_node(context, name: str):
+    """An rclpy node ``name`` in ``context`` and a single-threaded executor spinning it, for a test to publish,
+    subscribe and spin (:func:`spin_until`) with; returns (node, executor)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    node = rclpy.create_node(name, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    return node, executor
+
+
 def spin_until(executor, predicate, timeout: float, process=None) -> bool:
     """Spin ``executor`` until ``predicate()`` holds or ``timeout`` seconds pass; returns its last value. With
     ``process`` (an :class:`af_core.processes.Child`), the test fails at once with its log when it ends."""

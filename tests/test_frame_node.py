@@ -1,10 +1,8 @@
 """The transformer node as a process: one trial seen by two observers, with bad input mixed in."""
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray
 
@@ -12,7 +10,7 @@ from af_core import stamps, topics
 from af_frame import frame_windows, observer_views
 from af_frame.synthetic import reach_trajectory
 from af_msgs.msg import Detection, FrameWindow, TrialEvent
-from helpers import PYTHON, spin_until
+from helpers import PYTHON, probe_node, spin_until
 
 PIVOT = np.array([0.47, 0.0, 1.08])
 PERIOD = 1 / 16
@@ -73,9 +71,7 @@ def test_transformer_node_publishes_af_windows_equal_across_observers(processes,
             "end_grace_s:=0.2",
         ],
     )
-    node = rclpy.create_node("frame_node_test", context=rclpy_context)
-    executor = SingleThreadedExecutor(context=rclpy_context)
-    executor.add_node(node)
+    node, executor = probe_node(rclpy_context, "frame_node_test")
     windows: dict[tuple[int, str], FrameWindow] = {}
     markers: dict[int, MarkerArray] = {}
     diagnostics: list[dict[str, int]] = []

@@ -21,7 +21,7 @@ import pytest
 
 from af_core import topics
 from af_core.processes import wait_until
-from helpers import spin_until
+from helpers import probe_node, spin_until
 
 AF = str(Path(sys.prefix) / "bin" / "af")
 VIEWS = (0, 180)
@@ -121,16 +121,12 @@ class Counter:
     """Counts messages on the graph's topics from this test process."""
 
     def __init__(self, context):
-        import rclpy
-        import rclpy.executors
         from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
         from sensor_msgs.msg import Image
 
         from af_msgs.msg import Detection, FrameWindow, Prediction, WorldState
 
-        self.node = rclpy.create_node("launch_test_counter", context=context)
-        self.executor = rclpy.executors.SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.node)
+        self.node, self.executor = probe_node(context, "launch_test_counter")
         self.counts: dict[str, int] = {}
         self.first: dict[str, float] = {}
         qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
@@ -268,16 +264,13 @@ def test_a_finished_schedule_stops_the_graph_with_exit_code_zero(tmp_path, proce
 
 
 def test_depth_and_sim_detectors_in_lockstep_flow_end_to_end_to_predictions(tmp_path, processes, rclpy_context, model):
-    import rclpy.executors
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
     from sensor_msgs.msg import Image
 
     from af_msgs.msg import Detection, FrameWindow, Prediction
 
     config = write_config(tmp_path / "graph.yaml", VIEWS, "stop", realtime=0.0)
-    node = rclpy.create_node("launch_depth_probe", context=rclpy_context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=rclpy_context)
-    executor.add_node(node)
+    node, executor = probe_node(rclpy_context, "launch_depth_probe")
     seen: dict[str, list] = {"images": [], "detections": [], "windows": [], "predictions": []}
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     for k in VIEWS:

@@ -8,7 +8,7 @@ from builtin_interfaces.msg import Time
 from af_core.processes import wait_until
 from af_perception.camera import kinect
 from af_perception.messages import camera_info, numpy_to_image
-from helpers import PYTHON, spin_until
+from helpers import PYTHON, probe_node, spin_until
 
 LEVEL_CAMERA = "0 0 1 -0.5 0.5 -0.5 0.5"
 """Optical frame 1 m above the origin looking along +x, not pitched (a real camera's static transform)."""
@@ -24,7 +24,6 @@ def _frames(camera, stamp):
 
 
 def test_bad_input_is_logged_counted_and_survived(processes, rclpy_context):
-    import rclpy
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
     from sensor_msgs.msg import CameraInfo, Image
 
@@ -35,9 +34,7 @@ def test_bad_input_is_logged_counted_and_survived(processes, rclpy_context):
         [PYTHON, "-m", "af_perception.detector_node", "--ros-args", "-p", "viewpoint_deg:=-90",
          "-p", "object_shape:=none", "-p", f"camera_pose:={LEVEL_CAMERA}"],
     )  # fmt: skip
-    node = rclpy.create_node("bad_input_test", context=rclpy_context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=rclpy_context)
-    executor.add_node(node)
+    node, executor = probe_node(rclpy_context, "bad_input_test")
     color = node.create_publisher(Image, "/af/observer_m90/color/image_raw", qos_profile_sensor_data)
     depth = node.create_publisher(Image, "/af/observer_m90/depth/image_raw", qos_profile_sensor_data)
     info = node.create_publisher(CameraInfo, "/af/observer_m90/camera_info", qos_profile_sensor_data)
@@ -97,7 +94,6 @@ def test_bad_input_is_logged_counted_and_survived(processes, rclpy_context):
 def test_a_moving_camera_s_pose_arrives_with_each_image(processes, rclpy_context):
     # camera_pose_topic: the pose each image was taken from (viewpoint 0 rides on the actor's head); images wait
     # for their pose, and each detection is placed with the pose of its own stamp.
-    import rclpy
     from geometry_msgs.msg import PoseStamped
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
     from sensor_msgs.msg import CameraInfo, Image
@@ -111,9 +107,7 @@ def test_a_moving_camera_s_pose_arrives_with_each_image(processes, rclpy_context
         [PYTHON, "-m", "af_perception.detector_node", "--ros-args", "-p", "viewpoint_deg:=0",
          "-p", "object_shape:=none", "-p", "camera_pose_topic:=/af/observer_0/camera_pose"],
     )  # fmt: skip
-    node = rclpy.create_node("moving_camera_test", context=rclpy_context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=rclpy_context)
-    executor.add_node(node)
+    node, executor = probe_node(rclpy_context, "moving_camera_test")
     pubs = {
         leaf: node.create_publisher(kind, f"/af/observer_0/{leaf}", qos_profile_sensor_data)
         for leaf, kind in (("color/image_raw", Image), ("depth/image_raw", Image), ("camera_info", CameraInfo),
@@ -157,7 +151,6 @@ def test_a_moving_camera_s_pose_arrives_with_each_image(processes, rclpy_context
 
 
 def test_the_thesis_detector_publishes_closest_points_and_its_placeholder(processes, rclpy_context):
-    import rclpy
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
     from sensor_msgs.msg import CameraInfo, Image
 
@@ -168,9 +161,7 @@ def test_the_thesis_detector_publishes_closest_points_and_its_placeholder(proces
         [PYTHON, "-m", "af_perception.detector_node", "--ros-args", "-p", "viewpoint_deg:=60",
          "-p", "perception:=thesis", "-p", f"camera_pose:={LEVEL_CAMERA}"],
     )  # fmt: skip
-    node = rclpy.create_node("thesis_mode_test", context=rclpy_context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=rclpy_context)
-    executor.add_node(node)
+    node, executor = probe_node(rclpy_context, "thesis_mode_test")
     pubs = [
         node.create_publisher(kind, f"/af/observer_60/{leaf}", qos_profile_sensor_data)
         for leaf, kind in (("color/image_raw", Image), ("depth/image_raw", Image), ("camera_info", CameraInfo))

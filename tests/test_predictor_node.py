@@ -13,7 +13,7 @@ import pytest
 from af_core import topics
 from af_core.processes import wait_until
 from af_predictor.modelfile import save_model
-from helpers import PYTHON, spin_until, toy_model
+from helpers import PYTHON, probe_node, spin_until, toy_model
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +52,6 @@ def window_message(
 
 def test_node_predicts_good_windows_and_counts_bad_ones(processes, rclpy_context, model_and_data, tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from af_msgs.msg import FrameWindow, Prediction
@@ -63,11 +62,7 @@ def test_node_predicts_good_windows_and_counts_bad_ones(processes, rclpy_context
         "predictor", node_argv(path, "viewpoints:=[0, 90]", "summary_period_s:=0.3", "window_source:=model")
     )
 
-    import rclpy
-
-    node = rclpy.create_node("predictor_test", context=rclpy_context)
-    executor = SingleThreadedExecutor(context=rclpy_context)
-    executor.add_node(node)
+    node, executor = probe_node(rclpy_context, "predictor_test")
     qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
     received: list[Prediction] = []
     counts: dict[str, int] = {}

@@ -13,14 +13,12 @@ from af_core import cli, topics
 from af_core.processes import wait_until
 from af_predictor.modelfile import load_model
 from af_predictor.predict import predict_window
-from helpers import PYTHON, spin_until, trial_dicts, write_bag
+from helpers import PYTHON, probe_node, spin_until, trial_dicts, write_bag
 
 VIEWPOINTS = (0, 90, 180, -90)
 
 
 def test_replayed_bag_gives_the_offline_predictions(processes, rclpy_context, tmp_path):
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from af_msgs.msg import Prediction
@@ -31,9 +29,7 @@ def test_replayed_bag_gives_the_offline_predictions(processes, rclpy_context, tm
     assert cli.main([*train, "--seeds", "7,13", "--batch-size", "8"]) == 0
     model = load_model(model_path)
 
-    node = rclpy.create_node("replay_test", context=rclpy_context)
-    executor = SingleThreadedExecutor(context=rclpy_context)
-    executor.add_node(node)
+    node, executor = probe_node(rclpy_context, "replay_test")
     received: dict[tuple[int, int], Prediction] = {}
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     for k in VIEWPOINTS:

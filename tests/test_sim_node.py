@@ -5,8 +5,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo
@@ -15,7 +13,7 @@ from af_core import stamps, topics
 from af_msgs.msg import Detection, TrialEvent, WorldState
 from af_sim import trial as trials
 from af_sim.sim_node import EVENT_QOS, STATE_QOS, schedule
-from helpers import PYTHON, spin_until
+from helpers import PYTHON, probe_node, spin_until
 
 
 def start_sim(processes, **params):
@@ -38,9 +36,7 @@ class Probe:
     """Subscribes to the sim node's outputs in the test process."""
 
     def __init__(self, context, echo_viewpoint: int | None = None, echo_source: str | None = None):
-        self.node = rclpy.create_node("sim_probe", context=context)
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.node)
+        self.node, self.executor = probe_node(context, "sim_probe")
         self.clocks, self.states, self.events = [], [], []
         self.node.create_subscription(Clock, topics.CLOCK, self.clocks.append, STATE_QOS)
         self.node.create_subscription(TrialEvent, topics.TRIAL_EVENTS, self.events.append, EVENT_QOS)
