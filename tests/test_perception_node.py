@@ -4,14 +4,23 @@ from functools import partial
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from sensor_msgs.msg import CameraInfo, Image
 
 from af_core.processes import wait_until
+from af_msgs.msg import Detection
 from af_perception.camera import kinect
 from af_perception.messages import camera_info, numpy_to_image
 from helpers import PYTHON, probe_node, spin_until
 
 LEVEL_CAMERA = "0 0 1 -0.5 0.5 -0.5 0.5"
 """Optical frame 1 m above the origin looking along +x, not pitched (a real camera's static transform)."""
+
+
+def start_detector(processes, viewpoint: int, *parameters: str):
+    """The detector node of ``viewpoint`` with ``parameters`` (``name:=value`` each)."""
+    options = [v for parameter in (f"viewpoint_deg:={viewpoint}", *parameters) for v in ("-p", parameter)]
+    return processes.start("detector", [PYTHON, "-m", "af_perception.detector_node", "--ros-args", *options])
 
 
 def _frames(camera, stamp):
@@ -24,16 +33,7 @@ def _frames(camera, stamp):
 
 
 def test_bad_input_is_logged_counted_and_survived(processes, rclpy_context):
-    from rclpy.qos import QoSProfile, qos_profile_sensor_data
-    from sensor_msgs.msg import CameraInfo, Image
-
-    from af_msgs.msg import Detection
-
-    detector = processes.start(
-        "detector",
-        [PYTHON, "-m", "af_perception.detector_node", "--ros-args", "-p", "viewpoint_deg:=-90",
-         "-p", "object_shape:=none", "-p", f"camera_pose:={LEVEL_CAMERA}"],
-    )  # fmt: skip
+    detector = start_detector(processes, -90, "object_shape:=none", f"camera_pose:={LEVEL_CAMERA}")
     node, executor = probe_node(rclpy_context, "bad_input_test")
     color = node.create_publisher(Image, "/af/observer_m90/color/image_raw", qos_profile_sensor_data)
     depth = node.create_publisher(Image, "/af/observer_m90/depth/image_raw", qos_profile_sensor_data)
@@ -95,18 +95,11 @@ def test_a_moving_camera_s_pose_arrives_with_each_image(processes, rclpy_context
     # camera_pose_topic: the pose each image was taken from (viewpoint 0 rides on the actor's head); images wait
     # for their pose, and each detection is placed with the pose of its own stamp.
     from geometry_msgs.msg import PoseStamped
-    from rclpy.qos import QoSProfile, qos_profile_sensor_data
-    from sensor_msgs.msg import CameraInfo, Image
 
-    from af_msgs.msg import Detection
     from af_perception.geometry import Pose
     from af_perception.messages import pose_message
 
-    detector = processes.start(
-        "detector",
-        [PYTHON, "-m", "af_perception.detector_node", "--ros-args", "-p", "viewpoint_deg:=0",
-         "-p", "object_shape:=none", "-p", "camera_pose_topic:=/af/observer_0/camera_pose"],
-    )  # fmt: skip
+    detector = start_detector(processes, 0, "object_shape:=none", "camera_pose_topic:=/af/observer_0/camera_pose")
     node, executor = probe_node(rclpy_context, "moving_camera_test")
     pubs = {
         leaf: node.create_publisher(kind, f"/af/observer_0/{leaf}", qos_profile_sensor_data)
@@ -151,16 +144,7 @@ def test_a_moving_camera_s_pose_arrives_with_each_image(processes, rclpy_context
 
 
 def test_the_thesis_detector_publishes_closest_points_and_its_placeholder(processes, rclpy_context):
-    from rclpy.qos import QoSProfile, qos_profile_sensor_data
-    from sensor_msgs.msg import CameraInfo, Image
-
-    from af_msgs.msg import Detection
-
-    detector = processes.start(
-        "detector",
-        [PYTHON, "-m", "af_perception.detector_node", "--ros-args", "-p", "viewpoint_deg:=60",
-         "-p", "perception:=thesis", "-p", f"camera_pose:={LEVEL_CAMERA}"],
-    )  # fmt: skip
+    detector = start_detector(processes, 60, "perception:=thesis", f"camera_pose:={LEVEL_CAMERA}")
     node, executor = probe_node(rclpy_context, "thesis_mode_test")
     pubs = [
         node.create_publisher(kind, f"/af/observer_60/{leaf}", qos_profile_sensor_data)
