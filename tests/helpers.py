@@ -12,9 +12,12 @@ from pathlib import Path
 import numpy as np
 
 from af_core.processes import wait_until
+from af_core.trial_events import END
 from af_frame import observers, windows
 from af_frame.synthetic import reach_trajectory
-from af_predictor.dataset import Record
+from af_predictor.dataset import Dataset, Record
+from af_predictor.kinds import rotate_about_z
+from af_predictor.layout import Layout
 
 PYTHON = sys.executable
 """The interpreter of this test run, for the node processes a test starts."""
@@ -207,3 +210,64 @@ def toy_model(epochs: int = 300, seeds=(7, 13, 26)):
     train = data.training()
     trained = train_ensemble(train.X, train.Y, TrainConfig(epochs=epochs, batch_size=16, seeds=seeds))
     return PredictorModel.from_training(trained, layout, "ef", "sim", train.sha256(), len(train), "fixed"), data
+
+
+AF = str(Path(sys.prefix) / "bin" / "af")
+"""The ``af`` command of this environment."""
+
+# -- the miniature experiment of tests/test_experiment.py ----------------------------------------------
+MINI = [
+    "--train-trials", "2", "--chunk-trials", "1", "--test-trials", "1", "--seeds", "7", "--epochs", "40",
+    "--observers", "0,180", "--actions", "push,bring_left", "--objects", "sphere",
+]  # fmt: skip
+
+
+def recorded_windows(bags: list[Path]) -> list:
+    """The windows of ``bags`` with the END event of their trial, read by rosbags: (window, end) pairs."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    found = []
+    with AnyReader(bags, default_typestore=store) as reader:
+        ends = {}
+        connections = [c for c in reader.connections if c.topic.endswith("/window") or c.topic == "/af/trial_events"]
+        for connection, _, data in reader.messages(connections=connections):
+            msg = reader.deserialize(data, connection.msgtype)
+            if connection.topic == "/af/trial_events":
+                if msg.event == END:
+                    ends[msg.trial_id] = msg
+            else:
+                found.append(msg)
+    return [(w, ends[w.trial_id]) for w in found if w.trial_id in ends]
+
+
+# -- synthetic bending reaches (tests/test_baselines.py and the calibration and early-recognition tests) ---------
+LAYOUT = Layout("single", ("left", "right"), ("vertical_cylinder",))
+
+
+def reach(heading_deg: float, bend: float) -> np.ndarray:
+    """A 5-sample reach (5, 3) towards the object at the origin from ``heading_deg``, bending sideways by
+    ``bend`` metres at its middle (left for bend > 0), descending."""
+    h = np.radians(heading_deg)
+    along, left = np.array([np.cos(h), np.sin(h), 0.0]), np.array([-np.sin(h), np.cos(h), 0.0])
+    s = np.linspace(0.0, 1.0, 5)
+    return (-(0.20 - 0.16 * s))[:, None] * along + (bend * 4 * s * (1 - s))[:, None] * left + [0, 0, 0.05]
+
+
+def synthetic(n: int, headings: tuple[float, float], seed: int, turn_deg: float = 0.0) -> Dataset:
+    """``n`` reaches with headings uniform in ``headings`` degrees, action ``left`` bending left, ``right``
+    bending right, all seen turned by ``turn_deg`` about z (an observer's egocentric view)."""
+    rng = np.random.default_rng(seed)
+    actions = np.array(["left", "right"])[rng.integers(0, 2, n)]
+    heading = rng.uniform(*headings, n)
+    hand = np.stack([reach(h, 0.03 if a == "left" else -0.03) for h, a in zip(heading, actions, strict=True)])
+    hand = rotate_about_z(hand, np.full(n, np.radians(turn_deg)))
+    X = hand.reshape(n, -1).astype(np.float32)
+    Y = np.zeros((n, LAYOUT.n_outputs), np.float32)
+    Y[:, LAYOUT.effect] = 0.1 * (hand[:, -1] - hand[:, 0])
+    Y[np.arange(n), LAYOUT.action.start + (actions == "right")] = 1.0
+    Y[:, LAYOUT.angle] = heading[:, None]
+    split = np.full(n, "train")
+    ids = np.arange(n)
+    return Dataset(LAYOUT, "ef", "sim", X, Y, ids, np.zeros(n, np.int64), actions, np.full(n, "x"), split)

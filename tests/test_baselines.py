@@ -12,14 +12,12 @@ from af_frame.errors import DegenerateVelocityError
 from af_predictor.dataset import Dataset
 from af_predictor.evaluate import sample_scores
 from af_predictor.kinds import FRAME_KINDS, augmented, rotate_about_z, window_in
-from af_predictor.layout import Layout
 from af_predictor.model import configure_torch
 from af_predictor.modelfile import PredictorModel, load_model, save_model
 from af_predictor.predict import member_outputs
 from af_predictor.train import TrainConfig, train_ensemble
 from af_predictor.view_adaptive import train_view_adaptive
-
-LAYOUT = Layout("single", ("left", "right"), ("vertical_cylinder",))
+from helpers import LAYOUT, reach, synthetic
 
 
 @pytest.fixture(autouse=True)
@@ -29,33 +27,6 @@ def one_thread():
     configure_torch()
     yield
     torch.set_num_threads(threads)
-
-
-def reach(heading_deg: float, bend: float) -> np.ndarray:
-    """A 5-sample reach (5, 3) towards the object at the origin from ``heading_deg``, bending sideways by
-    ``bend`` metres at its middle (left for bend > 0), descending."""
-    h = np.radians(heading_deg)
-    along, left = np.array([np.cos(h), np.sin(h), 0.0]), np.array([-np.sin(h), np.cos(h), 0.0])
-    s = np.linspace(0.0, 1.0, 5)
-    return (-(0.20 - 0.16 * s))[:, None] * along + (bend * 4 * s * (1 - s))[:, None] * left + [0, 0, 0.05]
-
-
-def synthetic(n: int, headings: tuple[float, float], seed: int, turn_deg: float = 0.0) -> Dataset:
-    """``n`` reaches with headings uniform in ``headings`` degrees, action ``left`` bending left, ``right``
-    bending right, all seen turned by ``turn_deg`` about z (an observer's egocentric view)."""
-    rng = np.random.default_rng(seed)
-    actions = np.array(["left", "right"])[rng.integers(0, 2, n)]
-    heading = rng.uniform(*headings, n)
-    hand = np.stack([reach(h, 0.03 if a == "left" else -0.03) for h, a in zip(heading, actions, strict=True)])
-    hand = rotate_about_z(hand, np.full(n, np.radians(turn_deg)))
-    X = hand.reshape(n, -1).astype(np.float32)
-    Y = np.zeros((n, LAYOUT.n_outputs), np.float32)
-    Y[:, LAYOUT.effect] = 0.1 * (hand[:, -1] - hand[:, 0])
-    Y[np.arange(n), LAYOUT.action.start + (actions == "right")] = 1.0
-    Y[:, LAYOUT.angle] = heading[:, None]
-    split = np.full(n, "train")
-    ids = np.arange(n)
-    return Dataset(LAYOUT, "ef", "sim", X, Y, ids, np.zeros(n, np.int64), actions, np.full(n, "x"), split)
 
 
 def accuracy(model: PredictorModel, data: Dataset) -> float:

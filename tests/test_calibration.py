@@ -59,11 +59,10 @@ def test_auroc_counts_pairs_and_ties_by_hand():
 def test_every_window_gets_its_prediction_probability_and_disagreement(tmp_path):
     import csv
 
-    from test_baselines import LAYOUT, synthetic
-
     from af_predictor.evaluate import PREDICTION_COLUMNS, write_predictions
     from af_predictor.modelfile import PredictorModel
     from af_predictor.train import TrainConfig, train_ensemble
+    from helpers import LAYOUT, synthetic
 
     data = synthetic(12, (-20.0, 20.0), seed=3)
     config = TrainConfig(epochs=5, seeds=(7, 13, 26))

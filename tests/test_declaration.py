@@ -11,7 +11,7 @@ from rclpy.executors import SingleThreadedExecutor
 
 from af_core.declaration import ParameterError, Topic, node_kinds
 from af_core.processes import wait_until
-from conftest import PYTHON
+from helpers import PYTHON
 
 KINDS = ("camera", "detector", "predictor", "recorder", "sim", "transformer")
 
@@ -111,9 +111,8 @@ def _endpoints(names_and_types) -> set[tuple[str, str]]:
 def _given(kind: str, tmp_path) -> dict:
     """What each kind needs to start (and to stay up while it is asked)."""
     if kind == "predictor":
-        from test_predictor_core import toy_model
-
         from af_predictor.modelfile import save_model
+        from helpers import toy_model
 
         path = tmp_path / "model.afm"
         save_model(toy_model(epochs=5, seeds=(7,))[0], path)

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from test_baselines import LAYOUT, synthetic
 
 from af_predictor.early import early_outputs, prefix_dataset, prefix_inputs, prefix_lengths
 from af_predictor.evaluate import sample_scores
 from af_predictor.model import configure_torch
 from af_predictor.modelfile import PredictorModel, load_model, save_model
 from af_predictor.train import TrainConfig, train_study
+from helpers import LAYOUT, synthetic
 
 
 @pytest.fixture(autouse=True)

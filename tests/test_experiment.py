@@ -20,8 +20,6 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import yaml
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
 
 from af_core import launcher
 from af_core.processes import wait_until
@@ -43,8 +41,7 @@ from af_experiment.stages import run_stages
 from af_predictor.dataset import encode
 from af_predictor.modelfile import load_model
 from af_predictor.predict import member_outputs
-
-AF = str(Path(sys.prefix) / "bin" / "af")
+from helpers import AF, MINI, recorded_windows
 
 
 def test_every_profile_plans_unique_trial_ids_training_from_the_actor_and_tests_from_every_observer():
@@ -428,28 +425,6 @@ def test_shortfalls_say_how_far_the_depth_windows_lie_from_the_simulators():
     assert "2 depth windows lie 1.8 cm (median; largest 3.0)" in line and "1 entering" in line and "11 deg" in line
 
 
-MINI = [
-    "--train-trials", "2", "--chunk-trials", "1", "--test-trials", "1", "--seeds", "7", "--epochs", "40",
-    "--observers", "0,180", "--actions", "push,bring_left", "--objects", "sphere",
-]  # fmt: skip
-
-
-def _windows(bags: list[Path]) -> list:
-    store = get_typestore(Stores.ROS2_JAZZY)
-    found = []
-    with AnyReader(bags, default_typestore=store) as reader:
-        ends = {}
-        connections = [c for c in reader.connections if c.topic.endswith("/window") or c.topic == "/af/trial_events"]
-        for connection, _, data in reader.messages(connections=connections):
-            msg = reader.deserialize(data, connection.msgtype)
-            if connection.topic == "/af/trial_events":
-                if msg.event == END:
-                    ends[msg.trial_id] = msg
-            else:
-                found.append(msg)
-    return [(w, ends[w.trial_id]) for w in found if w.trial_id in ends]
-
-
 def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
     out = tmp_path / "exp"
     argv = [AF, "experiment", "--out", str(out), *MINI]
@@ -481,7 +456,7 @@ def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
     results = json.loads((out / "results.json").read_text())
     assert results["profile"] == "quick" and results["viewpoints_deg"] == list(range(-180, 181, 30))
     assert {(r["source"], r["frame"]) for r in results["runs"]} == {(s, f) for s in SOURCES for f in ("af", "ef")}
-    test_windows = _windows([out / "bags" / "multi-fixed-test-000"])
+    test_windows = recorded_windows([out / "bags" / "multi-fixed-test-000"])
     for run in results["runs"]:
         assert (run["study"], run["setting"], run["seeds"]) == ("multi", "fixed", [7])
         expected = ("model", "ideal") if run["source"] == "depth" else ("simulator", "none")

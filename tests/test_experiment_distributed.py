@@ -20,10 +20,10 @@ from pathlib import Path
 
 import psutil
 import pytest
-from test_experiment import AF, MINI, _windows
 
 from af_core.processes import wait_until
 from af_core.sockets import bound_sockets, non_loopback_sockets
+from helpers import AF, MINI, recorded_windows
 
 DASK = str(Path(sys.prefix) / "bin" / "dask")
 
@@ -50,7 +50,7 @@ def _same_results(out: Path, reference: Path) -> None:
         results.pop("minutes")
     assert mine == theirs
     for bag in sorted((reference / "bags").iterdir()):
-        a, b = _windows([bag]), _windows([out / "bags" / bag.name])
+        a, b = recorded_windows([bag]), recorded_windows([out / "bags" / bag.name])
         assert len(a) == len(b) > 0, bag.name
         key = lambda pair: (pair[0].trial_id, pair[0].viewpoint_deg, pair[0].source, pair[0].frame_kind)  # noqa: E731
         for (w, end), (v, other) in zip(sorted(a, key=key), sorted(b, key=key), strict=True):

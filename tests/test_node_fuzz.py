@@ -240,7 +240,7 @@ def test_the_camera_takes_any_world_state(ros):
     assert node.dropped > 0
 
 
-@pytest.mark.parametrize("ros", [{"lockstep_cameras": "30"}], indirect=True)
+@pytest.mark.parametrize("ros", [{"lockstep_cameras": "[30]"}], indirect=True)
 def test_the_sim_takes_any_acknowledgement(ros):
     from sensor_msgs.msg import CameraInfo
 
