@@ -162,7 +162,11 @@ def test_the_transformer_takes_any_detection_and_trial_event(ros):
     assert 424242 in node.assembler.open_trials
 
 
-@pytest.mark.parametrize("ros", [{"viewpoint_deg": 30, "source": "depth", "hand_model": False}], indirect=True)
+@pytest.mark.parametrize(
+    "ros",
+    [{"viewpoint_deg": 30, "source": "depth", "hand_model": False, "camera_pose_topic": "/af/observer_30/camera_pose"}],
+    indirect=True,
+)
 def test_the_depth_detector_takes_any_images_camera_info_and_pose(ros):
     from geometry_msgs.msg import PoseStamped
     from sensor_msgs.msg import CameraInfo
