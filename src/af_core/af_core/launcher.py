@@ -89,7 +89,8 @@ NODE_KINDS: dict[str, NodeKind] = {
             "transformer_node",
             frozenset(
                 "viewpoints window_length vicinity max_gap max_filled min_speed object_samples end_grace_s "
-                "unknown_trial_timeout_s max_open_trials prefix_windows queue_depth marker_length summary_period_s".split()
+                "unknown_trial_timeout_s max_open_trials prefix_windows queue_depth marker_length "
+                "summary_period_s".split()
             ),
             "af_frame/af_frame/transformer_node.py",
         ),
