@@ -56,8 +56,9 @@ TRAIN_MEMBER_STEP_S = 2.6e-5
 """Training time per optimiser step of a study's stack: a fixed part and a part per member (seed and model),
 from bench/bench_predictor.py's CPU times (docs/predictor.md: 1.13 ms a step for 40 members, 0.34 ms for 10)."""
 TRAIN_LOAD_S = 3.0
-VIEW_ADAPTIVE_STEP_S = 5.0e-3
-"""Training time per autograd step of one view-adaptive model of three seeds (docs/experiment.md)."""
+VIEW_ADAPTIVE_STEP_S = 2.5e-2
+"""Training time per autograd step of one view-adaptive model of three seeds: 27.6 ms of CPU measured while the
+machine was shared (docs/experiment.md)."""
 """Reading a model's training bags and writing its model file (in process)."""
 
 
