@@ -37,7 +37,6 @@ from typing import Any
 
 from af_core import launcher, ros_env, topics
 from af_core.lifeline import Lifeline
-from af_predictor import kinds as frame_kinds
 from af_sim.names import STUDY_ACTIONS, STUDY_OBJECTS
 
 ACTOR = topics.ACTOR_VIEWPOINT
@@ -269,6 +268,8 @@ def plan(profile: Profile, sources: Sequence[str] = SOURCES, frames: Sequence[st
 
 def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES, frames: Sequence[str] = FRAMES) -> float:
     """Rough wall time on the 2-core development machine, from measured rates (docs/experiment.md)."""
+    from af_predictor import kinds as frame_kinds
+
     depth = "depth" in sources
     graph_s = 0.0
     for stage in plan(profile, sources).graphs:

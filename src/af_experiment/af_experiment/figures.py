@@ -120,6 +120,7 @@ def early_figure(runs: list[dict[str, Any]]) -> Figure:
         for run in (r for r in runs if r["source"] == source):
             ax.plot(run["early"]["samples"], run["early"]["accuracy"], marker="o", markersize=3, label=run["frame"])
         ax.set(ylim=(0, 1.02), title=f"{source} data", xlabel="samples seen past the vicinity entry")
+        ax.set_xticks(runs[0]["early"]["samples"])
         ax.set_ylabel("accuracy (all viewpoints)")
         ax.legend(fontsize=7)
     return fig

@@ -533,7 +533,8 @@ def early_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
             values = [per_view[index[v]] for per_view in early["viewpoints"]]
             cells.append(" / ".join("-" if a is None else f"{a:.2f}" for a in values))
         rows.append([f"{run['study']}-{run['setting']}", run["frame"], run["source"], *cells])
-    header = ["study", "frame", "source", *[f"{k} samples" for k in samples], "at 0 deg (1..5)", "at 180 deg (1..5)"]
+    counts = [f"{k} samples" if k > 1 else "1 sample" for k in samples]
+    header = ["study", "frame", "source", *counts, "at 0 deg (1..5)", "at 180 deg (1..5)"]
     figure = plot_early(scored, out / "figures" / "early.png")
     return [
         "## Early recognition: accuracy against samples seen",

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from af_frame.canonical import hand_centred, principal_rotation
+from af_predictor.names import FRAME_KINDS
 
 if TYPE_CHECKING:
     from af_predictor.dataset import Dataset, Record
@@ -54,7 +55,8 @@ KINDS: dict[str, FrameKind] = {
         FrameKind("view-adaptive", "ef", augment=True, learned=True, early=False),
     )
 }
-FRAME_KINDS: tuple[str, ...] = tuple(KINDS)
+if tuple(KINDS) != FRAME_KINDS:  # the names the commands offer, importable without numpy
+    raise ImportError(f"af_predictor.names.FRAME_KINDS {FRAME_KINDS} differ from the kinds {tuple(KINDS)}")
 VIEW_ADAPTIVE = "view-adaptive"
 AUGMENT_COPIES = 8
 """Rotated copies of each training window of an augmented kind (angles uniform in [0, 360) degrees)."""

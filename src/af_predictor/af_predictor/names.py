@@ -3,3 +3,7 @@
 EFFECT_TARGETS = ("perception", "simulator")
 """Where a depth window's effect target comes from: the perceived object positions (first and last, thesis
 6.2.3) or the simulator's final and initial poses. Simulator-source windows always have the simulator's."""
+
+FRAME_KINDS = ("af", "ef", "ef-rot", "hand-af", "pca", "view-adaptive")
+"""The frame kinds ``af train --frame`` and ``af experiment --frames`` take (``af_predictor.kinds``: what each
+is)."""

@@ -29,7 +29,7 @@ HELP = "run the experiment through the live graph (profiles quick, single, multi
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from af_experiment.experiment import FRAMES, PROFILES, SOURCES
-    from af_predictor.kinds import FRAME_KINDS
+    from af_predictor.names import FRAME_KINDS
 
     listing = "; ".join(f"{p.name}: {p.summary}" for p in PROFILES.values())
     parser.add_argument("--profile", choices=list(PROFILES), default="quick", help=f"what to run ({listing})")
@@ -69,8 +69,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _frames(args: argparse.Namespace) -> tuple[str, ...]:
-    """The --frames in the order of ``af_predictor.kinds.FRAME_KINDS``, or UsageError naming a bad one."""
-    from af_predictor.kinds import FRAME_KINDS
+    """The --frames in the order of ``af_predictor.names.FRAME_KINDS``, or UsageError naming a bad one."""
+    from af_predictor.names import FRAME_KINDS
 
     bad = [f for f in args.frames if f not in FRAME_KINDS]
     if bad or not args.frames:

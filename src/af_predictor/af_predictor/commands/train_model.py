@@ -27,8 +27,8 @@ from typing import TYPE_CHECKING, Any
 from af_core.arguments import float_in, int_in, int_list, new_output_file
 from af_core.cli import UsageError
 from af_predictor.commands.data import add_input_arguments, load_dataset
-from af_predictor.kinds import FRAME_KINDS
 from af_predictor.layout import STUDIES
+from af_predictor.names import FRAME_KINDS
 
 if TYPE_CHECKING:
     from af_predictor.dataset import Dataset
