@@ -269,6 +269,7 @@ def plan(profile: Profile, sources: Sequence[str] = SOURCES, frames: Sequence[st
 
 def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES, frames: Sequence[str] = FRAMES) -> float:
     """Rough wall time on the 2-core development machine, from measured rates (docs/experiment.md)."""
+    from af_predictor import kinds as frame_kinds
 
     depth = "depth" in sources
     graph_s = 0.0
