@@ -27,7 +27,7 @@ from af_bag.recording import Recording, RecordingSummary
 from af_bag.schema import message_class
 from af_bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
 from af_core import topics as af_topics
-from af_core.node import declare, run
+from af_core.node import declare, run, steady_timer
 
 TAKE_BATCH = 64
 """Messages a callback takes after its own from the same subscription (bounded, so timers and other topics
@@ -95,9 +95,9 @@ class RecorderNode(Node):
         self.summary: RecordingSummary | None = None
         self.exit_code = 0  # what the process exits with (af_core.node.run): 1 when the recording failed
         self.discover()
-        self.create_timer(period, self.discover)
+        steady_timer(self, period, self.discover)
         if duration > 0:
-            self.create_timer(duration, lambda: self.context.try_shutdown())
+            steady_timer(self, duration, lambda: self.context.try_shutdown())
         self.get_logger().info(f"recording {self.include!r} into {self.output}")
 
     def _validate(self, period, max_bag_mb, queue_mb, flush_period, chunk_kb, duration) -> None:
@@ -157,6 +157,8 @@ class RecorderNode(Node):
     def _callback_for(self, topic: str):
         submit, report_lost = self.recording.submit, self.recording.report_lost
         last_sequence = [0]
+        clock = self.get_clock()
+        sim_time = self.get_parameter("use_sim_time").value
 
         def record(data: bytes, info: dict) -> None:
             sequence = info["publication_sequence_number"]
@@ -165,8 +167,10 @@ class RecorderNode(Node):
             if last_sequence[0] and sequence > last_sequence[0] + 1 and self._publisher_counts[topic] == 1:
                 report_lost(topic, sequence - last_sequence[0] - 1)
             last_sequence[0] = sequence
-            # Log time is when DDS received it (rosbag2 logs receive time), publish time when it was sent.
-            submit(topic, data, info["received_timestamp"], info["source_timestamp"], sequence)
+            # Log time is when the message arrived (rosbag2 logs receive time) on the node's clock: with use_sim_time
+            # the sim's /clock, the time base of the header stamps; publish time is when it was sent (wall clock).
+            received = clock.now().nanoseconds if sim_time else info["received_timestamp"]
+            submit(topic, data, received, info["source_timestamp"], sequence)
 
         def callback(data: bytes, info: dict) -> None:
             record(data, info)

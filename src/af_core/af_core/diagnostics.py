@@ -13,7 +13,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from af_core.node import reliable_qos
+from af_core.node import reliable_qos, steady_timer
 from af_core.topics import DIAGNOSTICS
 
 
@@ -35,7 +35,7 @@ class CountReport:
         self.detail = detail
         self._logged: Counter = Counter()
         self._publisher = node.create_publisher(DiagnosticArray, DIAGNOSTICS, reliable_qos(10))
-        node.create_timer(period, self.report)
+        steady_timer(node, period, self.report)  # reports while the sim (and its clock) pauses, too
 
     def dropped(self) -> dict[str, int]:
         return {key: value for key, value in self.counts.items() if key not in self.information}
@@ -50,7 +50,7 @@ class CountReport:
             values=[KeyValue(key=key, value=str(value)) for key, value in sorted(self.counts.items())],
         )
         diagnostics = DiagnosticArray(status=[status])
-        diagnostics.header.stamp = self.node.get_clock().now().to_msg()
+        diagnostics.header.stamp = self.node.get_clock().now().to_msg()  # the sim time with use_sim_time
         self._publisher.publish(diagnostics)
         if self.counts != self._logged:
             self._logged = Counter(self.counts)

@@ -30,6 +30,14 @@ def declare(node: Any, name: str, default: Any, description: str, *, read_only: 
         raise ValueError(f"bad parameter {name!r}: {error}") from None
 
 
+def steady_timer(node: Any, period_s: float, callback: Callable[[], None]) -> Any:
+    """A timer of ``node`` on the steady clock: it runs whatever ``use_sim_time`` says (a timer on the node's own
+    clock follows ``/clock`` with sim time and stands still while the sim does, or before it starts)."""
+    from rclpy.clock import Clock, ClockType
+
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
 def reliable_qos(depth: int) -> Any:
     """Reliable, volatile, keep-last ``depth``: matches volatile and transient-local publishers alike."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -61,8 +69,8 @@ def run(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> i
     node = None
     try:
         node = node_factory()
-        if held is not None:  # beats from the executor: a stopped or stuck executor stops beating
-            node.create_timer(lifeline.HEARTBEAT_PERIOD_S, held.beat)
+        if held is not None:  # beats from the executor: a stopped or stuck executor stops beating (sim time or not)
+            steady_timer(node, lifeline.HEARTBEAT_PERIOD_S, held.beat)
         rclpy.spin(node)
     except (ValueError, ParameterException) as error:
         # Bad parameters (a wrong value, or an override of the wrong type) end start-up with one line.

@@ -263,7 +263,8 @@ class SimNode(Node):
         self._publish_robot_model()
         mode = f"lockstep with cameras {self.cameras}" if self.cameras else "free run"
         self.get_logger().info(f"{len(self.schedule)} trials, {mode}")
-        self.timer = self.create_timer(POLL_PERIOD, self.on_timer)
+        # The sim makes the clock: its own timer cannot wait for /clock (use_sim_time), so it runs on steady time.
+        self.timer = af_node.steady_timer(self, POLL_PERIOD, self.on_timer)
 
     def _publish_robot_model(self) -> None:
         """The URDF on ``/robot_description`` and the transforms that never change on ``/tf_static``, both

@@ -1,12 +1,14 @@
 """Record topics of the running graph into a rosbag2-compatible mcap bag (runs the recorder node).
 
 By default everything under /af/ except images is recorded, with /tf, /tf_static, /robot_description, /clock and
-/diagnostics; --images adds sensor_msgs/Image topics.
+/diagnostics; --images adds sensor_msgs/Image topics. Log times are receive times on the wall clock, or with
+--use-sim-time on the sim's /clock, the time base of the header stamps (what 'af up --record' does).
 Ctrl-C (SIGINT) or SIGTERM finishes the bag; after a SIGKILL, 'af bag repair BAG' completes it.
 
 Examples:
   af record -o out/bag_live
-  af record -o out/bag_images --images --split-on-trial --duration 60"""
+  af record -o out/bag_images --images --split-on-trial --duration 60
+  af record -o out/bag_sim --use-sim-time      # log times on the sim's clock"""
 
 from __future__ import annotations
 
@@ -34,6 +36,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--duration", type=float_in(0), default=0.0, metavar="S", help="stop after S seconds (0: at Ctrl-C)"
     )
+    parser.add_argument(
+        "--use-sim-time",
+        action="store_true",
+        help="log times on /clock (the sim's time, as the header stamps) instead of the wall clock",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,5 +59,6 @@ def run(args: argparse.Namespace) -> int:
         Parameter("max_bag_size_mb", value=float(args.max_bag_size)),
         Parameter("split_on_trial", value=args.split_on_trial),
         Parameter("duration", value=float(args.duration)),
+        Parameter("use_sim_time", value=args.use_sim_time),
     ]
     return run_node(lambda: RecorderNode(overrides), ["af-record"])
