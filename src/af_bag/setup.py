@@ -14,10 +14,16 @@ setup(
     zip_safe=False,
     maintainer="AF mirror maintainers",
     maintainer_email="maintainers@af-mirror.org",
-    description="rosbag2-compatible mcap bags: writer, reader, repair, recorder node, replay, bag tools.",
+    description=(
+        "rosbag2-compatible mcap bags (writer, reader, repair, recorder, replay, bag tools), the Foxglove bridge "
+        "and the graph introspection commands."
+    ),
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ["recorder_node = af_bag.recorder_node:main"],
+        "console_scripts": [
+            "recorder_node = af_bag.recorder_node:main",
+            "foxglove_bridge = af_bag.foxglove_bridge:main",
+        ],
         "af.commands": [
             "bag = af_bag.commands.bag",
             "record = af_bag.commands.record",

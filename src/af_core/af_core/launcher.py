@@ -113,6 +113,13 @@ NODE_KINDS: dict[str, NodeKind] = {
             ),
             "af_bag/af_bag/recorder_node.py",
         ),
+        NodeKind(
+            "foxglove",
+            "af_bag",
+            "foxglove_bridge",
+            frozenset("host port topics discovery_period".split()),
+            "af_bag/af_bag/foxglove_bridge.py",
+        ),
     )
 }
 
@@ -121,6 +128,7 @@ FIXED_NAMES = {
     "transformer": "af_transformer",
     "predictor": "af_predictor",
     "recorder": "af_recorder",
+    "foxglove": "af_foxglove_bridge",
 }
 """ROS node names of the single nodes (the names the nodes give themselves); per-observer nodes are
 ``camera_<k>`` and ``detector_<k>`` with ``k`` as in the topic names (``detector_m90``)."""
@@ -144,6 +152,8 @@ LAUNCHER_DEFAULTS: dict[str, Any] = {
     "random_seed": True,
     "log_dir": "out/up",
     "view_period_s": 1.0,
+    "foxglove": 0,
+    "foxglove_host": "127.0.0.1",
 }
 """The launcher's settings (``launcher: {ros__parameters: ...}``); the ``af up`` options override them."""
 
@@ -225,6 +235,9 @@ def topic_table(kind: str, viewpoint: int | None, params: dict, viewpoints: list
         patterns = params.get("topics", topics.RECORDED_BY_DEFAULT)
         images = " (images too)" if params.get("images") else " (no images)"
         return [], [(patterns, "every type, as topics appear" + images)]
+    if kind == "foxglove":
+        patterns = params.get("topics", topics.SERVED_TO_FOXGLOVE)
+        return [], [(patterns, "every type, as topics appear, to Foxglove on " + foxglove_address(params))]
     raise KeyError(kind)
 
 
@@ -482,6 +495,7 @@ def build_graph(config_path: Path | None, cli: dict[str, Any]) -> Graph:
     if settings["trials"]:
         sim.update(trials_per_combination=settings["trials"], on_done="exit")
     nodes.append(NodeSpec(FIXED_NAMES["sim"], "sim", None, sim))
+    ros_native(settings, nodes)
     for node in nodes:
         merged: dict[str, Any] = {}
         for key, params in sections.items():  # wildcards first, then the node's own section (as ROS does)
@@ -496,6 +510,29 @@ def build_graph(config_path: Path | None, cli: dict[str, Any]) -> Graph:
     if settings["random_seed"] and "seed" not in sim_node.overrides:
         sim_node.overrides["seed"] = sim_node.parameters["seed"] = random.SystemRandom().randrange(1, 2**31 - 1)
     return Graph(config_path.resolve(), settings, viewpoints, nodes)
+
+
+def ros_native(settings: dict[str, Any], nodes: list[NodeSpec]) -> None:
+    """What makes the graph ROS-native, added to ``nodes`` (the sim last): every node on the sim's clock
+    (``use_sim_time``; the sim publishes ``/clock``) and, with ``foxglove`` (a port), the Foxglove bridge,
+    started before the sim so that it serves the graph from the first tick."""
+    port, host = settings["foxglove"], settings["foxglove_host"]
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise ConfigError(
+            f"launcher parameter 'foxglove' must be a port 1..65535 (0: no Foxglove bridge), got {port!r}"
+        )
+    if not isinstance(host, str) or not host.strip():
+        raise ConfigError(f"launcher parameter 'foxglove_host' must be an address like 127.0.0.1, got {host!r}")
+    if port:
+        bridge = NodeSpec(FIXED_NAMES["foxglove"], "foxglove", None, {"host": host, "port": port})
+        nodes.insert(len(nodes) - 1, bridge)
+    for node in nodes:
+        node.overrides["use_sim_time"] = True
+
+
+def foxglove_address(params: dict[str, Any]) -> str:
+    """``ws://HOST:PORT`` of a Foxglove bridge's parameters."""
+    return f"ws://{params.get('host', '127.0.0.1')}:{params.get('port', topics.FOXGLOVE_PORT)}"
 
 
 def describe(graph: Graph) -> str:
@@ -764,7 +801,7 @@ def readiness(graph: Graph, started: list[NodeSpec], own: dict[str, int]) -> dic
     published: dict[str, str] = {}
     for node in started:
         pubs, subs = node.topics(graph.viewpoints)
-        if node.kind != "recorder":
+        if node.kind not in ("recorder", "foxglove"):  # these subscribe to what appears, by pattern
             for topic, _ in subs:
                 need[topic] += 1
         published.update(pubs)

@@ -20,6 +20,10 @@ ROBOT_DESCRIPTION = "/robot_description"
 DIAGNOSTICS = "/diagnostics"
 RECORDED_BY_DEFAULT = f"{NAMESPACE}/*,{TF},{TF_STATIC},{ROBOT_DESCRIPTION},{CLOCK},{DIAGNOSTICS}"
 """The recorder's default topic patterns: the graph's own topics, TF, the robot model, the clock, diagnostics."""
+SERVED_TO_FOXGLOVE = f"{NAMESPACE}/*,{TF},{TF_STATIC},{ROBOT_DESCRIPTION}"
+"""The Foxglove bridge's default topic patterns: the graph's own topics (camera images too), TF, the robot model."""
+FOXGLOVE_PORT = 8765
+"""The Foxglove bridge's default WebSocket port (Foxglove's own default)."""
 
 VIEWPOINTS_DEG: tuple[int, ...] = (0, 30, 60, 90, 120, 150, 180, -150, -120, -90, -60, -30)
 """The twelve canonical viewpoints, the actor first."""

@@ -2,10 +2,11 @@
 
 Starts each node as its own process through its executable, with '--ros-args --params-file CONFIG' and a
 generated parameter file of its own: the sim, the cameras (source depth), one detector per observer, the
-transformer, the predictor (with --model) and the recorder (with --record). The sim starts last, when every
-node's subscriptions are up. Node output goes to out/up/logs/<node>.log and to the console as "[node] line";
-the terminal shows a live table per observer (predictions with --model, AF beside EF with two models; windows
-otherwise), and the nodes' [INFO] lines go to their log files only while it does.
+transformer, the predictor (with --model), the recorder (with --record) and the Foxglove bridge (with
+--foxglove: the graph's /af/ topics, TF and the robot model over Foxglove's WebSocket protocol). The sim
+starts last, when every node's subscriptions are up. Node output goes to out/up/logs/<node>.log and to the
+console as "[node] line"; the terminal shows a live table per observer (predictions with --model, AF beside EF
+with two models; windows otherwise), and the nodes' [INFO] lines go to their log files only while it does.
 
 A node that dies, or hangs (no heartbeat for heartbeat_timeout_s), is named with how it ended and its last log
 lines and restarted or the graph stopped (on_node_exit under launcher:; the recorder is never restarted).
@@ -18,12 +19,14 @@ Examples:
   af up --observers 0,180 --model out/quick/models/multi-fixed-sim-af.afm
   af up --observers 0,180 --model af.afm --model ef.afm   # an AF and an EF model side by side
   af up my_graph.yaml --source depth --observers 0 --lockstep --record out/bag_live
+  af up --observers 0,90 --foxglove        # and open ws://127.0.0.1:8765 in the Foxglove app
 """
 
 from __future__ import annotations
 
 import argparse
 
+from af_core import topics
 from af_core.arguments import existing_file, int_in, output_dir
 from af_core.cli import UsageError
 
@@ -54,6 +57,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--log-dir", help="directory of logs/ and params/ (default out/up)")
     parser.add_argument("--on-node-exit", choices=("restart", "stop"), help="what a dying node does to the graph")
+    parser.add_argument(
+        "--foxglove",
+        nargs="?",
+        const=topics.FOXGLOVE_PORT,
+        type=int_in(1, 65535),
+        metavar="PORT",
+        help="also serve the graph to the Foxglove app over its WebSocket protocol "
+        f"(default port {topics.FOXGLOVE_PORT})",
+    )
+    parser.add_argument(
+        "--foxglove-host",
+        metavar="ADDRESS",
+        help="address the Foxglove server binds (default 127.0.0.1, this machine only; any other is your choice and "
+        "exposes the graph to whoever reaches it)",
+    )
 
 
 def options(args: argparse.Namespace) -> dict:
@@ -66,6 +84,8 @@ def options(args: argparse.Namespace) -> dict:
         "trials": args.trials,
         "log_dir": args.log_dir,
         "on_node_exit": args.on_node_exit,
+        "foxglove": args.foxglove,
+        "foxglove_host": args.foxglove_host,
     }
 
 
