@@ -25,11 +25,26 @@ CASES: list[tuple[list[str], str]] = [
     (["no-such-command"], "invalid choice"),
     (["bag"], "required: ACTION"),
     (["bag", "info", MISSING], "no such directory"),
-    (["bag", "info", FILE], "expected a directory"),
+    (["bag", "info", FILE], "expected a bag directory or a .mcap file"),
+    (["bag", "info", "{fake_mcap}"], "fake.mcap"),
     (["bag", "info", DIR], DIR),
     (["bag", "info", "{garbage_bag}"], "metadata.yaml"),
     (["bag", "repair", MISSING], "no such directory"),
     (["bag", "repair", DIR], DIR),
+    (["bag", "export", MISSING, "--out", NEW], "no such directory"),
+    (["bag", "export", DIR, "--out", NEW], DIR),
+    (["bag", "export", "{garbage_bag}", "--out", NEW], "metadata.yaml"),
+    (["bag", "export", DIR], "--out"),
+    (["bag", "export", DIR, "--out", NEW, "--format", "xlsx"], "--format"),
+    (["bag", "export", DIR, "--out", FILE], "exists"),
+    (["topic"], "required: ACTION"),
+    (["topic", "echo", "chatter"], "absolute topic name"),
+    (["topic", "echo", "/af/x", "--count", "0"], "--count"),
+    (["topic", "hz", "/af/x", "--window", "zero"], "--window"),
+    (["topic", "hz", "/af/x", "--duration", "-1"], "--duration"),
+    (["topic", "list", "--spin-time", "nan"], "finite"),
+    (["node"], "required: ACTION"),
+    (["node", "list", "--spin-time", "-2"], "--spin-time"),
     (["record", "--duration", "-1"], "--duration"),
     (["record", "--max-bag-size", "nan"], "finite"),
     (["record", "--duration", "ten"], "--duration"),
@@ -60,6 +75,10 @@ CASES: list[tuple[list[str], str]] = [
     (["up", "--observers", "nan"], "viewpoint"),
     (["up", "--model", DIR], "does not exist"),
     (["up", "--log-dir", FILE], "--log-dir"),
+    (["up", "--foxglove", "0"], "--foxglove"),
+    (["up", "--foxglove", "http"], "--foxglove"),
+    (["graph", "--foxglove", "70000"], "1..65535"),
+    (["graph", "--foxglove-host", ""], "foxglove_host"),
     (["smoke", "--count", "0"], "--count"),
     (["smoke", "--out", FILE], "--out"),
     (["smoke", "--out", UNWRITABLE], "cannot write"),
@@ -135,6 +154,8 @@ def inputs(tmp_path) -> dict[str, str]:
     bag = tmp_path / "garbage_bag"
     bag.mkdir()
     (bag / "metadata.yaml").write_bytes(b"\xff\xfe\x00garbage")
+    fake_mcap = tmp_path / "fake.mcap"
+    fake_mcap.write_bytes(b"\x89MCAP0\r\n not really")
     (tmp_path / "wrong.yaml").write_text("sim_node: 3\n")
     (tmp_path / "results").mkdir()
     (tmp_path / "results" / "results.json").write_text('{"runs": 3}')
@@ -146,6 +167,7 @@ def inputs(tmp_path) -> dict[str, str]:
         GARBAGE: str(tmp_path / "garbage.txt"),
         NEW: str(tmp_path / "new" / "out"),
         "{garbage_bag}": str(bag),
+        "{fake_mcap}": str(fake_mcap),
         "{wrong_yaml}": str(tmp_path / "wrong.yaml"),
         "{garbage_results}": str(tmp_path / "results"),
     }

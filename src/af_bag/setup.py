@@ -26,8 +26,10 @@ setup(
         ],
         "af.commands": [
             "bag = af_bag.commands.bag",
+            "node = af_bag.commands.node",
             "record = af_bag.commands.record",
             "replay = af_bag.commands.replay",
+            "topic = af_bag.commands.topic",
         ],
     },
 )

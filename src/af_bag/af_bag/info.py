@@ -7,11 +7,14 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
+from af_bag import qos
 from af_bag.mcap_file import McapFile, Rejections
-from af_bag.metadata import BagMetadata
-from af_bag.reader import open_bag, read_messages
+from af_bag.metadata import STORAGE, BagMetadata
+from af_bag.reader import bag_root, open_bag, read_messages
 
 TRIAL_EVENT_TYPE = "af_msgs/msg/TrialEvent"
+SIM_TIME_BELOW_NS = 10 * 365 * 86400 * 10**9
+"""Times below ten years after the epoch are the sim's clock (a bag recorded with use_sim_time), not dates."""
 
 
 @dataclass
@@ -35,13 +38,14 @@ class BagInfo:
 
 def bag_info(bag_dir: str | os.PathLike) -> BagInfo:
     """Read the bag's metadata, check every file (summary, data and chunk CRCs), and collect its trials
-    (START/END pairs by trial id)."""
+    (START/END pairs by trial id). ``bag_dir`` may also be a single ``.mcap`` file."""
     bag_dir = Path(bag_dir)
     metadata = open_bag(bag_dir)
-    sizes = {f.path: (bag_dir / f.path).stat().st_size for f in metadata.files}
+    root = bag_root(bag_dir)
+    sizes = {f.path: (root / f.path).stat().st_size for f in metadata.files}
     rejected = Rejections()
     for f in metadata.files:
-        with McapFile(bag_dir / f.path) as mcap:
+        with McapFile(root / f.path) as mcap:
             rejected.add(mcap.check()[1])
     event_topics = [t.name for t in metadata.topics if t.type == TRIAL_EVENT_TYPE]
     trials: dict[int, Trial] = {}
@@ -57,23 +61,33 @@ def bag_info(bag_dir: str | os.PathLike) -> BagInfo:
     return BagInfo(bag_dir, metadata, sizes, list(trials.values()), rejected)
 
 
+def format_time(ns: int) -> str:
+    """A bag time: seconds on the sim's clock, or the UTC date of a wall-clock time; with its nanoseconds."""
+    if ns < SIM_TIME_BELOW_NS:
+        return f"{ns / 1e9:.3f} s sim time ({ns} ns)"
+    return f"{datetime.fromtimestamp(ns / 1e9, tz=UTC).isoformat(timespec='milliseconds')} ({ns} ns)"
+
+
 def format_info(info: BagInfo, max_trials: int | None = 20) -> str:
-    """The text of ``af bag info``; at most ``max_trials`` trial lines (None: all)."""
+    """The text of ``af bag info``, topics sorted by name; at most ``max_trials`` trial lines (None: all)."""
     m = info.metadata
-    start = datetime.fromtimestamp(m.starting_time_ns / 1e9, tz=UTC).isoformat(timespec="milliseconds")
     lines = [
         f"bag:       {info.bag_dir}",
+        f"storage:   {STORAGE}",
         f"files:     {len(m.files)} ({', '.join(f'{p} {s / 1e6:.2f} MB' for p, s in info.file_sizes.items())})",
         f"messages:  {m.message_count}",
         f"duration:  {m.duration_ns / 1e9:.3f} s",
-        f"start:     {start} ({m.starting_time_ns} ns)",
+        f"start:     {format_time(m.starting_time_ns)}",
+        f"end:       {format_time(m.starting_time_ns + m.duration_ns)}",
         f"rejected:  {info.rejected.describe() or '0 messages (every CRC matches)'}",
         f"topics:    {len(m.topics)}",
     ]
-    width = max((len(t.name) for t in m.topics), default=0)
-    type_width = max((len(t.type) for t in m.topics), default=0)
-    for t in m.topics:
-        lines.append(f"  {t.name:<{width}}  {t.type:<{type_width}}  {t.message_count:>8}")
+    ordered = sorted(m.topics, key=lambda t: t.name)
+    width = max((len(t.name) for t in ordered), default=0)
+    type_width = max((len(t.type) for t in ordered), default=0)
+    for t in ordered:
+        offered = qos.describe(qos.parse_profiles(t.offered_qos_profiles))
+        lines.append(f"  {t.name:<{width}}  {t.type:<{type_width}}  {t.message_count:>8}  {offered}")
     complete = sum(t.started and t.ended for t in info.trials)
     lines.append(f"trials:    {len(info.trials)} ({complete} with START and END)")
     shown = info.trials if max_trials is None else info.trials[:max_trials]

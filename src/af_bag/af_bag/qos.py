@@ -60,6 +60,20 @@ def _is(value: Any, policy: Any) -> bool:
     return value == int(policy) or str(value).lower() == policy.name.lower()
 
 
+def describe(profiles: Sequence[dict[str, Any]]) -> str:
+    """The stored profiles in words, each distinct one once: ``reliable, transient local, keep last 1`` (and
+    ``x 2`` for two publishers offering it); ``unknown`` when none is stored."""
+    words: list[str] = []
+    for p in profiles:
+        reliability = "reliable" if _is(p.get("reliability"), ReliabilityPolicy.RELIABLE) else "best effort"
+        durability = "transient local" if _is(p.get("durability"), DurabilityPolicy.TRANSIENT_LOCAL) else "volatile"
+        history = "keep all" if _is(p.get("history"), HistoryPolicy.KEEP_ALL) else f"keep last {p.get('depth', '?')}"
+        words.append(f"{reliability}, {durability}, {history}")
+    distinct = list(dict.fromkeys(words))
+    counted = [w if words.count(w) == 1 else f"{w} x {words.count(w)}" for w in distinct]
+    return "; ".join(counted) or "unknown"
+
+
 def all_reliable(profiles: Sequence[dict[str, Any]]) -> bool:
     return bool(profiles) and all(_is(p.get("reliability"), ReliabilityPolicy.RELIABLE) for p in profiles)
 

@@ -54,9 +54,20 @@ def _check_file(path: Path, mcap: McapFile) -> Summary:
         raise BagError(f"{path}: not a complete mcap file ({error}); 'af bag repair' may recover it") from None
 
 
+def bag_root(bag: str | os.PathLike) -> Path:
+    """The directory the bag's storage paths are relative to: the bag directory, or a single file's directory."""
+    bag = Path(bag)
+    return bag.parent if bag.is_file() else bag
+
+
 def open_bag(bag_dir: str | os.PathLike) -> BagMetadata:
-    """The bag's metadata, checked: every listed file exists, is mcap and has a summary whose CRC matches."""
+    """The bag's metadata, checked: every listed file exists, is mcap and has a summary whose CRC matches.
+    ``bag_dir`` may also be a single ``.mcap`` file, whose metadata comes from its summary."""
     bag_dir = Path(bag_dir)
+    if bag_dir.is_file():
+        from af_bag.repair import file_metadata
+
+        return file_metadata(bag_dir)
     info = bag_metadata.read(bag_dir)
     for f in info.files:
         path = bag_dir / f.path
@@ -81,15 +92,16 @@ class Messages(Iterator[T]):
 
 
 def read_raw(bag_dir: str | os.PathLike, topics: Iterable[str] | str | None = None) -> Messages[RawMessage]:
-    """The serialized messages of ``topics`` (names or patterns; None = all), in log-time order per file."""
-    bag_dir = Path(bag_dir)
+    """The serialized messages of ``topics`` (names or patterns; None = all), in log-time order per file, of a bag
+    directory or a single ``.mcap`` file."""
     info = open_bag(bag_dir)
+    root = bag_root(bag_dir)
     wanted = topic_matcher(topics)
     types = {t.name: t.type for t in info.topics if wanted(t.name)}
 
     def produce(rejected: Rejections) -> Iterator[RawMessage]:
         for f in info.files:
-            path = bag_dir / f.path
+            path = root / f.path
             with McapFile(path) as mcap:
                 summary = _check_file(path, mcap)
                 channel_ids = {i for i, c in summary.channels.items() if c.topic in types}

@@ -174,23 +174,42 @@ def repair(bag_dir: str | os.PathLike) -> RepairReport:
             else:
                 scan, problem, rejected = _replace_with_salvage(mcap, problem)
                 status = "repaired"
-        for channel_id, channel in scan.channels.items():
-            schema = scan.schemas.get(channel.schema_id)
-            if schema is None:
-                raise BagError(f"{path}: channel {channel.topic} has no schema, so its type is unknown")
-            topic = topics.get(channel.topic)
-            if topic is None:
-                topic = TopicInfo(
-                    name=channel.topic,
-                    type=schema.name,
-                    offered_qos_profiles=channel.metadata.get("offered_qos_profiles", ""),
-                    type_description_hash=channel.metadata.get("topic_type_hash", ""),
-                )
-                topics[channel.topic] = topic
-                result.topics.append(topic)
-            topic.message_count += scan.counts.get(channel_id, 0)
-        info = scan.file_info(path.name)
-        result.files.append(info)
+        info = _add_file(result, topics, scan, path)
         reports.append(FileReport(path.name, status, info.message_count, problem, rejected))
     bag_metadata.write(bag_dir, result)
     return RepairReport(bag_dir, reports, result)
+
+
+def _add_file(result: BagMetadata, topics: dict[str, TopicInfo], scan: _Scan, path: Path) -> FileInfo:
+    """Add one file's topics (type from the schema, QoS and hash from the channel metadata) and counts."""
+    for channel_id, channel in scan.channels.items():
+        schema = scan.schemas.get(channel.schema_id)
+        if schema is None:
+            raise BagError(f"{path}: channel {channel.topic} has no schema, so its type is unknown")
+        topic = topics.get(channel.topic)
+        if topic is None:
+            topic = TopicInfo(
+                name=channel.topic,
+                type=schema.name,
+                offered_qos_profiles=channel.metadata.get("offered_qos_profiles", ""),
+                type_description_hash=channel.metadata.get("topic_type_hash", ""),
+            )
+            topics[channel.topic] = topic
+            result.topics.append(topic)
+        topic.message_count += scan.counts.get(channel_id, 0)
+    info = scan.file_info(path.name)
+    result.files.append(info)
+    return info
+
+
+def file_metadata(path: str | os.PathLike) -> BagMetadata:
+    """The metadata of one complete ``.mcap`` file read on its own (no metadata.yaml), from its summary after a
+    full check; raises :class:`BagError` for a file that is not complete."""
+    path = Path(path)
+    with McapFile(path) as mcap:
+        scan, problem, _ = _scan_complete(mcap)
+    if scan is None:
+        raise BagError(f"{path}: not a complete mcap file ({problem}); copy it into a directory and run af bag repair")
+    result = BagMetadata()
+    _add_file(result, {}, scan, path)
+    return result
