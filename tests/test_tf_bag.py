@@ -1,7 +1,7 @@
 """TF and the robot model of a real graph run (sim, two cameras, recorder), read from the bag with rosbags:
 ``/tf_static`` places every observer camera where its ``camera_pose`` says, ``/tf`` carries the gripper where
-``/af/gripper_pose`` says at every tick, ``/robot_description`` is the robot's URDF, and TFMessage has Jazzy's
-type hash."""
+``/af/gripper_pose`` says at every tick, ``/robot_description`` is the robot's URDF, TFMessage has Jazzy's
+type hash, and with ``use_sim_time`` on every node the log times are on the clock of the header stamps."""
 
 from __future__ import annotations
 
@@ -26,6 +26,7 @@ from conftest import PYTHON
 STUDY = "single"
 FIXED_OBSERVER = 90
 TF_TYPE = "tf2_msgs/msg/TFMessage"
+SIM_TIME = ["-p", "use_sim_time:=true"]
 
 
 def stamp_ns(header) -> int:
@@ -62,19 +63,22 @@ def lookup(parents: dict[str, tuple[str, np.ndarray]], target: str, frame: str) 
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    """One push trial recorded with the default topics, read with rosbags: (bag, messages by topic)."""
+    """One push trial recorded with the default topics, every node with ``use_sim_time`` as ``af up`` starts them,
+    read with rosbags: (bag, messages by topic, their log times by topic)."""
     from af_core import ros_env
     from af_core.processes import ProcessGroup
 
     tmp = tmp_path_factory.mktemp("tf")
     bag = tmp / "run"
     with ros_env.reserve_domain() as domain, ProcessGroup(tmp / "logs", env=_env(domain), grace=5.0) as group:
-        recorder = group.start("recorder", [PYTHON, "-m", "af_bag.recorder_node", "--ros-args", "-p", f"output:={bag}"])
+        recorder = group.start(
+            "recorder", [PYTHON, "-m", "af_bag.recorder_node", "--ros-args", "-p", f"output:={bag}", *SIM_TIME]
+        )
         for viewpoint in (topics.ACTOR_VIEWPOINT, FIXED_OBSERVER):
             group.start(
                 f"camera_{viewpoint}",
                 [PYTHON, "-m", "af_perception.camera_node", "--ros-args", "-p", f"viewpoint_deg:={viewpoint}",
-                 "-p", f"study:={STUDY}"],
+                 "-p", f"study:={STUDY}", *SIM_TIME],
             )  # fmt: skip
         # The cameras' topics must be recorded before the first tick (camera_pose goes out with every frame).
         wanted = [f"recording {t}" for t in (topics.TF_STATIC, topics.TF, *_pose_topics())]
@@ -83,17 +87,20 @@ def recorded(tmp_path_factory):
             "sim_node",
             [PYTHON, "-m", "af_sim.sim_node", "--ros-args", "-p", f"study:={STUDY}", "-p", "actions:=push",
              "-p", "objects:=vertical_cylinder", "-p", "realtime_factor:=1.0", "-p", "on_done:=exit",
-             "-p", "wait_for_subscribers:=/af/world_state=3,/af/gripper_pose=1,/tf=1", "-p", "start_delay:=2.0"],
+             "-p", "wait_for_subscribers:=/af/world_state=3,/af/gripper_pose=1,/tf=1", "-p", "start_delay:=2.0",
+             *SIM_TIME],
         )  # fmt: skip
         assert sim.popen.wait(timeout=120) == 0, sim.log_tail()
         wait_until(lambda: False, 3.0)  # the cameras render the last tick after the sim ended
         recorder.popen.send_signal(signal.SIGINT)
         assert recorder.popen.wait(timeout=30) == 0, recorder.log_tail()
     messages: dict[str, list] = defaultdict(list)
+    log_times: dict[str, list[int]] = defaultdict(list)
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as bag_reader:
-        for connection, _, data in bag_reader.messages():
+        for connection, timestamp, data in bag_reader.messages():
             messages[connection.topic].append(bag_reader.deserialize(data, connection.msgtype))
-    return bag, messages
+            log_times[connection.topic].append(timestamp)
+    return bag, messages, log_times
 
 
 def _pose_topics() -> list[str]:
@@ -117,7 +124,7 @@ def static_tree(messages) -> dict[str, tuple[str, np.ndarray]]:
 
 
 def test_default_recording_keeps_tf_robot_model_and_clock_with_their_qos(recorded):
-    bag, _ = recorded
+    bag, _, _ = recorded
     info = {t.name: t for t in reader.open_bag(bag).topics}
     for name in (topics.TF, topics.TF_STATIC, topics.ROBOT_DESCRIPTION, topics.CLOCK):
         assert name in info and info[name].message_count > 0, sorted(info)
@@ -129,7 +136,7 @@ def test_default_recording_keeps_tf_robot_model_and_clock_with_their_qos(recorde
 
 
 def test_tf_static_places_each_observer_camera_at_its_published_pose(recorded):
-    _, messages = recorded
+    _, messages, _ = recorded
     tree = static_tree(messages)
     observer = topics.observer_name(FIXED_OBSERVER)
     optical = f"{observer}_optical"
@@ -156,7 +163,7 @@ def test_tf_static_places_each_observer_camera_at_its_published_pose(recorded):
 
 
 def test_tf_carries_the_gripper_at_every_tick(recorded):
-    _, messages = recorded
+    _, messages, _ = recorded
     static = static_tree(messages)
     by_stamp: dict[int, dict[str, tuple[str, np.ndarray]]] = defaultdict(dict)
     for msg in messages[topics.TF]:
@@ -174,7 +181,7 @@ def test_tf_carries_the_gripper_at_every_tick(recorded):
 
 
 def test_robot_description_is_the_urdf_whose_links_are_tf_frames(recorded):
-    _, messages = recorded
+    _, messages, _ = recorded
     (description,) = messages[topics.ROBOT_DESCRIPTION]
     urdf = ET.fromstring(description.data)
     assert urdf.tag == "robot"
@@ -186,3 +193,28 @@ def test_robot_description_is_the_urdf_whose_links_are_tf_frames(recorded):
     links = {link.get("name") for link in urdf.iter("link")}
     assert links <= frames, links - frames  # every link is a TF frame, base_link a child of world
     assert static_tree(messages)[robot.BASE_LINK][0] == "world"
+
+
+def test_log_times_are_on_the_clock_of_the_header_stamps(recorded):
+    """With use_sim_time the recorder logs each message at the sim time it arrived: the header stamp of a tick's
+    message, or the next tick's while /clock moved on first; never the wall clock (1.8e9 s away)."""
+    _, messages, log_times = recorded
+    clock = [msg.clock.sec * 1_000_000_000 + msg.clock.nanosec for msg in messages[topics.CLOCK]]
+    assert clock and max(clock) > 1_000_000_000, "a trial of several seconds of sim time"
+    ticks = sorted(set(clock))
+    period = max(b - a for a, b in zip(ticks, ticks[1:], strict=False))
+    checked = 0
+    # The sim's own topics arrive at their tick's time or a tick or two later; a camera publishes its pose after
+    # rendering, up to a second of sim time later on a loaded machine (what a node's receive time means).
+    sim_topics = (topics.WORLD_STATE, topics.JOINT_STATES, f"{topics.NAMESPACE}/gripper_pose")
+    for topic, lag in [*((t, 3 * period) for t in sim_topics), *((t, 1_000_000_000) for t in _pose_topics())]:
+        assert messages[topic], topic
+        for msg, logged in zip(messages[topic], log_times[topic], strict=True):
+            stamp = stamp_ns(msg.header)
+            assert stamp - period <= logged <= stamp + lag, (topic, stamp, logged)
+            checked += 1
+    # /clock itself is logged at (about) the time it carries.
+    for value, logged in zip(clock, log_times[topics.CLOCK], strict=True):
+        assert value - period <= logged <= value + 3 * period, (value, logged)
+    assert max(max(times) for times in log_times.values()) < 10**6 * 10**9, "no wall-clock log time"
+    assert checked > 50
