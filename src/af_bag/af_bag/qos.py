@@ -62,13 +62,17 @@ def _is(value: Any, policy: Any) -> bool:
 
 def describe(profiles: Sequence[dict[str, Any]]) -> str:
     """The stored profiles in words, each distinct one once: ``reliable, transient local, keep last 1`` (and
-    ``x 2`` for two publishers offering it); ``unknown`` when none is stored."""
+    ``x 2`` for two publishers offering it; the depth only where it is known); ``unknown`` when none is stored."""
     words: list[str] = []
     for p in profiles:
         reliability = "reliable" if _is(p.get("reliability"), ReliabilityPolicy.RELIABLE) else "best effort"
         durability = "transient local" if _is(p.get("durability"), DurabilityPolicy.TRANSIENT_LOCAL) else "volatile"
-        history = "keep all" if _is(p.get("history"), HistoryPolicy.KEEP_ALL) else f"keep last {p.get('depth', '?')}"
-        words.append(f"{reliability}, {durability}, {history}")
+        # DDS discovery does not carry a publisher's history depth: offered profiles say 0, which means unknown.
+        depth = p.get("depth") if isinstance(p.get("depth"), int) else 0
+        history = f"keep last {depth}" if depth else ""
+        if _is(p.get("history"), HistoryPolicy.KEEP_ALL):
+            history = "keep all"
+        words.append(", ".join(w for w in (reliability, durability, history) if w))
     distinct = list(dict.fromkeys(words))
     counted = [w if words.count(w) == 1 else f"{w} x {words.count(w)}" for w in distinct]
     return "; ".join(counted) or "unknown"
