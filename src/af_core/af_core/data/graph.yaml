@@ -15,6 +15,8 @@ launcher:  # the launcher's own settings (no node has this name; ROS ignores it)
     random_seed: true       # draw the sim's seed at start-up (a new random sequence of trials every time)
     trials: 0               # trials per action and object, then stop the graph; 0: run until Ctrl-C
     log_dir: out/up         # logs/<node>.log and params/<node>.yaml
+    foxglove: 0             # serve the graph to the Foxglove app on this WebSocket port (af up --foxglove); 0: off
+    foxglove_host: 127.0.0.1  # the address it binds: this machine only; any other is your choice (--foxglove-host)
 
 sim_node:
   ros__parameters:
