@@ -158,3 +158,16 @@ def test_af_graph_shows_the_bridge_and_where_it_listens(host, capsys):
     assert f"param host = '{host}'" in out and "param port = 9000" in out
     assert f"Foxglove on ws://{host}:9000" in out
     assert "param use_sim_time = True" in out
+
+
+def test_a_port_in_use_stops_the_bridge_with_exit_code_2_naming_it():
+    import subprocess
+
+    bridge = str(Path(sys.prefix) / "lib" / "af_bag" / "foxglove_bridge")
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        done = subprocess.run([bridge, "--ros-args", "-p", f"port:={port}"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert f"cannot serve Foxglove on 127.0.0.1:{port}" in done.stderr and "Traceback" not in done.stderr

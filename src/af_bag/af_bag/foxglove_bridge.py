@@ -62,13 +62,16 @@ class FoxgloveBridge(Node):
         self._latched: dict[str, list[bytes]] = {}  # transient-local topics: what a late client still gets
         self._resend: set[str] = set()
         self._lock = threading.Lock()  # on_subscribe runs on the server's thread
-        self.server = foxglove.start_server(
-            name="af mirror",
-            host=host,
-            port=port,
-            capabilities=[foxglove.Capability.Time],
-            server_listener=_listener(self),
-        )
+        try:
+            self.server = foxglove.start_server(
+                name="af mirror",
+                host=host,
+                port=port,
+                capabilities=[foxglove.Capability.Time],
+                server_listener=_listener(self),
+            )
+        except Exception as error:  # the SDK raises its own error for a port in use or an address not here
+            raise ValueError(f"cannot serve Foxglove on {host}:{port}: {error}") from None
         self.get_logger().info(f"Foxglove WebSocket server on ws://{host}:{self.server.port} serving {self.include!r}")
         self.discover()
         steady_timer(self, period, self.discover)
