@@ -512,10 +512,17 @@ def build_graph(config_path: Path | None, cli: dict[str, Any]) -> Graph:
     return Graph(config_path.resolve(), settings, viewpoints, nodes)
 
 
+CLOCKED_KINDS = frozenset({"sim", "camera", "transformer", "predictor", "recorder", "foxglove"})
+"""The node kinds whose own clock reaches what they publish (diagnostics, static frames, log times): they run on
+the sim's clock. A detector stamps its detections with its input's stamps and never reads its clock, so it is
+left on the wall clock: each node on sim time takes every /clock message (measured: 1.3 % -> 5.5 % of a core for
+an idle transformer with /clock at 32 Hz), and a graph has two detectors per observer."""
+
+
 def ros_native(settings: dict[str, Any], nodes: list[NodeSpec]) -> None:
-    """What makes the graph ROS-native, added to ``nodes`` (the sim last): every node on the sim's clock
-    (``use_sim_time``; the sim publishes ``/clock``) and, with ``foxglove`` (a port), the Foxglove bridge,
-    started before the sim so that it serves the graph from the first tick."""
+    """What makes the graph ROS-native, added to ``nodes`` (the sim last): the nodes of :data:`CLOCKED_KINDS` on
+    the sim's clock (``use_sim_time``; the sim publishes ``/clock``) and, with ``foxglove`` (a port), the Foxglove
+    bridge, started before the sim so that it serves the graph from the first tick."""
     port, host = settings["foxglove"], settings["foxglove_host"]
     if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
         raise ConfigError(
@@ -527,7 +534,8 @@ def ros_native(settings: dict[str, Any], nodes: list[NodeSpec]) -> None:
         bridge = NodeSpec(FIXED_NAMES["foxglove"], "foxglove", None, {"host": host, "port": port})
         nodes.insert(len(nodes) - 1, bridge)
     for node in nodes:
-        node.overrides["use_sim_time"] = True
+        if node.kind in CLOCKED_KINDS:
+            node.overrides["use_sim_time"] = True
 
 
 def foxglove_address(params: dict[str, Any]) -> str:
