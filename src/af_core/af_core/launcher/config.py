@@ -22,7 +22,7 @@ MAX_CONFIG_BYTES = 1 << 20
 """A parameter file is a few kB; a larger one is refused unread."""
 SOURCES = ("sim", "depth", "both")
 """Detector sources of a graph: ground truth, depth cameras, or both side by side (one detector of each)."""
-SINGLE_KINDS = ("sim", "transformer", "predictor", "recorder")
+SINGLE_KINDS = ("sim", "transformer", "predictor", "recorder", "foxglove")
 """Node kinds of which a graph has one, named as the nodes name themselves; per-observer nodes are
 ``camera_<k>``, ``detector_<k>`` and ``sim_detector_<k>`` with ``k`` as in the topic names (``detector_m90``)."""
 SECOND_PREDICTOR = "af_predictor_2"
@@ -46,6 +46,8 @@ LAUNCHER_DEFAULTS: dict[str, Any] = {
     "random_seed": True,
     "log_dir": "out/up",
     "view_period_s": 1.0,
+    "foxglove": 0,
+    "foxglove_host": topics.FOXGLOVE_HOST,
 }
 """The launcher's settings (``launcher: {ros__parameters: ...}``); the ``af up`` options override them."""
 
@@ -209,6 +211,13 @@ def settings(sections: dict[str, dict[str, Any]], cli: dict[str, Any]) -> dict[s
     beat = chosen["heartbeat_timeout_s"]
     if isinstance(beat, bool) or not isinstance(beat, (int, float)) or not 0 <= beat < float("inf"):
         raise ConfigError(f"launcher parameter 'heartbeat_timeout_s' must be a number >= 0 (0: off), got {beat!r}")
+    port, host = chosen["foxglove"], chosen["foxglove_host"]
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise ConfigError(
+            f"launcher parameter 'foxglove' must be a port 1..65535 (0: no Foxglove bridge), got {port!r}"
+        )
+    if not isinstance(host, str) or not host.strip():
+        raise ConfigError(f"launcher parameter 'foxglove_host' must be an address like 127.0.0.1, got {host!r}")
     return chosen
 
 
