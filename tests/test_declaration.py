@@ -11,9 +11,9 @@ from rclpy.executors import SingleThreadedExecutor
 
 from af_core.declaration import ParameterError, Topic, node_kinds
 from af_core.processes import wait_until
-from conftest import PYTHON
+from helpers import PYTHON
 
-KINDS = ("camera", "detector", "predictor", "recorder", "sim", "transformer")
+KINDS = ("camera", "detector", "foxglove", "predictor", "recorder", "sim", "transformer")
 
 
 def test_every_node_kind_is_registered_with_its_executable():
@@ -47,6 +47,9 @@ def test_the_declarations_load_without_ros_or_heavy_libraries():
         ("detector", "red_hsv", [0, 1, 2], "bad parameter 'red_hsv': must be 6 numbers per HSV band"),
         ("transformer", "viewpoints", [], "bad parameter 'viewpoints': must be at least one of the distinct"),
         ("recorder", "depth", 0, "bad parameter 'depth': must be >= 1, got 0"),
+        ("foxglove", "port", 70000, "bad parameter 'port': must be a port 0..65535, got 70000"),
+        ("foxglove", "host", " ", "bad parameter 'host': must be an address like 127.0.0.1"),
+        ("foxglove", "discovery_period", 0.0, "bad parameter 'discovery_period': must be a finite number > 0.0"),
     ],
 )
 def test_a_value_of_the_wrong_type_or_out_of_bounds_is_refused_naming_it(kind, name, value, message):
@@ -79,6 +82,13 @@ def test_topics_are_a_function_of_the_parameters():
     assert not records("/af/joint_states", "sensor_msgs/msg/JointState")
     assert not records("/af/observer_0/color/image_raw", "sensor_msgs/msg/Image")
     assert recorder.topics({"images": True}).records("/af/observer_0/color/image_raw", "sensor_msgs/msg/Image")
+    # The bridge subscribes by pattern too, images included, and says where it serves.
+    bridge = node_kinds()["foxglove"].topics({"port": 9000})
+    assert bridge.publishes == () and bridge.subscribes[0].type.endswith("to Foxglove on ws://127.0.0.1:9000")
+    assert bridge.records("/af/observer_0/color/image_raw", "sensor_msgs/msg/Image")
+    assert bridge.records("/tf_static", "tf2_msgs/msg/TFMessage") and not bridge.records(
+        "/clock", "rosgraph_msgs/msg/Clock"
+    )
 
 
 def _ros_type(kind) -> int:
@@ -103,9 +113,8 @@ def _call(node, executor, service_type, name: str, request):
 def _given(kind: str, tmp_path) -> dict:
     """What each kind needs to start (and to stay up while it is asked)."""
     if kind == "predictor":
-        from test_predictor_core import toy_model
-
         from af_predictor.modelfile import save_model
+        from helpers import toy_model
 
         path = tmp_path / "model.afm"
         save_model(toy_model(epochs=5, seeds=(7,))[0], path)
@@ -114,6 +123,7 @@ def _given(kind: str, tmp_path) -> dict:
         "sim": {"study": "single", "actions": "push", "objects": "vertical_cylinder", "start_delay": 60.0},
         "detector": {"source": "sim", "viewpoint_deg": -90},
         "recorder": {"output": str(tmp_path / "bag")},
+        "foxglove": {"port": 0},  # any free port: tests run side by side
     }
     return given.get(kind, {})
 

@@ -38,6 +38,8 @@ def _af(*args: str) -> subprocess.CompletedProcess:
             "launcher:\n  ros__parameters:\n    heartbeat_timeout_s: -1.0\n",
             "'heartbeat_timeout_s' must be a number >= 0",
         ),
+        ("launcher:\n  ros__parameters:\n    foxglove: true\n", "'foxglove' must be a port 1..65535"),
+        ("af_foxglove_bridge:\n  ros__parameters:\n    port: 70000\n", "bad parameter 'port': must be a port"),
     ],
 )
 def test_bad_config_is_refused_before_anything_starts(tmp_path, yaml_text, message):
@@ -146,3 +148,42 @@ def test_readiness_counts_the_subscriptions_each_node_declares_for_its_parameter
     assert need == 2
     # The sim waits for those and the recorder on what only it publishes, before its first trial.
     assert sim_waits["/af/world_state"] == 3 and sim_waits["/clock"] == 1 and sim_waits["/af/trial_events"] == 3
+
+
+def test_the_foxglove_bridge_starts_before_the_sim_and_is_awaited_like_the_recorder():
+    from af_core.launcher.graph import own_subscriptions, readiness
+
+    def needs(graph) -> tuple[dict, dict]:
+        sim = graph.sim.parameters
+        waits = dict(zip(sim.get("wait_for_topics", []), sim.get("wait_for_counts", []), strict=True))
+        return readiness(graph.nodes[:-1], own_subscriptions(graph.settings, graph.viewpoints)), waits
+
+    plain = launcher.build_graph(None, {"observers": "0"})
+    graph = launcher.build_graph(None, {"observers": "0", "foxglove": 9000, "foxglove_host": "127.0.0.2"})
+    assert [n.name for n in graph.nodes] == ["detector_0", "af_transformer", "af_foxglove_bridge", "sim_node"]
+    assert graph.nodes[2].parameters == {"host": "127.0.0.2", "port": 9000, "use_sim_time": True}
+    (need, waits), (plain_need, plain_waits) = needs(graph), needs(plain)
+    # It subscribes to what appears that its patterns choose, never to a topic named like the patterns.
+    assert need["/af/observer_0/detections"] == plain_need["/af/observer_0/detections"] + 1
+    assert not [topic for topic in need if "," in topic or "*" in topic]
+    # The sim waits for it on what only the sim publishes; /clock is not served.
+    assert waits["/af/world_state"] == plain_waits["/af/world_state"] + 1
+    assert waits["/tf"] == 1 and "/tf" not in plain_waits
+    assert waits.get("/clock") == plain_waits.get("/clock")
+
+
+def test_the_clocked_node_kinds_run_on_the_sim_clock_and_the_detectors_do_not(tmp_path):
+    model = tmp_path / "m.afm"
+    model.write_bytes(b"x")
+    options = {"observers": "0", "source": "both", "model": str(model), "record": str(tmp_path / "bag")}
+    graph = launcher.build_graph(None, {**options, "foxglove": 9000})
+    assert {n.name: n.parameters.get("use_sim_time", False) for n in graph.nodes} == {
+        "camera_0": True,
+        "sim_detector_0": False,  # stamps with its input's stamps: a /clock subscription would only cost
+        "detector_0": False,
+        "af_transformer": True,
+        "af_predictor": True,
+        "af_recorder": True,
+        "af_foxglove_bridge": True,
+        "sim_node": True,
+    }

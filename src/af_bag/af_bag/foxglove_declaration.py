@@ -10,6 +10,7 @@ from collections.abc import Callable
 from af_core import topics
 from af_core.declaration import Check, NodeKind, Parameter, Topic, Topics, Values, above
 
+
 def address(values: Values) -> str:
     """``ws://HOST:PORT`` of a bridge with these parameters."""
     return f"ws://{values['host']}:{values['port']}"
