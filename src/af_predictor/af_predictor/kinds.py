@@ -21,11 +21,9 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:  # numpy is imported where it is used: 'af train --help' reads the kinds' names from here
+    import numpy as np
 
-from af_frame.canonical import hand_centred, principal_rotation
-
-if TYPE_CHECKING:
     from af_predictor.dataset import Dataset, Record
 
 
@@ -72,6 +70,10 @@ def window_in(name: str, hand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The base window ``hand`` (W, 3) of kind ``name``'s base, in kind ``name``'s frame, and the rotation
     (3, 3) from the base frame into it (a displacement ``v`` of the base frame is ``rotation @ v`` there).
     Raises ``af_frame.FrameError`` (a ``ValueError``) where the window defines no such frame."""
+    import numpy as np
+
+    from af_frame.canonical import hand_centred, principal_rotation
+
     kind(name)
     hand = np.asarray(hand, dtype=float)
     if name == "hand-af":
@@ -87,12 +89,16 @@ def derive(record: Record, name: str) -> Record:
     base = kind(name).base
     if record.frame_kind != base:
         raise ValueError(f"a {name} record is made from a {base} window, got a {record.frame_kind} one")
+    import numpy as np
+
     hand, rotation = window_in(name, record.hand)
     return replace(record, frame_kind=name, hand=hand, effect=rotation @ np.asarray(record.effect, dtype=float))
 
 
 def rotate_about_z(vectors: np.ndarray, angles: np.ndarray) -> np.ndarray:
     """``vectors`` (N, ..., 3) each turned by its angle ``angles`` (N,) radians about z (counter-clockwise)."""
+    import numpy as np
+
     vectors = np.asarray(vectors, dtype=np.float64)
     shape = (len(angles),) + (1,) * (vectors.ndim - 2)
     c, s = np.cos(angles).reshape(shape), np.sin(angles).reshape(shape)
@@ -106,6 +112,8 @@ def augmented(data: Dataset, copies: int = AUGMENT_COPIES, seed: int = AUGMENT_S
     angle, object position and object type stay). Angles from ``numpy.random.default_rng(seed)``."""
     if copies < 1:
         raise ValueError(f"copies must be at least 1, got {copies}")
+    import numpy as np
+
     layout, n = data.layout, len(data)
     angles = np.random.default_rng(seed).uniform(0.0, 2.0 * np.pi, size=n * copies)
     X, Y = np.repeat(data.X, copies, axis=0), np.repeat(data.Y, copies, axis=0)
