@@ -138,7 +138,8 @@ class TransformerNode(Node):
         self._inputs.append(
             self.create_subscription(TrialEvent, topics.TRIAL_EVENTS, self._on_trial_event, reliable_qos(50))
         )
-        self.create_timer(EXPIRE_PERIOD_S, lambda: self._publish(self.assembler.expire(time.monotonic())))
+        # Expiry runs on monotonic time: a timer on the node clock would stand still with /clock (use_sim_time).
+        af_node.steady_timer(self, EXPIRE_PERIOD_S, lambda: self._publish(self.assembler.expire(time.monotonic())))
         self.report = CountReport(
             self,
             self.counts,

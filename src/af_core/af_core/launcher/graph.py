@@ -21,6 +21,12 @@ from af_core.launcher import config
 from af_core.launcher.config import ConfigError
 
 MAX_MODELS = 2
+CLOCKED_KINDS = frozenset({"sim", "camera", "transformer", "predictor", "recorder", "foxglove"})
+"""The node kinds whose own clock reaches what they publish (diagnostics, static frames, log times): they run on
+the sim's clock (``use_sim_time``; the sim publishes ``/clock``). A detector stamps its detections with its input's
+stamps and never reads its clock, so it is left on the wall clock: each node on sim time takes every /clock
+message (measured: 1.3 % -> 5.5 % of a core for an idle transformer with /clock at 32 Hz), and a graph has two
+detectors per observer."""
 
 
 @dataclass(frozen=True)
@@ -138,6 +144,10 @@ def _overrides(settings: dict[str, Any], viewpoints: list[int]) -> list[tuple[st
         if record.exists():
             raise ConfigError(f"record directory {record} exists: choose another or remove it")
         nodes.append((names["recorder"], "recorder", None, {"output": str(record.resolve())}))
+    if settings["foxglove"]:
+        # Started before the sim (last), so that it serves the graph from the first tick.
+        bridge = {"host": settings["foxglove_host"], "port": settings["foxglove"]}
+        nodes.append((names["foxglove"], "foxglove", None, bridge))
     return nodes
 
 
@@ -162,6 +172,8 @@ def _spec(sections: dict[str, dict[str, Any]], name: str, kind: str, viewpoint: 
     for key, params in sections.items():
         if "*" not in key and key.strip("/") == name:
             merged.update(params)
+    if kind in CLOCKED_KINDS:
+        overrides = {**overrides, "use_sim_time": True}
     declared = node_kinds()[kind].names()
     parameters = {k: v for k, v in {**merged, **overrides}.items() if k in declared}
     spec = NodeSpec(name, kind, viewpoint, overrides, parameters)
