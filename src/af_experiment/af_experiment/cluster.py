@@ -100,7 +100,7 @@ def open_cluster(workers: int | None, scheduler: str | None, dashboard: bool) ->
             with client:
                 found = client.scheduler_info()["workers"]
                 threads = sum(w.get("nthreads", 1) for w in found.values())
-                yield Cluster(client, f"the cluster at {scheduler}: {len(found)} workers, {threads} threads", False)
+                yield Cluster(client, f"the cluster at {scheduler}: {len(found)} workers, {threads} threads")
             return
         cluster = LocalCluster(
             n_workers=workers,
