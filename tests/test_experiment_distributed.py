@@ -187,3 +187,20 @@ def test_a_worker_shares_the_experiment_directory_only_when_it_reads_the_same_to
     assert not Storage(storage.out, "another run's token").shared()
     assert not Storage(str(tmp_path / "elsewhere"), storage.token).shared()  # another machine: no such file
     assert share(tmp_path).token != storage.token and not storage.shared()  # every run writes a fresh one
+
+
+def test_a_worker_that_does_not_share_the_directory_returns_the_bag_as_bytes(tmp_path, monkeypatch):
+    from test_experiment import FakeStages
+
+    from af_experiment.experiment import PROFILES, plan, with_overrides
+    from af_experiment.stages import share
+    from af_experiment.tasks import GraphJob, Storage, record_graph
+
+    monkeypatch.setattr("af_experiment.tasks.check_trials", lambda *args: None)
+    profile = with_overrides(PROFILES["quick"], train_trials=1, test_trials=1, seeds=(7,), observers=(0,))
+    out = tmp_path / "exp"
+    out.mkdir()
+    elsewhere = Storage(share(out).out, "the token of a directory this worker cannot see")
+    result = record_graph(GraphJob(profile, plan(profile).graphs[0], elsewhere, FakeStages().graph))
+    assert result.partial is None and set(result.files) == {"metadata.yaml", "bag_0.mcap"}
+    assert list(out.iterdir()) == [out / ".af-experiment-token"], "the worker wrote nothing under DIR"
