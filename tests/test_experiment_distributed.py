@@ -137,6 +137,15 @@ def test_a_dask_scheduler_and_two_dask_workers_give_the_same_results(reference, 
     for k in (1, 2):
         worker = [DASK, "worker", address, "--host", "127.0.0.1", "--nthreads", "1", "--no-dashboard"]
         processes.start(f"worker{k}", [*worker, "--name", f"w{k}"])
+    from distributed import Client
+
+    def listening() -> bool:
+        with socket.socket() as probe:
+            return probe.connect_ex(("127.0.0.1", port)) == 0
+
+    assert wait_until(listening, timeout=120), "the dask scheduler did not start"
+    with Client(address, timeout=30) as client:
+        client.wait_for_workers(2, timeout=120)
     out = tmp_path / "exp"
     text = _finish(subprocess.Popen(_experiment(out, "--scheduler", address), stdout=subprocess.PIPE, text=True))
     assert f"running on the cluster at {address}: 2 workers, 2 threads" in text, text[-3000:]
