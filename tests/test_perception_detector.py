@@ -174,7 +174,8 @@ def test_image_conversions_round_trip():
 
 
 def test_object_memory_recalls_the_last_visible_position_for_its_age():
-    from af_perception.detector import Detection, ObjectMemory
+    from af_perception.detection import Detection
+    from af_perception.detector import ObjectMemory
 
     memory = ObjectMemory(max_age_s=2.0)
     assert memory.recall(0.0) is None

@@ -42,7 +42,7 @@ def test_urdf_is_primitives_with_green_gripper_only():
 def test_a_world_leaves_no_files_behind(tmp_path, monkeypatch):
     # Every trial runner, renderer and sim node builds a World; each used to leave its URDF folder in /tmp.
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
-    with world.World(actions.START_JOINTS) as built:
+    with world.World(robot.START_JOINTS) as built:
         assert built.joint_names
     assert list(tmp_path.iterdir()) == []
 

@@ -40,8 +40,8 @@ from tf2_msgs.msg import TFMessage
 
 
 class CameraNode(Node):
-    def __init__(self):
-        super().__init__(CAMERA.node_name)
+    def __init__(self, name: str = CAMERA.node_name):
+        super().__init__(name)
         values = af_node.declare_parameters(self, CAMERA)
         viewpoint, downsample, study = values["viewpoint_deg"], values["downsample"], values["study"]
         setting, world_topic = values["setting"], values["world_state_topic"]

@@ -17,6 +17,7 @@ import numpy as np
 
 from af_perception import kernels
 from af_perception.camera import CameraModel
+from af_perception.detection import Detection
 from af_perception.geometry import Pose
 from af_perception.gripper import FreeSpace, GripperModel, find_wrist, fit_gripper
 from af_perception.names import GREEN_BANDS as GREEN_BANDS  # the detector's colours, from their home
@@ -51,32 +52,6 @@ class DetectorSettings:
     """Connected colour regions smaller than this are noise."""
     min_points: int = 3
     """Fewer back-projected points than this and the target counts as not visible."""
-
-
-@dataclass(frozen=True)
-class Detection:
-    """One target in one image: ``position`` (3,) in the EF (NaN when not ``visible``), blob ``pixels``,
-    ``points`` used, and the blob's pixel ``centroid`` (u, v) (NaN when there is no blob)."""
-
-    visible: bool
-    position: np.ndarray
-    pixels: int
-    points: int
-    centroid: tuple[float, float]
-    status: str = "ok"
-    """Why not visible ("no_blob", "no_depth", "occluded" for a cylinder cut off at both ends, and for the gripper
-    model "ambiguous", "no_wrist", "truncated", "too_few_points", "poor_fit"), or how
-    the position was found ("ok"; "model" for a gripper model fit)."""
-
-    @classmethod
-    def unseen(
-        cls,
-        pixels: int = 0,
-        centroid: tuple[float, float] = (math.nan, math.nan),
-        status: str = "no_blob",
-        points: int = 0,
-    ) -> Detection:
-        return cls(False, np.full(3, np.nan), pixels, points, centroid, status)
 
 
 class ObjectMemory:

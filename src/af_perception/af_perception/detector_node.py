@@ -23,16 +23,8 @@ from sensor_msgs.msg import CameraInfo, Image
 
 from af_core import node as af_node
 from af_msgs.msg import Detection, WorldState
-from af_perception import kernels
-from af_perception.detector import (
-    DetectorSettings,
-    ObjectMemory,
-    Target,
-    detect,
-)
 from af_perception.detector_declaration import DETECTOR
 from af_perception.geometry import Pose
-from af_perception.gripper import GripperModel
 from af_perception.ground_truth import ground_truth
 from af_perception.messages import (
     camera_from_info,
@@ -41,19 +33,11 @@ from af_perception.messages import (
     pose_from_message,
     pose_tuple,
 )
-from af_perception.scene import SimScene, object_prior
-from af_perception.shapes import ShapePrior
-from af_perception.thesis_detector import detect_thesis
+from af_perception.scene import SimScene
 
 PENDING = 10
 """Colour or depth images waiting for their partner (by stamp); older ones are dropped as unmatched."""
 LOG_PERIOD = 5.0
-
-
-def parse_bands(values: list[int]) -> tuple:
-    """HSV bands from a flat parameter ``[h, s, v, h, s, v, ...]`` (6 numbers per band, low then high; checked by
-    the declaration)."""
-    return tuple((tuple(values[i : i + 3]), tuple(values[i + 3 : i + 6])) for i in range(0, len(values), 6))
 
 
 def stamp_ns(stamp) -> int:
@@ -61,8 +45,8 @@ def stamp_ns(stamp) -> int:
 
 
 class DetectorNode(Node):
-    def __init__(self):
-        super().__init__(DETECTOR.node_name)
+    def __init__(self, name: str = DETECTOR.node_name):
+        super().__init__(name)
         values = af_node.declare_parameters(self, DETECTOR)
         vp = self.viewpoint = values["viewpoint_deg"]
         self.source, self.perception = values["source"], values["perception"]
@@ -70,24 +54,12 @@ class DetectorNode(Node):
         info_topic, out_topic = values["camera_info_topic"], values["detections_topic"]
         world_topic, self.frame_id = values["world_state_topic"], values["frame_id"]
         pose_text, self.pose_topic = values["camera_pose"], values["camera_pose_topic"]
-        red, green = parse_bands(values["red_hsv"]), parse_bands(values["green_hsv"])
-        self.shape = values["object_shape"]
-        radius, length = values["object_radius"], values["object_length"]
-        hand_offset, hand_model = values["hand_offset"], values["hand_model"]
-        wrist, use_wrist = parse_bands(values["wrist_hsv"]), values["hand_wrist"]
         self.depth_scale = values["depth_scale"]
         self.tolerance_ns = int(values["sync_tolerance"] * 1e9)
-        self.study, setting = values["study"], values["setting"]
-        settings_min = values["min_blob_pixels"]
-        fixed_prior = ShapePrior(self.shape, radius, length) if self.shape not in ("auto", "none") else ShapePrior()
-        self.settings = DetectorSettings(min_blob_pixels=settings_min)
-        model = GripperModel() if hand_model else None
-        wrist_bands = wrist if hand_model and use_wrist else ()
-        self.hand_target = Target("hand", green, ShapePrior(offset=hand_offset), gripper=model, wrist_bands=wrist_bands)
-        self.object_target = Target("object", red, fixed_prior)
+        self.shape, setting = values["object_shape"], values["setting"]
         self.geometry = None
         if self.source == "sim" or not pose_text.strip():
-            with SimScene(self.study, setting) as scene:
+            with SimScene(values["study"], setting) as scene:
                 self.geometry = scene.geometry
             self.camera_pose = self.geometry.optical_in_observer()
         if pose_text.strip():
@@ -95,9 +67,11 @@ class DetectorNode(Node):
                 self.camera_pose = Pose.from_xyz_quaternion([float(v) for v in pose_text.split()])
             except ValueError as error:
                 raise ValueError(f"camera_pose: {error}") from None
-        self.memory, self.memory_trial = ObjectMemory(values["object_memory"]), 0
-        if self.source == "depth" and self.perception == "model":
-            kernels.warm_up()  # compiled (or loaded) now, not on the first image of a lockstep tick
+        self.depth_source = None
+        if self.source == "depth":
+            from af_perception.depth_source import DepthSource  # OpenCV and numba: only the depth detector's
+
+            self.depth_source = DepthSource(values)
         self.drops: Counter[str] = Counter()
         self._last_log: dict[str, float] = {}
         self.published = 0
@@ -230,24 +204,11 @@ class DetectorNode(Node):
                     "frames with holes are counted invalid_depth)"
                 )
         world = self.world.get(stamp_ns(color_msg.header.stamp))
-        target = self.object_target
-        if self.shape == "auto" and world is not None:
-            try:
-                target = Target("object", target.bands, object_prior(world.object_type, self.study))
-            except ValueError as error:
-                self.drop("unknown_object", str(error))
         tick, trial = (world.tick, world.trial_id) if world is not None else (0, 0)
-        if trial != self.memory_trial:
-            self.memory.forget()
-            self.memory_trial = trial
+        object_type = world.object_type if world is not None else None
         now_s = stamp_ns(color_msg.header.stamp) * 1e-9
-        targets = (self.hand_target, target)
-        if self.perception == "thesis":
-            found = detect_thesis(rgb, depth, self.camera, camera_pose, targets, self.settings)
-        else:
-            found = detect(rgb, depth, self.camera, camera_pose, targets, self.settings, self.memory.recall(now_s))
-            self.memory.update(now_s, found["object"])
-        self.publish(color_msg.header.stamp, found["hand"], found["object"], tick, trial)
+        hand, obj = self.depth_source.detect(rgb, depth, self.camera, camera_pose, object_type, trial, now_s, self.drop)
+        self.publish(color_msg.header.stamp, hand, obj, tick, trial)
 
     def publish_ground_truth(self, msg: WorldState) -> None:
         hand, _ = pose_tuple(msg.gripper_pose)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from af_perception.detector import Detection
+from af_perception.detection import Detection
 from af_perception.geometry import ObserverGeometry
 
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import CameraInfo, Image
 
 from af_msgs.msg import Detection
@@ -41,9 +40,10 @@ def image_to_numpy(msg: Image) -> np.ndarray:
             f"{msg.encoding} image {msg.width}x{msg.height} needs step >= {row_bytes} and step*height bytes of "
             f"data, got step {msg.step} and {len(msg.data)} bytes"
         )
-    rows = np.frombuffer(bytes(msg.data), np.uint8).reshape(msg.height, msg.step)[:, :row_bytes]
-    array = rows.copy().view(dtype).astype(dtype.newbyteorder("="), copy=False)
-    return array.reshape(msg.height, msg.width, channels) if channels > 1 else array.reshape(msg.height, msg.width)
+    # Straight from the message's buffer, one copy (the array owns its pixels, native byte order, writeable).
+    rows = np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.step)[:, :row_bytes]
+    pixels = rows.view(dtype).astype(dtype.newbyteorder("="))
+    return pixels.reshape(msg.height, msg.width, channels) if channels > 1 else pixels.reshape(msg.height, msg.width)
 
 
 def numpy_to_image(array: np.ndarray, encoding: str, stamp, frame_id: str) -> Image:
@@ -90,7 +90,7 @@ def camera_from_info(msg: CameraInfo, near: float = 0.1, far: float = 5.0) -> Ca
 def detection_message(
     stamp, frame_id: str, viewpoint_deg: int, source: str, hand, obj, tick: int = 0, trial_id: int = 0
 ):
-    """``af_msgs/Detection`` from two :class:`af_perception.detector.Detection` results (hand, object).
+    """``af_msgs/Detection`` from two :class:`af_perception.detection.Detection` results (hand, object).
 
     A target that is not visible keeps NaN coordinates and its blob pixel count; nothing is invented for it.
     """
@@ -114,6 +114,8 @@ def pose_tuple(pose) -> tuple[np.ndarray, np.ndarray]:
 
 def pose_message(pose: Pose, stamp, frame_id: str) -> PoseStamped:
     """A :class:`Pose` (a frame's pose in ``frame_id``) as ``geometry_msgs/PoseStamped``."""
+    from scipy.spatial.transform import Rotation  # only the cameras publish poses: not for the detectors' start-up
+
     msg = PoseStamped()
     msg.header.stamp, msg.header.frame_id = stamp, frame_id
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in pose.position)

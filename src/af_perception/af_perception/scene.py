@@ -7,17 +7,20 @@ poses it from a world state (joint positions and object pose) and reads the acto
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from af_core.topics import ACTOR_VIEWPOINT
 from af_perception.geometry import ObserverGeometry, Pose, quaternion_to_matrix
-from af_perception.shapes import ShapePrior
 from af_sim import robot
-from af_sim.actions import START_JOINTS
 from af_sim.bullet import pybullet
-from af_sim.trial import placement_centre
+from af_sim.placement import placement_centre
+from af_sim.robot import START_JOINTS
 from af_sim.world import TABLE_TOP_Z, World, object_spec
+
+if TYPE_CHECKING:
+    from af_perception.shapes import ShapePrior
 
 HIDDEN_POSE = ((0.0, 0.0, -1.0), (0.0, 0.0, 0.0, 1.0))
 """Where objects not shown wait: under the floor. af_sim parks them on it behind the robot, where the far
@@ -26,7 +29,7 @@ observers see them (a red speck that the detector would take for the object when
 
 def viewpoint_pivot(study: str = "multi", setting: str | None = None) -> np.ndarray:
     """The pivot of the viewpoints (3,), world m: on af_sim's table top where ``study`` sets its objects in
-    ``setting`` (:func:`af_sim.trial.placement_centre`: multi fixed (0.516, 0), multi variable and single
+    ``setting`` (:func:`af_sim.placement.placement_centre`: multi fixed (0.516, 0), multi variable and single
     (0.47, 0)).
 
     The observers thus stand around the objects, and each sees them where the actor's head camera does. Turned
@@ -37,6 +40,8 @@ def viewpoint_pivot(study: str = "multi", setting: str | None = None) -> np.ndar
 
 def object_prior(object_type: str, study: str = "multi") -> ShapePrior:
     """The detector's shape prior for af_sim's object ``object_type`` (its kind, radius and length)."""
+    from af_perception.shapes import ShapePrior  # the numba kernels: not for the scene's other readers
+
     spec = object_spec(object_type, study)
     return ShapePrior(spec.name, spec.radius, spec.length)
 

@@ -21,7 +21,8 @@ import cv2
 import numpy as np
 
 from af_perception.camera import KINECT_WIDTH, CameraModel
-from af_perception.detector import Detection, DetectorSettings, HsvBand, Target, check_images, hsv_mask
+from af_perception.detection import Detection
+from af_perception.detector import DetectorSettings, HsvBand, Target, check_images, hsv_mask
 from af_perception.geometry import Pose
 
 THESIS_DOWNSAMPLE = 8

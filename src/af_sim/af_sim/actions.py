@@ -52,6 +52,7 @@ from scipy.spatial.transform import Rotation
 
 from af_sim import robot
 from af_sim.bullet import pybullet
+from af_sim.robot import START_JOINTS
 from af_sim.world import TABLE_TOP_Z, World
 
 APPROACH_RADIUS = 0.06
@@ -126,26 +127,6 @@ comes to rest at P2 (it leaves again at once, towards P3, and fingers commanded 
 closing when it moves on)."""
 GRIPPER_ANGLE_DEG = {"vertical_cylinder": 90.0, "sphere": 160.0, "horizontal_cylinder": 160.0}
 """Gripper angle of grasp actions per object, degrees: 90 approaches horizontally, 180 would point down."""
-
-START_JOINTS: dict[str, float] = {
-    "torso_yaw": 0.0,
-    "torso_pitch": 0.0,
-    "left_shoulder_pitch": 0.2,
-    "left_shoulder_roll": 0.15,
-    "left_shoulder_yaw": 0.0,
-    "left_elbow": -2.3,
-    "left_wrist_yaw": 0.0,
-    "left_wrist_pitch": 0.6,
-    "left_wrist_roll": 0.0,
-    "right_shoulder_pitch": 0.0,
-    "right_shoulder_roll": -0.15,
-    "right_shoulder_yaw": 0.0,
-    "right_elbow": -0.3,
-    "right_wrist_yaw": 0.0,
-    "right_wrist_pitch": 0.0,
-    "right_wrist_roll": 0.0,
-}
-"""The fixed start configuration (P0), rad; fingers start open for grasp actions and closed otherwise."""
 
 
 def p1_direction(angle_deg: float) -> np.ndarray:

@@ -101,6 +101,26 @@ BASE_LINK = "base_link"
 HEAD_CAMERA_LINK = "head_camera"
 HEAD_CAMERA_OPTICAL_LINK = "head_camera_optical"
 
+START_JOINTS: dict[str, float] = {
+    "torso_yaw": 0.0,
+    "torso_pitch": 0.0,
+    "left_shoulder_pitch": 0.2,
+    "left_shoulder_roll": 0.15,
+    "left_shoulder_yaw": 0.0,
+    "left_elbow": -2.3,
+    "left_wrist_yaw": 0.0,
+    "left_wrist_pitch": 0.6,
+    "left_wrist_roll": 0.0,
+    "right_shoulder_pitch": 0.0,
+    "right_shoulder_roll": -0.15,
+    "right_shoulder_yaw": 0.0,
+    "right_elbow": -0.3,
+    "right_wrist_yaw": 0.0,
+    "right_wrist_pitch": 0.0,
+    "right_wrist_roll": 0.0,
+}
+"""The fixed start configuration (P0), rad; fingers start open for grasp actions and closed otherwise."""
+
 JOINT_LIMITS: dict[str, tuple[float, float]] = {
     "torso_yaw": (-0.6, 0.6),
     "torso_pitch": (-0.1, 0.5),

@@ -30,11 +30,9 @@ from scipy.spatial.transform import Rotation
 
 from af_sim import actions, robot
 from af_sim.names import SETTINGS, STUDY_ACTIONS, STUDY_OBJECTS
+from af_sim.placement import DISC_CENTRE, FIXED_POSITION, TrialInputError, check_choice
 from af_sim.world import PHYSICS_RATE, World, object_spec, resting_height
 
-FIXED_POSITION = {"single": (0.47, 0.0), "multi": (0.516, 0.0)}
-"""Fixed-setting object position (x, y) per study, m; z is the object's resting height."""
-DISC_CENTRE = (0.47, 0.0)
 DISC_RADIUS = 0.07
 """The variable setting samples the object position uniformly in this horizontal disc, m."""
 WORKSPACE_RADIUS = 0.10
@@ -52,10 +50,6 @@ REST_ANGLE = 0.01
 """rad."""
 GRASP_FORCE = 40.0
 """Largest force the grasp constraint applies, N."""
-
-
-class TrialInputError(ValueError):
-    """A trial input outside what the studies define; the message names the accepted values."""
 
 
 @dataclass(frozen=True)
@@ -83,21 +77,6 @@ def default_setting(study: str, action: str) -> str:
     return "fixed"
 
 
-def _choice(kind: str, value: str, accepted: tuple[str, ...], context: str = "") -> None:
-    if value not in accepted:
-        raise TrialInputError(f"unknown {kind} {value!r}{context}: expected one of {', '.join(accepted)}")
-
-
-def placement_centre(study: str, setting: str | None = None) -> tuple[float, float]:
-    """Where ``study`` sets its objects in ``setting`` (x, y), m: the fixed position, or the centre of the
-    variable disc. ``setting`` None or "": the study's fixed position (the single study fixes push and poke and
-    varies the grasps about the same point)."""
-    _choice("study", study, tuple(STUDY_ACTIONS))
-    if setting:
-        _choice("setting", setting, SETTINGS)
-    return DISC_CENTRE if setting == "variable" else FIXED_POSITION[study]
-
-
 def make_trial_spec(
     action: str,
     object_type: str,
@@ -113,13 +92,13 @@ def make_trial_spec(
 
     ``position`` is (x, y) or (x, y, z) in metres; z defaults to the object's resting height.
     """
-    _choice("study", study, tuple(STUDY_ACTIONS))
-    _choice("action", action, STUDY_ACTIONS[study], f" in the {study}-object study")
-    _choice("object", object_type, STUDY_OBJECTS[study], f" in the {study}-object study")
+    check_choice("study", study, tuple(STUDY_ACTIONS))
+    check_choice("action", action, STUDY_ACTIONS[study], f" in the {study}-object study")
+    check_choice("object", object_type, STUDY_OBJECTS[study], f" in the {study}-object study")
     derived = default_setting(study, action)
     if setting is None:
         setting = derived
-    _choice("setting", setting, SETTINGS)
+    check_choice("setting", setting, SETTINGS)
     if study == "single" and setting != derived:
         raise TrialInputError(
             f"setting {setting!r} does not exist for {action} in the single-object study: push and poke use the "
@@ -272,7 +251,7 @@ class TrialExecution:
         self.samples: list[Sample] = []
         self._fingers = robot.finger_joints(actions.ARM)
         # Everything the arm plan does not move holds its start position.
-        self._hold = {n: actions.START_JOINTS.get(n, 0.0) for n in world.joint_names if n not in actions.IK_JOINTS}
+        self._hold = {n: robot.START_JOINTS.get(n, 0.0) for n in world.joint_names if n not in actions.IK_JOINTS}
         self._steps = 0
 
     @property
@@ -380,7 +359,7 @@ class TrialRunner:
     """Runs trials in one reusable pybullet world; close it (or use ``with``) to free the client."""
 
     def __init__(self):
-        self.world = World(actions.START_JOINTS)
+        self.world = World(robot.START_JOINTS)
 
     def close(self) -> None:
         self.world.close()
