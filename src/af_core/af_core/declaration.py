@@ -144,6 +144,9 @@ class NodeKind:
     parameters: tuple[Parameter, ...]
     topics_of: Callable[[Values], Topics] = field(repr=False)
     """The node's topics from its full parameter values (:meth:`resolve`)."""
+    node_class: str = ""
+    """``module:Class`` of the rclpy node, made with its node name as the only argument, for a node kind that
+    runs in a container with others (:mod:`af_core.container`); empty: only in its own executable."""
 
     def path(self) -> Path:
         """Where ``./dev setup`` installs the executable (``ros2 run`` looks there too)."""

@@ -71,19 +71,30 @@ def run(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> i
     Started by a launcher (``af_core.lifeline``), the node stops when the launcher is gone and beats every
     ``HEARTBEAT_PERIOD_S`` from its executor.
     """
+    return run_nodes([node_factory], args)
+
+
+def run_nodes(node_factories: Sequence[Callable[[], Any]], args: Sequence[str] | None = None) -> int:
+    """:func:`run` for several nodes in one process (a container): made in turn, spun by one executor, one
+    heartbeat for all, destroyed newest first; the exit code is the largest of theirs."""
     held = lifeline.hold()  # first: a launcher gone during start-up stops us too
     ros_env.configure()
     import rclpy
     from rclpy.exceptions import ParameterException
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     rclpy.init(args=list(sys.argv if args is None else args))
-    node = None
+    nodes: list[Any] = []
+    executor = None
     try:
-        node = node_factory()
+        for factory in node_factories:
+            nodes.append(factory())
         if held is not None:  # beats from the executor: a stopped or stuck executor stops beating
-            node.create_timer(lifeline.HEARTBEAT_PERIOD_S, held.beat)
-        rclpy.spin(node)
+            nodes[0].create_timer(lifeline.HEARTBEAT_PERIOD_S, held.beat)
+        executor = SingleThreadedExecutor()
+        for node in nodes:
+            executor.add_node(node)
+        executor.spin()
     except (ValueError, ParameterException) as error:
         # Bad parameters (a wrong value, or an override of the wrong type) end start-up with one line.
         print(f"error: {error}", file=sys.stderr)
@@ -96,7 +107,10 @@ def run(node_factory: Callable[[], Any], args: Sequence[str] | None = None) -> i
         if rclpy.ok() or "context is not valid" not in str(error):
             raise
     finally:
-        if node is not None:
+        if executor is not None:
+            executor.shutdown()
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
-    return int(getattr(node, "exit_code", 0))  # a node whose work failed (a recording) says so after its clean-up
+    # A node whose work failed (a recording) says so after its clean-up.
+    return max((int(getattr(node, "exit_code", 0)) for node in nodes), default=0)

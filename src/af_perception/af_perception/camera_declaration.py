@@ -35,6 +35,7 @@ CAMERA = NodeKind(
     package="af_perception",
     executable="camera_node",
     node_name="camera_node",
+    node_class="af_perception.camera_node:CameraNode",
     parameters=(
         Parameter("viewpoint_deg", int, 0, "Observer viewpoint, degrees (multiple of 30).", VIEWPOINT),
         Parameter(

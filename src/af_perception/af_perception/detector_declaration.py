@@ -45,6 +45,7 @@ DETECTOR = NodeKind(
     package="af_perception",
     executable="detector_node",
     node_name="detector_node",
+    node_class="af_perception.detector_node:DetectorNode",
     parameters=(
         Parameter("viewpoint_deg", int, 0, "Observer viewpoint, degrees (names the topics and the frame).", VIEWPOINT),
         Parameter("source", str, "depth", "depth: colour blobs in RGB-D images; sim: ground truth.", one_of(*SOURCES)),

@@ -28,6 +28,8 @@ SINGLE_KINDS = ("sim", "transformer", "predictor", "recorder")
 SECOND_PREDICTOR = "af_predictor_2"
 """The node name of the second model's predictor (``af up --model AF --model EF``); both publish on each
 observer's ``prediction`` topic, and the messages say their frame kind."""
+COMPOSE = ("none", "observer")
+"""Processes of a graph: one per node, or one per observer for its camera and detectors (a container)."""
 PER_OBSERVER = {"camera": "camera", "detector": "detector", "sim_detector": "detector"}
 """Name prefix of the per-observer nodes and their kind."""
 
@@ -46,6 +48,7 @@ LAUNCHER_DEFAULTS: dict[str, Any] = {
     "random_seed": True,
     "log_dir": "out/up",
     "view_period_s": 1.0,
+    "compose": "none",
 }
 """The launcher's settings (``launcher: {ros__parameters: ...}``); the ``af up`` options override them."""
 
@@ -198,6 +201,9 @@ def settings(sections: dict[str, dict[str, Any]], cli: dict[str, Any]) -> dict[s
     chosen.update({k: v for k, v in cli.items() if v is not None})
     if chosen["on_node_exit"] not in ("restart", "stop"):
         raise ConfigError(f"launcher parameter 'on_node_exit' must be restart or stop, got {chosen['on_node_exit']!r}")
+    if chosen["compose"] not in COMPOSE:
+        choices = ", ".join(COMPOSE)
+        raise ConfigError(f"launcher parameter 'compose' must be one of {choices}, got {chosen['compose']!r}")
     if chosen["source"] not in SOURCES:
         raise ConfigError(f"launcher parameter 'source' must be one of {', '.join(SOURCES)}, got {chosen['source']!r}")
     for name in ("trials", "max_restarts"):

@@ -10,6 +10,7 @@ Nothing here imports rclpy: ``af graph`` and the validation run without ROS.
 from __future__ import annotations
 
 import random
+import sys
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,18 +52,58 @@ class NodeSpec:
         return self.declaration.topics(self.parameters)
 
 
+CONTAINER_MODULE = "af_core.container"
+COMPOSABLE_KINDS = ("camera", "detector")
+"""Node kinds that ``compose: observer`` runs together, per observer, in one process."""
+
+
+@dataclass(frozen=True)
+class ProcessSpec:
+    """One process of the graph: a node in its own executable, or a container of several nodes of one observer
+    (separate rclpy nodes spun by one executor, :mod:`af_core.container`), supervised as one."""
+
+    name: str
+    nodes: tuple[NodeSpec, ...]
+
+    @property
+    def container(self) -> bool:
+        return len(self.nodes) > 1
+
+    def argv(self, config_path: Path, override_paths: list[Path]) -> list[str]:
+        """The command line, with each node's own parameter file (``override_paths``, as ``nodes``) after the
+        configuration; a container's nodes name themselves, so it has no ``__node`` remap."""
+        if not self.container:
+            return self.nodes[0].argv(config_path, override_paths[0])
+        members = [f"{node.kind}:{node.name}" for node in self.nodes]
+        files = [arg for path in (config_path, *override_paths) for arg in ("--params-file", str(path))]
+        return [sys.executable, "-m", CONTAINER_MODULE, *members, "--ros-args", *files]
+
+
 @dataclass(frozen=True)
 class Graph:
-    """A validated configuration: the launcher's settings and the nodes in start order (the sim last)."""
+    """A validated configuration: the launcher's settings, the nodes in start order (the sim last) and the
+    processes that run them (``launcher: compose``)."""
 
     config_path: Path
     settings: dict[str, Any]
     viewpoints: list[int]
     nodes: list[NodeSpec]
+    processes: list[ProcessSpec] = field(default_factory=list)
 
     @property
     def sim(self) -> NodeSpec:
         return self.nodes[-1]
+
+
+def processes(nodes: list[NodeSpec], compose: str) -> list[ProcessSpec]:
+    """The processes of ``nodes`` (start order kept, a container where its first node stands): one per node with
+    ``compose: none``; with ``observer`` the cameras and detectors of each observer share one, ``observer_<k>``."""
+    groups: dict[str, list[NodeSpec]] = {}
+    for node in nodes:
+        together = compose == "observer" and node.kind in COMPOSABLE_KINDS and node.viewpoint is not None
+        key = f"observer_{config.observer_suffix(node.viewpoint)}" if together else node.name
+        groups.setdefault(key, []).append(node)
+    return [ProcessSpec(key if len(group) > 1 else group[0].name, tuple(group)) for key, group in groups.items()]
 
 
 def own_subscriptions(settings: dict[str, Any], viewpoints: list[int]) -> dict[str, int]:
@@ -192,16 +233,25 @@ def build_graph(config_path: Path | None, cli: dict[str, Any]) -> Graph:
     if awaited:
         sim.update(wait_for_topics=[t for t, _ in awaited], wait_for_counts=[n for _, n in awaited])
     nodes.append(_spec(sections, draft.name, "sim", None, sim))
-    return Graph(config_path.resolve(), settings, viewpoints, nodes)
+    return Graph(config_path.resolve(), settings, viewpoints, nodes, processes(nodes, settings["compose"]))
 
 
 def describe(graph: Graph) -> str:
     """``af graph``: every node with its executable, parameters and topics."""
     lines = [f"config: {graph.config_path}", f"observers: {graph.viewpoints}; source: {graph.settings['source']}"]
-    lines.append(f"launcher: on_node_exit={graph.settings['on_node_exit']}, grace_s={graph.settings['grace_s']}")
+    lines.append(
+        f"launcher: on_node_exit={graph.settings['on_node_exit']}, grace_s={graph.settings['grace_s']}, "
+        f"compose={graph.settings['compose']}"
+    )
+    host = {node.name: process for process in graph.processes for node in process.nodes}
+    for process in graph.processes:
+        if process.container:
+            names = ", ".join(node.name for node in process.nodes)
+            lines.append(f"process {process.name} (python -m {CONTAINER_MODULE}): {names}")
     for node in graph.nodes:
         lines.append("")
-        lines.append(f"{node.name}  ({node.kind}: {node.executable})")
+        where = f", in process {host[node.name].name}" if host[node.name].container else ""
+        lines.append(f"{node.name}  ({node.kind}: {node.executable}{where})")
         for key in sorted(node.parameters):
             lines.append(f"  param {key} = {node.parameters[key]!r}")
         node_topics = node.topics()

@@ -1,8 +1,9 @@
 """Running a graph: start its nodes until it is ready, supervise them, shut them down.
 
 :func:`run_graph` does the three in turn on one :class:`GraphRun`, the state of the running graph. Every node
-runs in its own process (:class:`af_core.processes.ProcessGroup`), restarted or the graph stopped as its
-:func:`node_policy` says; the sim starts last, once every other node's subscriptions have matched.
+runs in its own process, or with the other nodes of its observer in a container (``launcher: compose``;
+:class:`af_core.processes.ProcessGroup`), restarted or the graph stopped as its :func:`process_policy` says;
+the sim starts last, once every other node's subscriptions have matched.
 """
 
 from __future__ import annotations
@@ -10,12 +11,12 @@ from __future__ import annotations
 import os
 import signal
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from af_core.launcher.console import Console
-from af_core.launcher.graph import Graph, NodeSpec, own_subscriptions, readiness
+from af_core.launcher.graph import Graph, NodeSpec, ProcessSpec, own_subscriptions, readiness
 from af_core.launcher.live import LiveWatch
 from af_core.processes import ManagedProcess, Policy, ProcessGroup, exit_reason
 
@@ -59,9 +60,20 @@ def node_policy(node: NodeSpec, settings: dict[str, Any]) -> Policy:
     )
 
 
-def why_not(node: NodeSpec, process: ManagedProcess) -> str:
-    """Why ``process``, running ``node``, is not started again."""
-    if node.kind == "recorder":
+def process_policy(spec: ProcessSpec, settings: dict[str, Any]) -> Policy:
+    """How the launcher supervises the process ``spec``: its node's :func:`node_policy`; a container's nodes share
+    one (restarted together, as often as the strictest of them allows)."""
+    policies = [node_policy(node, settings) for node in spec.nodes]
+    return replace(
+        policies[0],
+        respawn=min(p.respawn for p in policies),
+        done_on_success=any(p.done_on_success for p in policies),
+    )
+
+
+def why_not(spec: ProcessSpec, process: ManagedProcess) -> str:
+    """Why ``process``, running ``spec``, is not started again."""
+    if any(node.kind == "recorder" for node in spec.nodes):
         return f"{process.name} is never restarted (a recording cannot be continued)"
     if not process.policy.respawn:
         return "on_node_exit=stop"
@@ -97,12 +109,13 @@ class GraphRun:
     def out(self) -> Path:
         return Path(self.graph.settings["log_dir"])
 
-    def start(self, node: NodeSpec) -> None:
-        argv = node.argv(self.graph.config_path, write_overrides(node, self.out / "params"))
-        process = self.group.start(
-            node.name, argv, echo=self.console.node_line, policy=node_policy(node, self.graph.settings)
-        )
-        self.console.say(f"[launcher] started {node.name} (pid {process.pid})")
+    def start(self, spec: ProcessSpec) -> None:
+        overrides = [write_overrides(node, self.out / "params") for node in spec.nodes]
+        argv = spec.argv(self.graph.config_path, overrides)
+        policy = process_policy(spec, self.graph.settings)
+        process = self.group.start(spec.name, argv, echo=self.console.node_line, policy=policy)
+        members = f" ({', '.join(node.name for node in spec.nodes)})" if spec.container else ""
+        self.console.say(f"[launcher] started {spec.name}{members} (pid {process.pid})")
 
     def exit_code(self, codes: dict[str, int]) -> int:
         """The graph's exit code from the nodes' (``codes``), naming each node that did not end cleanly."""
@@ -118,10 +131,10 @@ def start_until_ready(run: GraphRun) -> bool:
     """Start every node but the sim, wait until their subscriptions (and the launcher's) have matched, then start
     the sim; False when a stop was requested or the graph did not come up."""
     graph = run.graph
-    for node in graph.nodes[:-1]:
+    for spec in graph.processes[:-1]:
         if run.stop_signal:
             return False
-        run.start(node)
+        run.start(spec)
     need = readiness(graph.nodes[:-1], own_subscriptions(graph.settings, graph.viewpoints))
     startup = StartupProgress(graph.settings["ready_timeout_s"])
     while not run.stop_signal:
@@ -129,7 +142,7 @@ def start_until_ready(run: GraphRun) -> bool:
         matched = sum(min(run.watch.subscribers(t), n) for t, n in need.items())
         if matched == sum(need.values()):
             run.console.say(f"[launcher] graph ready in {time.monotonic() - run.began:.1f} s; starting the sim")
-            run.start(graph.sim)
+            run.start(graph.processes[-1])
             return True
         if startup.stalled(matched, time.monotonic()) or any(not p.running() for p in run.group.processes):
             break
@@ -145,7 +158,7 @@ def start_until_ready(run: GraphRun) -> bool:
 def supervise(run: GraphRun) -> None:
     """Show the graph live and handle nodes that end or hang, until a stop is requested, the sim's schedule is done
     or a node that may not be restarted ended."""
-    by_name = {node.name: node for node in run.graph.nodes}
+    by_name = {spec.name: spec for spec in run.graph.processes}
     last_view = 0.0
     warned: set[str] = set()
     while not run.stop_signal:
