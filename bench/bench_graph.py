@@ -12,7 +12,9 @@ without the graph. Printed: view-ticks per second for both, the graph's start-up
 their ratio (goal >= 0.75). With ``--json`` the last line is one JSON object with ``graph_view_ticks_per_s``,
 ``bare_view_ticks_per_s`` and ``ratio``.
 
-    .venv/bin/python bench/bench_graph.py [--trials 1] [--objects sphere] [--processes 2] [--json]
+Also printed: the graph's CPU seconds by process kind (sampled from its processes every second).
+
+    .venv/bin/python bench/bench_graph.py [--trials 1] [--objects sphere] [--processes 2] [--compose observer] [--json]
 """
 
 from __future__ import annotations
@@ -25,10 +27,12 @@ import re
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
 import numpy as np
+import psutil
 
 from af_core import ros_env, topics
 from af_experiment.experiment import (
@@ -49,17 +53,58 @@ START_DELAY_S = 2.0
 """The sim node's wait between its schedule line and the first tick (``start_delay`` in graph_config)."""
 
 
-def run_graph(stage: GraphStage, profile, out: Path) -> dict[str, float]:
-    """Run ``stage``'s graph with ``af up --record``; returns its wall, start-up and running seconds, ticks and
-    missing frames, from the sim node's log lines."""
+def process_kind(process: psutil.Process) -> str:
+    """What a process of the graph runs, for the CPU table: its node kind, ``sim_detector`` for a simulator-source
+    detector, or ``container`` (an observer's nodes in one process)."""
+    line = " ".join(process.cmdline())
+    if "af_core.container" in line:
+        return "container"
+    match = re.search(r"__node:=(\w+)", line)
+    name = match.group(1) if match else "?"
+    return "sim_detector" if name.startswith("sim_detector") else re.sub(r"_(m?\d+)$", "", name)
+
+
+def cpu_by_kind(launcher: subprocess.Popen) -> tuple[dict[int, tuple[str, float]], threading.Event]:
+    """Sample the CPU seconds (user + system) of ``launcher``'s children every second until the returned event is
+    set; the dictionary maps each child's PID to its kind and last sampled CPU seconds."""
+    seen: dict[int, tuple[str, float]] = {}
+    stop = threading.Event()
+
+    def sample() -> None:
+        while not stop.wait(1.0):
+            try:
+                children = psutil.Process(launcher.pid).children()
+            except psutil.NoSuchProcess:
+                return
+            for child in children:
+                try:
+                    times = child.cpu_times()
+                    kind = seen[child.pid][0] if child.pid in seen else process_kind(child)
+                    seen[child.pid] = (kind, times.user + times.system)
+                except psutil.Error:
+                    continue
+
+    threading.Thread(target=sample, daemon=True).start()
+    return seen, stop
+
+
+def run_graph(stage: GraphStage, profile, out: Path, compose: str) -> dict:
+    """Run ``stage``'s graph with ``af up --record`` (``launcher: compose`` as given); returns its wall, start-up
+    and running seconds, ticks and missing frames, from the sim node's log lines, and its processes' CPU seconds
+    by kind (sampled each second: the last second of each process is missed)."""
     config = out / "graph.yaml"
-    config.write_text(graph_config(profile, stage, out / "logs"))
+    text = graph_config(profile, stage, out / "logs")
+    section = "launcher:\n  ros__parameters:\n"
+    config.write_text(text.replace(section, f"{section}    compose: {compose}\n", 1))
     bag, log = out / "bag", out / "af_up.log"
     with ros_env.reserve_domain() as domain, log.open("w") as sink:
         env = ros_env.configure(dict(os.environ, ROS_DOMAIN_ID=str(domain)))
         began = time.time()
-        code = subprocess.run([AF, "up", str(config), "--record", str(bag)], stdout=sink, stderr=subprocess.STDOUT,
-                              env=env, check=False).returncode  # fmt: skip
+        launcher = subprocess.Popen([AF, "up", str(config), "--record", str(bag)], stdout=sink,
+                                    stderr=subprocess.STDOUT, env=env)  # fmt: skip
+        seen, stop = cpu_by_kind(launcher)
+        code = launcher.wait()
+        stop.set()
         wall = time.time() - began
     if code != 0:
         raise SystemExit(f"bench_graph: 'af up' failed with exit code {code}; log: {log}")
@@ -74,6 +119,8 @@ def run_graph(stage: GraphStage, profile, out: Path) -> dict[str, float]:
         "ticks": int(counts["ticks"]),
         "missing_frames": int(counts["missing"]),
         "bag": str(bag),
+        "cpu_s": {kind: sum(cpu for k, cpu in seen.values() if k == kind) for kind in {k for k, _ in seen.values()}},
+        "processes": len(seen),
     }
 
 
@@ -137,6 +184,8 @@ def main() -> int:
     parser.add_argument("--objects", default="sphere", help="comma-separated objects of the multi study")
     parser.add_argument("--processes", type=int, default=os.cpu_count() or 1,
                         help="processes for the bare render and detect (default: this machine's cores)")  # fmt: skip
+    parser.add_argument("--compose", choices=("none", "observer"), default="observer",
+                        help="launcher setting compose: per node or per observer (default observer)")  # fmt: skip
     parser.add_argument("--keep", type=Path, help="keep the graph's bag and log in this directory")
     parser.add_argument("--json", action="store_true", help="end with one JSON object of the figures")
     args = parser.parse_args()
@@ -147,11 +196,12 @@ def main() -> int:
     stage = GraphStage(MULTI_FIXED, "test", 0, observers, args.trials, 1, SOURCES)
     trials = args.trials * profile.combinations(MULTI_FIXED)
     print(f"graph: {trials} trials, {len(observers)} observers, sources {', '.join(SOURCES)}, "
-          f"{DEPTH_PERCEPTION} detector, {DEPTH_SENSOR} sensor; bare: {args.processes} processes")  # fmt: skip
+          f"{DEPTH_PERCEPTION} detector, {DEPTH_SENSOR} sensor, compose {args.compose}; "
+          f"bare: {args.processes} processes")  # fmt: skip
     with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
         out = args.keep or Path(tmp)
         out.mkdir(parents=True, exist_ok=True)
-        graph = run_graph(stage, profile, out)
+        graph = run_graph(stage, profile, out, args.compose)
         states = world_states(Path(graph["bag"]))
     if len(states) != graph["ticks"]:
         print(f"warning: the bag holds {len(states)} world states of trials, the sim node counted {graph['ticks']}")
@@ -160,6 +210,10 @@ def main() -> int:
     print(f"graph: {graph['ticks']} ticks x {len(observers)} views in {graph['running_s']:.1f} s running "
           f"({graph['start_up_s']:.1f} s start-up, {graph['wall_s']:.1f} s wall): {graph_rate:.1f} view-ticks/s; "
           f"missing frames {graph['missing_frames']}")  # fmt: skip
+    total = sum(graph["cpu_s"].values())
+    print(f"graph CPU: {total:.0f} s in {graph['processes']} processes, by kind (s, share):")
+    for kind, cpu in sorted(graph["cpu_s"].items(), key=lambda item: -item[1]):
+        print(f"  {kind:<14} {cpu:8.1f}  {cpu / max(total, 1e-9):5.1%}")
     print(f"bare:  {len(states)} ticks x {len(observers)} views, {args.processes} processes: {bare:.1f} view-ticks/s")
     print(f"ratio graph / bare: {graph_rate / bare:.2f} (goal >= 0.75)")
     if args.json:
@@ -171,6 +225,8 @@ def main() -> int:
             "missing_frames": graph["missing_frames"],
             "trials": trials,
             "processes": args.processes,
+            "compose": args.compose,
+            "graph_cpu_s": {kind: round(cpu, 1) for kind, cpu in graph["cpu_s"].items()},
         }
         print(json.dumps(figures))
     return 0

@@ -65,6 +65,7 @@ def write_config(path: Path, observers, on_node_exit: str, realtime: float = 1.0
     observers: {list(observers)}
     on_node_exit: {on_node_exit}
     grace_s: 3.0
+    compose: none
 {extra}sim_node:
   ros__parameters:
     study: single

@@ -15,7 +15,7 @@ launcher:  # the launcher's own settings (no node has this name; ROS ignores it)
     random_seed: true       # draw the sim's seed at start-up (a new random sequence of trials every time)
     trials: 0               # trials per action and object, then stop the graph; 0: run until Ctrl-C
     log_dir: out/up         # logs/<node>.log and params/<node>.yaml
-    compose: none           # none: a process per node; observer: each observer's camera and detectors in one
+    compose: observer       # observer: each observer's camera and detectors in one process; none: one per node
 
 sim_node:
   ros__parameters:

@@ -48,7 +48,7 @@ LAUNCHER_DEFAULTS: dict[str, Any] = {
     "random_seed": True,
     "log_dir": "out/up",
     "view_period_s": 1.0,
-    "compose": "none",
+    "compose": "observer",
 }
 """The launcher's settings (``launcher: {ros__parameters: ...}``); the ``af up`` options override them."""
 
