@@ -106,9 +106,11 @@ def run_graph(stage: GraphStage, profile, out: Path, compose: str) -> dict:
         code = launcher.wait()
         stop.set()
         wall = time.time() - began
-    if code != 0:
-        raise SystemExit(f"bench_graph: 'af up' failed with exit code {code}; log: {log}")
     lines = [m for m in map(_SIM_LINE.search, log.read_text().splitlines()) if m]
+    if code != 0 and not any(_DONE.search(m["text"]) for m in lines):
+        raise SystemExit(f"bench_graph: 'af up' failed with exit code {code}; log: {log}")
+    if code != 0:  # the schedule ran: its figures stand; a node that overran its grace at the stop is said
+        print(f"warning: 'af up' ended with exit code {code} after the schedule (log: {log})")
     scheduled = next(float(m["stamp"]) for m in lines if "lockstep with cameras" in m["text"])
     finished = next((float(m["stamp"]), _DONE.search(m["text"])) for m in lines if _DONE.search(m["text"]))
     done_at, counts = finished
