@@ -25,8 +25,6 @@ from af_core import node as af_node
 from af_core import stamps
 from af_core.sync import StampSynchroniser
 from af_msgs.msg import Detection, WorldState
-from af_perception import kernels
-from af_perception.detector import DetectorSettings
 from af_perception.detector_declaration import DETECTOR
 from af_perception.geometry import Pose
 from af_perception.ground_truth import ground_truth
@@ -37,9 +35,7 @@ from af_perception.messages import (
     pose_from_message,
     pose_tuple,
 )
-from af_perception.observer_detector import ObserverDetector, hand_target
 from af_perception.scene import SimScene
-from af_perception.shapes import ShapePrior
 
 PENDING = 10
 """Colour or depth images waiting for their partner (by stamp); older ones are dropped as unmatched."""
@@ -53,8 +49,8 @@ def parse_bands(values: list[int]) -> tuple:
 
 
 class DetectorNode(Node):
-    def __init__(self):
-        super().__init__(DETECTOR.node_name)
+    def __init__(self, name: str = DETECTOR.node_name):
+        super().__init__(name)
         values = af_node.declare_parameters(self, DETECTOR)
         vp = self.viewpoint = values["viewpoint_deg"]
         self.source, self.perception = values["source"], values["perception"]
@@ -62,13 +58,13 @@ class DetectorNode(Node):
         info_topic, out_topic = values["camera_info_topic"], values["detections_topic"]
         world_topic, self.frame_id = values["world_state_topic"], values["frame_id"]
         pose_text, self.pose_topic = values["camera_pose"], values["camera_pose_topic"]
+        self.depth_scale = values["depth_scale"]
+        self.tolerance_ns = int(values["sync_tolerance"] * 1e9)
         red, green = parse_bands(values["red_hsv"]), parse_bands(values["green_hsv"])
         self.shape = values["object_shape"]
         radius, length = values["object_radius"], values["object_length"]
         hand_offset, hand_model = values["hand_offset"], values["hand_model"]
         wrist, use_wrist = parse_bands(values["wrist_hsv"]), values["hand_wrist"]
-        self.depth_scale = values["depth_scale"]
-        self.tolerance_ns = int(values["sync_tolerance"] * 1e9)
         self.study, setting = values["study"], values["setting"]
         settings_min = values["min_blob_pixels"]
         self.geometry = None
@@ -81,19 +77,25 @@ class DetectorNode(Node):
                 self.camera_pose = Pose.from_xyz_quaternion([float(v) for v in pose_text.split()])
             except ValueError as error:
                 raise ValueError(f"camera_pose: {error}") from None
-        memory_s = values["object_memory"]
-        shapes = {"auto": None, "none": ShapePrior()}
-        self.detector = ObserverDetector(
-            self.study,
-            self.perception,
-            hand_target(green, model=hand_model, wrist=use_wrist, wrist_bands=wrist, offset=hand_offset),
-            red,
-            shapes[self.shape] if self.shape in shapes else ShapePrior(self.shape, radius, length),
-            DetectorSettings(min_blob_pixels=settings_min),
-            memory_s,
-        )
-        if self.source == "depth" and self.perception == "model":
-            kernels.warm_up()  # compiled (or loaded) now, not on the first image of a lockstep tick
+        self.detector = None
+        if self.source == "depth":  # OpenCV, numba and the gripper model: the depth detector's alone
+            from af_perception import kernels
+            from af_perception.detector import DetectorSettings
+            from af_perception.observer_detector import ObserverDetector, hand_target
+            from af_perception.shapes import ShapePrior
+
+            shapes = {"auto": None, "none": ShapePrior()}
+            self.detector = ObserverDetector(
+                self.study,
+                self.perception,
+                hand_target(green, model=hand_model, wrist=use_wrist, wrist_bands=wrist, offset=hand_offset),
+                red,
+                shapes[self.shape] if self.shape in shapes else ShapePrior(self.shape, radius, length),
+                DetectorSettings(min_blob_pixels=settings_min),
+                values["object_memory"],
+            )
+            if self.perception == "model":
+                kernels.warm_up()  # compiled (or loaded) now, not on the first image of a lockstep tick
         self.drops: Counter[str] = Counter()
         self._last_log: dict[str, float] = {}
         self.published = 0

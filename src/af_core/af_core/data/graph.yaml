@@ -17,6 +17,7 @@ launcher:  # the launcher's own settings (no node has this name; ROS ignores it)
     log_dir: out/up         # logs/<node>.log and params/<node>.yaml
     foxglove: 0             # serve the graph to the Foxglove app on this WebSocket port (af up --foxglove); 0: off
     foxglove_host: 127.0.0.1  # the address it binds: this machine only; any other is your choice (--foxglove-host)
+    compose: observer       # observer: each observer's camera and detectors in one process; none: one per node
 
 sim_node:
   ros__parameters:
