@@ -41,7 +41,7 @@ from af_experiment.stages import run_stages
 from af_predictor.dataset import encode
 from af_predictor.modelfile import load_model
 from af_predictor.predict import member_outputs
-from helpers import AF, MINI, recorded_windows
+from helpers import AF, MINI, FakeStages, InProcess, recorded_windows
 
 
 def test_every_profile_plans_unique_trial_ids_training_from_the_actor_and_tests_from_every_observer():
@@ -133,67 +133,6 @@ def test_a_graph_that_did_not_come_up_is_started_once_more(tmp_path, monkeypatch
         run_stages(experiment("bad", Flaky([launcher.EXIT_STARTUP] * 2)), client, retries=0, say=lines.append)
     with pytest.raises(ExperimentError, match="exit code 1"):
         run_stages(experiment("other", Flaky([1])), client, retries=0, say=lines.append)
-
-
-class InProcess:
-    """A test double that tasks on the in-process cluster share with the test: Dask pickles a task's function and
-    arguments even there, and this one unpickles as the very object (found again by its key)."""
-
-    _objects: dict[int, InProcess] = {}
-
-    def __init__(self) -> None:
-        InProcess._objects[id(self)] = self
-
-    def __reduce__(self):
-        return (_in_process, (id(self),))
-
-
-def _in_process(key: int) -> InProcess:
-    return InProcess._objects[key]
-
-
-class FakeStages(InProcess):
-    """Runners for Experiment that write what a graph and the model commands would, each output unique to its
-    call (a re-recorded bag differs from the first), and can be told to stop halfway like an interrupted stage."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.calls: list[str] = []
-        self.recordings = 0  # over every run: a bag recorded again never has the bytes of an earlier one
-        self.interrupt_next = False
-        self.failures: dict[str, int] = {}  # stage: how many of its next runs fail
-
-    def _output(self, argv: list[str]) -> Path:
-        return Path(argv[argv.index("--record" if argv[0] == "up" else "--out") + 1])
-
-    def graph(self, argv: list[str], log: Path, on_line=None) -> int:
-        bag = self._output(argv)
-        self.calls.append(Path(argv[1]).stem)  # the stage's parameter file, graphs/<stage>.yaml
-        bag.mkdir(parents=True)
-        (bag / "metadata.yaml").write_text(f"call: {len(self.calls)}\n")  # what a recorder writes first
-        if self.interrupt_next:
-            self.interrupt_next = False
-            raise Interrupted("SIGINT during 'af up'")
-        self.recordings += 1
-        (bag / "bag_0.mcap").write_bytes(b"trials %d" % self.recordings)
-        if self.failures.get(self.calls[-1], 0):  # af up's exit code when its recorder failed (a full disk)
-            self.failures[self.calls[-1]] -= 1
-            return 1
-        return 0
-
-    def trainer(self, argvs: list[list[str]], log: Path) -> int:
-        """A study's models trained together: one ``train`` call per model, in one go."""
-        return max(self.model(argv, log) for argv in argvs)
-
-    def model(self, argv: list[str], log: Path) -> int:
-        out = self._output(argv)
-        self.calls.append(f"{argv[0]} {out.name}")
-        if argv[0] == "train":
-            out.write_bytes(b"model %d" % len(self.calls))
-        else:
-            out.mkdir(parents=True, exist_ok=True)
-            (out / "results.json").write_text(json.dumps({"call": len(self.calls)}))
-        return 0
 
 
 @pytest.fixture

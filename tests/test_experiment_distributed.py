@@ -199,11 +199,10 @@ def test_a_worker_shares_the_experiment_directory_only_when_it_reads_the_same_to
 
 
 def test_a_worker_that_does_not_share_the_directory_returns_the_bag_as_bytes(tmp_path, monkeypatch):
-    from test_experiment import FakeStages
-
     from af_experiment.experiment import PROFILES, plan, with_overrides
     from af_experiment.stages import share
     from af_experiment.tasks import GraphJob, Storage, record_graph
+    from helpers import FakeStages
 
     monkeypatch.setattr("af_experiment.tasks.check_trials", lambda *args: None)
     profile = with_overrides(PROFILES["quick"], train_trials=1, test_trials=1, seeds=(7,), observers=(0,))

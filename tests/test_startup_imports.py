@@ -4,7 +4,7 @@ sim use; a graph's start-up pays each import once per process."""
 
 import subprocess
 
-from conftest import PYTHON
+from helpers import PYTHON
 
 HEAVY = ("cv2", "numba", "scipy.interpolate", "scipy.optimize", "af_perception.render", "af_sim.actions")
 
