@@ -140,8 +140,11 @@ class LiveWatch:
         self.first_prediction = self.first_prediction or time.monotonic()
         self.state.on_prediction(viewpoint, int(msg.trial_id), msg.frame_kind, msg.action, float(msg.confidence))
 
-    def subscribers(self, topic: str) -> int:
-        return self.node.count_subscribers(topic)
+    def subscribers(self, topic: str, nodes: frozenset[str]) -> int:
+        """Subscriptions to ``topic`` of the nodes named ``nodes`` and of this watch node: another program's
+        subscriber (a probe, a user's tool) must not make the graph look ready before its own nodes are."""
+        ours = nodes | {self.node.get_name()}
+        return sum(info.node_name in ours for info in self.node.get_subscriptions_info_by_topic(topic))
 
     def spin(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds

@@ -136,10 +136,11 @@ def start_until_ready(run: GraphRun) -> bool:
             return False
         run.start(spec)
     need = readiness(graph.nodes[:-1], own_subscriptions(graph.settings, graph.viewpoints))
+    names = frozenset(node.name for node in graph.nodes)
     startup = StartupProgress(graph.settings["ready_timeout_s"])
     while not run.stop_signal:
         run.watch.spin(0.1)
-        matched = sum(min(run.watch.subscribers(t), n) for t, n in need.items())
+        matched = sum(min(run.watch.subscribers(t, names), n) for t, n in need.items())
         if matched == sum(need.values()):
             run.console.say(f"[launcher] graph ready in {time.monotonic() - run.began:.1f} s; starting the sim")
             run.start(graph.processes[-1])
@@ -148,7 +149,7 @@ def start_until_ready(run: GraphRun) -> bool:
             break
     if run.stop_signal:
         return False
-    missing = [t for t, n in need.items() if run.watch.subscribers(t) < n]
+    missing = [t for t, n in need.items() if run.watch.subscribers(t, names) < n]
     dead = [f"{p.name} ({exit_reason(p.popen.returncode)})" for p in run.group.processes if not p.running()]
     run.console.say(f"[launcher] the graph did not come up: missing subscribers on {missing[:4]}; dead {dead}")
     run.startup_failed = True
