@@ -143,8 +143,7 @@ def render_and_detect(args: tuple[list, tuple[int, ...], str, str, bool]) -> tup
     """Render and detect ``states`` from every observer as the camera and depth detector nodes do; returns the
     views done and the seconds they took (the scene's construction not counted, as the graph's start-up is not)."""
     from af_perception import camera as camera_model
-    from af_perception.detector import ObjectMemory, detect
-    from af_perception.pipeline import detection_targets
+    from af_perception.observer_detector import ObserverDetector, hand_target
     from af_perception.render import Renderer
     from af_perception.scene import SimScene
     from af_perception.sensor import measure, sensor_rng
@@ -153,20 +152,15 @@ def render_and_detect(args: tuple[list, tuple[int, ...], str, str, bool]) -> tup
     with SimScene(study, setting) as scene:
         camera = camera_model.kinect(camera_model.DEFAULT_DOWNSAMPLE)
         renderer = Renderer(scene.client, camera)
-        targets = {}
-        memories = {vp: ObjectMemory() for vp in observers}
+        detectors = {vp: ObserverDetector(study, hand=hand_target(model=hand_model)) for vp in observers}
         began = time.perf_counter()
         for tick, (names, positions, object_type, pose) in enumerate(states):
             scene.apply(names, positions, object_type, pose)
-            if object_type not in targets:
-                targets[object_type] = detection_targets(object_type, study, hand_model=hand_model)
             for vp in observers:
                 in_world, in_observer = scene.camera_poses(vp)
                 image = renderer.render(in_world)
                 depth = measure(image.depth, camera, DEPTH_SENSOR, sensor_rng(0, 0, tick, vp))
-                found = detect(image.rgb, depth, camera, in_observer, targets[object_type],
-                               last_object=memories[vp].recall(0.1 * tick))  # fmt: skip
-                memories[vp].update(0.1 * tick, found["object"])
+                detectors[vp].detect(image.rgb, depth, camera, in_observer, 0.1 * tick, object_type=object_type)
         return len(states) * len(observers), time.perf_counter() - began
 
 
