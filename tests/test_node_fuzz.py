@@ -201,7 +201,27 @@ def test_the_depth_detector_takes_any_images_camera_info_and_pose(ros):
 
     check()
     assert sum(node.drops.values()) > 0  # the fuzzed inputs were counted, not silently used
-    assert published  # and the agreeing ones were detected in
+    # Still working: a well-formed frame (agreeing images, intrinsics and pose of one fresh stamp) is detected
+    # in. Drawn examples alone do not show it: none of the 40 may happen to agree on all four.
+    from builtin_interfaces.msg import Time
+    from sensor_msgs.msg import Image
+
+    stamp = Time(sec=2_000_000_000, nanosec=5)
+    height, width = 12, 16
+    color = Image(height=height, width=width, encoding="rgb8", step=width * 3, data=bytes(height * width * 3))
+    depth = Image(height=height, width=width, encoding="32FC1", step=width * 4,
+                  data=np.full(height * width, 1.5, dtype="<f4").tobytes())  # fmt: skip
+    info = CameraInfo(height=height, width=width, k=[20.0, 0.0, width / 2, 0.0, 20.0, height / 2, 0.0, 0.0, 1.0])
+    pose = PoseStamped()
+    pose.pose.position.x, pose.pose.position.z, pose.pose.orientation.w = 1.0, 1.2, 1.0
+    for msg in (color, depth, info, pose):
+        msg.header.stamp = stamp
+    published.clear()
+    node.on_info(info)
+    node.on_pose(pose)
+    node.on_color(color)
+    node.on_depth(depth)
+    assert [p.header.stamp for p in published][-1:] == [stamp]
 
 
 @pytest.mark.parametrize("ros", [{"viewpoint_deg": 30, "source": "sim"}], indirect=True)
