@@ -114,3 +114,19 @@ def test_repair_keeps_every_readable_message_of_a_truncated_file(tmp_path, fract
         ids = [msg.trial_id for _, msg, _ in reader.read_messages(bag, f"/af/smoke/{name}")]
         assert ids == list(range(len(ids)))
     assert repair.repair(bag).files[0].status == "complete"
+
+
+def test_a_sequence_number_past_32_bits_is_written_as_its_low_32_bits(tmp_path):
+    """DDS counts a publisher's messages in 64 bits, an mcap message in 32: the counter wraps instead of failing the
+    recording (the node fuzz test found a recorder that stopped on the first such number)."""
+    from mcap.reader import make_reader
+
+    bag = tmp_path / "wrap"
+    with BagWriter(bag) as writer:
+        writer.add_topic("/af/smoke/detection", "af_msgs/msg/Detection")
+        data = serialize_message(sample_messages(0, 0)["detection"])
+        for sequence in (2**32 - 1, 2**32 + 5, 2**64 - 1):
+            writer.write("/af/smoke/detection", data, 1_000, sequence=sequence)
+    with (bag / "wrap_0.mcap").open("rb") as stream:
+        sequences = [message.sequence for _, _, message in make_reader(stream).iter_messages()]
+    assert sequences == [2**32 - 1, 5, 2**32 - 1]

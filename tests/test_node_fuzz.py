@@ -8,6 +8,7 @@ well-formed message, so that "never raises" is not won by a node that swallowed 
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import math
 
@@ -114,20 +115,30 @@ def agreeing_frame(stamp) -> st.SearchStrategy:
     return draw()
 
 
-@pytest.fixture
-def ros(ros_domain, request):
-    """rclpy's default context initialised in this process with the parameters the test passes (indirect),
-    in the test's domain on the loopback profile; shut down at teardown."""
+@contextlib.contextmanager
+def initialised(domain: int, parameters: dict):
+    """rclpy's default context initialised in this process with ``parameters`` (node parameters for every node
+    made in it), in ``domain`` on the loopback profile; yields a list the test appends its nodes to, destroyed and
+    the context shut down at the end."""
     import rclpy
 
     ros_env.configure()
-    parameters = [arg for name, value in request.param.items() for arg in ("-p", f"{name}:={value}")]
-    rclpy.init(args=["fuzz", "--ros-args", *parameters], domain_id=ros_domain)
+    args = [arg for name, value in parameters.items() for arg in ("-p", f"{name}:={value}")]
+    rclpy.init(args=["fuzz", "--ros-args", *args], domain_id=domain)
     nodes = []
-    yield nodes
-    for node in nodes:
-        node.destroy_node()
-    rclpy.shutdown()
+    try:
+        yield nodes
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.shutdown()
+
+
+@pytest.fixture
+def ros(ros_domain, request):
+    """:func:`initialised` with the parameters the test passes (indirect)."""
+    with initialised(ros_domain, request.param) as nodes:
+        yield nodes
 
 
 def stamp_strategy():
@@ -281,6 +292,110 @@ def test_the_sim_takes_any_acknowledgement(ros):
 
     check()
     assert node.acknowledged[30]
+
+
+@pytest.fixture(scope="module")
+def toy_model_file(tmp_path_factory):
+    from af_predictor.modelfile import save_model
+    from helpers import toy_model
+
+    model, data = toy_model(epochs=50, seeds=(7,))
+    return save_model(model, tmp_path_factory.mktemp("model") / "toy.afmodel"), data
+
+
+def test_the_predictor_takes_any_window(ros_domain, toy_model_file):
+    import torch
+    from geometry_msgs.msg import Point
+
+    from af_msgs.msg import FrameWindow
+    from af_predictor.node import PredictorNode
+
+    path, data = toy_model_file
+    point = message(Point)
+    finite = st.builds(Point, x=st.floats(-2, 2), y=st.floats(-2, 2), z=st.floats(-2, 2))
+    with initialised(ros_domain, {"model_path": path, "viewpoints": "[0, 90]", "summary_period_s": 60.0}) as nodes:
+        node = PredictorNode()
+        nodes.append(node)
+        # The node flushes denormal floats to zero process-wide (af_predictor.model.configure_torch), under which
+        # hypothesis cannot draw the subnormal floats the strategies include; the network runs either way.
+        torch.set_flush_denormal(False)
+        published = []
+        for publisher in node._prediction_publishers.values():
+            publisher.publish = published.append
+
+        @FUZZ
+        @given(
+            viewpoint=st.sampled_from([0, 90]),
+            window=message(
+                FrameWindow,
+                frame_kind=st.sampled_from(["ef", "af", "", "EF", "ef\0"]),
+                source=st.sampled_from(["sim", "depth", "", "simulator"]),
+                object_type=st.sampled_from(["vertical_cylinder", "sphere", "", "x" * 40]),
+                # the model's length (5) with finite points reaches the network; any other length or value not
+                hand=st.one_of(st.lists(finite, min_size=5, max_size=5), st.lists(point, max_size=12)),
+            ),
+        )
+        def check(viewpoint, window):
+            node._on_window(viewpoint, window)
+
+        check()
+        rejected = sum(n for reason, n in node.counts.items() if reason != "predictions_published")
+        assert rejected > 0  # what it could not use was counted
+        # Still working: a training window of the toy model is predicted.
+        published.clear()
+        window = FrameWindow(
+            trial_id=1, viewpoint_deg=0, frame_kind="ef", source="sim", object_type="vertical_cylinder"
+        )
+        window.hand = [Point(x=float(x), y=float(y), z=float(z)) for x, y, z in data.training().X[0, :15].reshape(5, 3)]
+        node._on_window(0, window)
+        assert len(published) == 1 and math.isfinite(published[0].angle_deg)
+
+
+@pytest.mark.parametrize("ros", [{"split_on_trial": True, "discovery_period": 60.0}], indirect=True)
+def test_the_recorder_takes_any_bytes_on_its_topics(ros, tmp_path):
+    """The recorder records bytes as they come; the trial events it decodes (to split its files) may be any bytes,
+    with any sequence numbers and stamps: each message is kept or counted, and the bag is complete."""
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
+
+    from af_bag import metadata as bag_metadata
+    from af_bag.recorder_node import RecorderNode
+    from af_msgs.msg import TrialEvent
+
+    node = RecorderNode([Parameter("output", value=str(tmp_path / "bag"))])
+    ros.append(node)
+    source = node.create_publisher(TrialEvent, topics.TRIAL_EVENTS, 10)  # so that discovery subscribes to it
+    node.discover()
+    assert topics.TRIAL_EVENTS in node._recorded
+    callback = node._recorded[topics.TRIAL_EVENTS].callback
+    submitted = [0]
+    start = TrialEvent(event=TrialEvent.START, trial_id=1, study="multi", setting="fixed", sample_period=0.1)
+
+    @FUZZ
+    @given(
+        data=st.one_of(st.binary(max_size=160), message(TrialEvent).map(serialize_message)),
+        sequence=st.integers(0, 2**64 - 1),
+        stamps=st.tuples(st.integers(0, 2**63 - 1), st.integers(0, 2**63 - 1)),
+    )
+    def check(data, sequence, stamps):
+        info = {"publication_sequence_number": sequence, "source_timestamp": stamps[0], "received_timestamp": stamps[1]}
+        callback(data, info)
+        submitted[0] += 1
+
+    check()
+    for sequence in (1, 2):  # still working: two trial starts, two more files
+        callback(serialize_message(start), {"publication_sequence_number": sequence, "source_timestamp": 1,
+                                            "received_timestamp": 1})  # fmt: skip
+        submitted[0] += 1
+    node.destroy_publisher(source)
+    node.destroy_node()
+    summary = node.summary
+    assert summary is not None and not summary.failed
+    dropped = sum(summary.dropped.values()) + sum(summary.malformed.values())
+    assert summary.recorded + dropped == submitted[0]
+    assert summary.malformed[topics.TRIAL_EVENTS] > 0  # garbage on the trial topic was counted, not written
+    written = bag_metadata.read(tmp_path / "bag")
+    assert written.message_count == summary.recorded and len(written.files) >= 2
 
 
 def test_the_strategies_draw_what_they_claim():

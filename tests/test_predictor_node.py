@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import re
+import time
 from functools import partial
 
 import numpy as np
@@ -143,3 +144,70 @@ def test_node_exits_with_code_2_naming_a_bad_model_or_parameter(processes, tmp_p
     assert wait_until(lambda: not process.running(), timeout=60)
     assert process.popen.returncode == 2, process.log_tail()
     assert message in process.log_tail()
+
+
+SLOW_SUBSCRIBER = """
+import sys, time
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from af_msgs.msg import Prediction
+
+rclpy.init()
+node = rclpy.create_node("slow_subscriber")
+taken = [0]
+
+def slow(msg):
+    taken[0] += 1
+    print(f"taken {taken[0]}", flush=True)
+    time.sleep(0.5)  # a consumer that cannot keep up (a GUI, a logger on a slow disk)
+
+node.create_subscription(Prediction, sys.argv[1], slow, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+try:
+    rclpy.spin(node)
+except KeyboardInterrupt:
+    pass
+"""
+
+
+def test_a_slow_subscriber_holds_back_neither_the_predictor_nor_its_other_subscribers(
+    processes, rclpy_context, model_and_data, tmp_path
+):
+    """The predictions are reliable with a bounded history (keep last): a subscriber that takes 0.5 s a message
+    loses the oldest ones it has not taken, while the predictor publishes at the rate the windows come and a
+    subscriber that keeps up receives every prediction."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from af_msgs.msg import FrameWindow, Prediction
+
+    model, data = model_and_data
+    path = save_model(model, tmp_path / "toy.afmodel")
+    topic = topics.observer_topic(0, "prediction")
+    predictor = processes.start("predictor", node_argv(path, "viewpoints:=[0]", "window_source:=model"))
+    slow = processes.start("slow_subscriber", [PYTHON, "-c", SLOW_SUBSCRIBER, topic])
+    node, executor = probe_node(rclpy_context, "predictor_fast")
+    received: list[int] = []
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    windows = node.create_publisher(FrameWindow, topics.observer_topic(0, "window"), qos)
+    predictions = node.create_subscription(Prediction, topic, lambda msg: received.append(msg.trial_id), qos)
+    spin = partial(spin_until, executor)
+    # Both subscribers of the predictions matched (the predictor's publisher counts them), and the window topic.
+    assert spin(lambda: windows.get_subscription_count() > 0 and node.count_subscribers(topic) == 2, 60), (
+        predictor.log_tail() + slow.log_tail()
+    )
+    train = data.training()
+    push = train.X[train.action == "push"][0, :15].reshape(5, 3)
+    sent = 150
+    began = time.monotonic()
+    for trial in range(1, sent + 1):
+        windows.publish(window_message(trial, 0, push))
+        spin(lambda: False, 0.02)  # 50 windows a second, about what twelve observers give at the sim's rate
+    assert spin(lambda: len(received) >= sent, 60), (len(received), predictor.log_tail())
+    took = time.monotonic() - began
+    assert sorted(received) == list(range(1, sent + 1))  # every prediction, once
+    taken = [int(line.split()[1]) for line in slow.log_path.read_text().split("\n") if line.startswith("taken ")]
+    # The slow one took at most one message in 0.5 s while the fast one had them all: it was behind, not in step.
+    assert taken and max(taken) <= took / 0.5 + 2 < sent, (taken[-1:], took)
+    assert predictor.running() and slow.running()
+    node.destroy_subscription(predictions)
+    executor.shutdown()
+    node.destroy_node()

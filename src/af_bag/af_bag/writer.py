@@ -86,13 +86,14 @@ class BagWriter:
         return dict(self._topics)
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int = 0, sequence: int = 0) -> None:
-        """Append one serialized message of a declared topic."""
+        """Append one serialized message of a declared topic. ``sequence`` is the publisher's (64 bits in DDS);
+        an mcap message holds its low 32 bits (a counter that wraps, as the mcap specification allows)."""
         current = self._file
         assert current is not None, "write after close"
         channel_id = current.channel_ids.get(topic)
         if channel_id is None:
             channel_id = self._register(current, self._topics[topic])
-        current.mcap.add_message(channel_id, log_time_ns, data, publish_time_ns or log_time_ns, sequence)
+        current.mcap.add_message(channel_id, log_time_ns, data, publish_time_ns or log_time_ns, sequence & 0xFFFFFFFF)
         info = current.info
         if info.message_count == 0:
             info.starting_time_ns = log_time_ns
