@@ -77,3 +77,23 @@ def test_a_symlinked_lock_directory_is_refused_and_a_new_one_is_private(monkeypa
     with ros_env.reserve_domain() as domain:
         assert (tmp_path / "fresh" / f"{domain}.lock").is_file()
     assert (tmp_path / "fresh").stat().st_mode & 0o777 == 0o700
+
+
+def test_a_command_refused_its_domain_lock_says_so_in_one_line(tmp_path):
+    """``af smoke`` (which reserves a domain first) with the lock directory a planted symlink: exit 1 and one line
+    naming the directory, no traceback, nothing started."""
+    import os
+    import subprocess
+
+    from helpers import AF
+
+    (tmp_path / "elsewhere").mkdir()
+    (tmp_path / "af-ros-domains").symlink_to(tmp_path / "elsewhere")
+    done = subprocess.run(
+        [AF, "smoke"], env={**os.environ, "TMPDIR": str(tmp_path)}, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 1, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("af smoke: error: ROS domain lock directory"), done.stderr
+    assert str(tmp_path / "af-ros-domains") in lines[0] and "Traceback" not in done.stderr
+    assert not list((tmp_path / "elsewhere").iterdir())

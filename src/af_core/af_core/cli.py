@@ -21,6 +21,7 @@ from importlib.metadata import entry_points
 from types import ModuleType
 
 from af_core import lifeline
+from af_core.ros_env import DomainLockError
 
 GROUP = "af.commands"
 
@@ -84,6 +85,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         one_line = " ".join(str(error).split())  # a message quoting a parser's (YAML, JSON) stays one line
         print(f"af {args.command}: error: {one_line}", file=sys.stderr)
         return 2
+    except DomainLockError as error:
+        # A planted or foreign lock in the shared temporary directory (docs/reliability.md): worth a look, said
+        # in one line without a traceback.
+        print(f"af {args.command}: error: {error}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"af {args.command}: interrupted", file=sys.stderr)
         return 130
