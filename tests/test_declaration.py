@@ -9,6 +9,8 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
+from af_bag import recorder_declaration
+from af_core import names
 from af_core.declaration import ParameterError, Topic, node_kinds
 from af_core.processes import wait_until
 from helpers import PYTHON
@@ -60,21 +62,22 @@ def test_a_value_of_the_wrong_type_or_out_of_bounds_is_refused_naming_it(kind, n
 
 def test_topics_are_a_function_of_the_parameters():
     detector, sim, camera, recorder = (node_kinds()[k] for k in ("detector", "sim", "camera", "recorder"))
+    # The graph's own topics are relative (the node's namespace moves them), as the node creates them.
     depth = detector.topics({"viewpoint_deg": -90})
-    assert Topic("/af/observer_m90/color/image_raw", "sensor_msgs/msg/Image") in depth.subscribes
-    assert depth.publishes == (Topic("/af/observer_m90/detections", "af_msgs/msg/Detection"),)
+    assert Topic("af/observer_m90/color/image_raw", "sensor_msgs/msg/Image") in depth.subscribes
+    assert depth.publishes == (Topic("af/observer_m90/detections", "af_msgs/msg/Detection"),)
     ground_truth = detector.topics({"viewpoint_deg": -90, "source": "sim"})
-    assert ground_truth.subscribes == (Topic("/af/world_state", "af_msgs/msg/WorldState"),)
+    assert ground_truth.subscribes == (Topic("af/world_state", "af_msgs/msg/WorldState"),)
     fixed_shape = detector.topics({"viewpoint_deg": 30, "object_shape": "sphere", "camera_pose_topic": "/pose"})
     assert [t.name for t in fixed_shape.subscribes] == [
-        "/af/observer_30/color/image_raw",
-        "/af/observer_30/depth/image_raw",
-        "/af/observer_30/camera_info",
+        "af/observer_30/color/image_raw",
+        "af/observer_30/depth/image_raw",
+        "af/observer_30/camera_info",
         "/pose",
     ]
     assert sim.topics({}).subscribes == ()
     acks = sim.topics({"lockstep_cameras": [0, 180], "lockstep_ack": "detections"}).subscribes
-    assert [t.name for t in acks] == ["/af/observer_0/detections", "/af/observer_180/detections"]
+    assert [t.name for t in acks] == ["af/observer_0/detections", "af/observer_180/detections"]
     assert Topic("/tf", "tf2_msgs/msg/TFMessage") in camera.topics({}).publishes
     assert Topic("/tf", "tf2_msgs/msg/TFMessage") not in camera.topics({"viewpoint_deg": 30}).publishes
     records = recorder.topics({"exclude": "/af/joint_states"}).records
@@ -82,6 +85,11 @@ def test_topics_are_a_function_of_the_parameters():
     assert not records("/af/joint_states", "sensor_msgs/msg/JointState")
     assert not records("/af/observer_0/color/image_raw", "sensor_msgs/msg/Image")
     assert recorder.topics({"images": True}).records("/af/observer_0/color/image_raw", "sensor_msgs/msg/Image")
+    # Relative patterns are in the node's namespace.
+    namespaced = recorder_declaration.chooser(recorder.resolve({}), "/robot1")
+    assert namespaced("/robot1/af/world_state", "af_msgs/msg/WorldState")
+    assert namespaced("/tf", "tf2_msgs/msg/TFMessage")
+    assert not namespaced("/af/world_state", "af_msgs/msg/WorldState")
     # The bridge subscribes by pattern too, images included, and says where it serves.
     bridge = node_kinds()["foxglove"].topics({"port": 9000})
     assert bridge.publishes == () and bridge.subscribes[0].type.endswith("to Foxglove on ws://127.0.0.1:9000")
@@ -154,8 +162,8 @@ def test_each_node_declares_exactly_its_table(kind, processes, rclpy_context, tm
     try:
         assert wait_until(lambda: name in probe.get_node_names(), timeout=90), node_process.log_tail()
         listed = _call(probe, executor, ListParameters, f"/{name}/list_parameters", ListParameters.Request())
-        names = sorted(listed.result.names)
-        assert set(names) == declaration.names(), node_process.log_tail()
+        listed_names = sorted(listed.result.names)
+        assert set(listed_names) == declaration.names(), node_process.log_tail()
         table = list(declaration.parameters)
         request = DescribeParameters.Request(names=[p.name for p in table])
         described = _call(probe, executor, DescribeParameters, f"/{name}/describe_parameters", request)
@@ -172,8 +180,8 @@ def test_each_node_declares_exactly_its_table(kind, processes, rclpy_context, tm
             assert got == expected[parameter.name], parameter.name
         # The topics the node really has are its declaration's: readiness counts on them.
         declared = declaration.topics(given)
-        publishes = {(t.name, t.type) for t in declared.publishes}
-        subscribes = set() if declared.records else {(t.name, t.type) for t in declared.subscribes}
+        publishes = {(names.resolve(t.name), t.type) for t in declared.publishes}
+        subscribes = set() if declared.records else {(names.resolve(t.name), t.type) for t in declared.subscribes}
         assert wait_until(
             lambda: _endpoints(probe.get_publisher_names_and_types_by_node(name, "/")) == publishes, timeout=30
         ), (_endpoints(probe.get_publisher_names_and_types_by_node(name, "/")), publishes)

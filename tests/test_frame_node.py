@@ -142,3 +142,62 @@ def test_transformer_node_publishes_af_windows_equal_across_observers(processes,
     assert diagnostics[-1]["windows_published"] == 2
     assert transformer.running(), transformer.log_tail()
     node.destroy_node()
+
+
+def test_a_remapped_transformer_in_a_namespace_publishes_where_it_was_sent(processes, rclpy_context):
+    """``ros2 run``-style ``--ros-args -r __ns:=/robot1 -r FROM:=TO``: the node's topics move into the namespace,
+    the remapped one goes where the rule sends it, and nothing is left on the root namespace's names."""
+    transformer = processes.start(
+        "transformer",
+        [
+            PYTHON,
+            "-m",
+            "af_frame.transformer_node",
+            "--ros-args",
+            "-r",
+            "__ns:=/robot1",
+            "-r",
+            "/robot1/af/observer_0/window:=/moved/window",
+            "-p",
+            "viewpoints:=[0, 180]",
+            "-p",
+            "end_grace_s:=0.2",
+        ],
+    )
+    node, executor = probe_node(rclpy_context, "remap_probe")
+    windows: dict[str, list[FrameWindow]] = {name: [] for name in ("/moved/window", "/robot1/af/observer_180/window")}
+    windows["/af/observer_0/window"] = []  # where it would publish without the rules
+    for name, received in windows.items():
+        node.create_subscription(FrameWindow, name, received.append, QOS)
+    events = node.create_publisher(TrialEvent, "/robot1" + topics.TRIAL_EVENTS, QOS)
+    publishers = {k: node.create_publisher(Detection, f"/robot1/af/observer_{k}/detections", QOS) for k in VIEWPOINTS}
+    to_match = [events, *publishers.values()]
+    assert spin_until(executor, lambda: all(p.get_subscription_count() > 0 for p in to_match), 30.0, transformer), (
+        transformer.log_tail()
+    )
+
+    def published_by_transformer() -> set[str]:
+        try:
+            return {name for name, _ in node.get_publisher_names_and_types_by_node("af_transformer", "/robot1")}
+        except Exception:  # rclpy raises until the node is discovered
+            return set()
+
+    moved_names = {"/moved/window", "/robot1/af/observer_180/window", "/robot1/af/observer_0/action_frame_markers"}
+    assert spin_until(executor, lambda: moved_names <= published_by_transformer(), 20.0, transformer), (
+        published_by_transformer()
+    )
+    assert not [name for name in published_by_transformer() if name.startswith("/af/")]
+
+    hand = reach_trajectory(PIVOT, -30.0)
+    views = observer_views(hand, PIVOT, VIEWPOINTS)
+    entry = frame_windows(hand, PIVOT, PERIOD).af.entry_index
+    events.publish(trial_event(TrialEvent.START))
+    for viewpoint, messages in detections_of_one_trial(views, entry).items():
+        for msg in messages:
+            publishers[viewpoint].publish(msg)
+    events.publish(trial_event(TrialEvent.END))
+    moved, other = windows["/moved/window"], windows["/robot1/af/observer_180/window"]
+    assert spin_until(executor, lambda: len(moved) == 2 and len(other) == 2, 30.0, transformer), transformer.log_tail()
+    assert {(w.viewpoint_deg, w.frame_kind) for w in moved} == {(0, "af"), (0, "ef")}
+    assert {(w.viewpoint_deg, w.frame_kind) for w in other} == {(180, "af"), (180, "ef")}
+    assert windows["/af/observer_0/window"] == []

@@ -172,18 +172,91 @@ def test_the_foxglove_bridge_starts_before_the_sim_and_is_awaited_like_the_recor
     assert waits.get("/clock") == plain_waits.get("/clock")
 
 
-def test_the_clocked_node_kinds_run_on_the_sim_clock_and_the_detectors_do_not(tmp_path):
+def test_every_node_kind_runs_on_the_sim_clock_the_detectors_too(tmp_path):
     model = tmp_path / "m.afm"
     model.write_bytes(b"x")
     options = {"observers": "0", "source": "both", "model": str(model), "record": str(tmp_path / "bag")}
     graph = launcher.build_graph(None, {**options, "foxglove": 9000})
     assert {n.name: n.parameters.get("use_sim_time", False) for n in graph.nodes} == {
         "camera_0": True,
-        "sim_detector_0": False,  # stamps with its input's stamps: a /clock subscription would only cost
-        "detector_0": False,
+        "sim_detector_0": True,
+        "detector_0": True,
         "af_transformer": True,
         "af_predictor": True,
         "af_recorder": True,
         "af_foxglove_bridge": True,
         "sim_node": True,
     }
+    # Also in the file each detector gets (the launcher's overrides), in its container and in its own process.
+    assert all(n.overrides["use_sim_time"] is True for n in graph.nodes)
+
+
+def test_a_namespace_and_remapping_rules_reach_every_node_and_the_readiness(tmp_path):
+    from af_core.launcher.graph import own_subscriptions, readiness
+
+    model = tmp_path / "m.afm"
+    model.write_bytes(b"x")
+    rules = ["af/observer_0/prediction:=af/recognised", "af_transformer:/tf_static:=static_elsewhere"]
+    options = {"observers": "0", "model": str(model), "record": str(tmp_path / "bag"), "compose": "none"}
+    graph = launcher.build_graph(None, {**options, "namespace": "/robot1/", "remap": rules})
+    by_name = {node.name: node for node in graph.nodes}
+    argv = by_name["af_predictor"].argv(Path("c.yaml"), Path("o.yaml"))
+    assert argv[1:9] == [
+        "--ros-args",
+        "-r",
+        "__node:=af_predictor",
+        "-r",
+        "__ns:=/robot1",
+        "-r",
+        "af/observer_0/prediction:=af/recognised",
+        "--params-file",
+    ]
+    # A node-specific rule goes to its node only; the recorder gets no rules (it subscribes to discovered names).
+    assert "af_transformer:/tf_static:=static_elsewhere" in by_name["af_transformer"].argv(Path("c"), Path("o"))
+    assert by_name["af_recorder"].rules == () and by_name["af_recorder"].namespace == "/robot1"
+    assert "af_transformer:/tf_static:=static_elsewhere" not in argv
+    assert by_name["af_recorder"].parameters["topics"].startswith("/robot1/af/*,/tf,")
+    predictor = by_name["af_predictor"].topics()
+    assert [t.name for t in predictor.subscribes] == ["/robot1/af/observer_0/window"]
+    assert [t.name for t in predictor.publishes] == ["/robot1/af/recognised", "/diagnostics"]
+    need = readiness(graph.nodes[:-1], own_subscriptions(graph.settings, graph.viewpoints))
+    assert need["/robot1/af/recognised"] == 2  # the recorder's and the launcher's live watch
+    assert need["/robot1/af/observer_0/window"] == 3 and not [t for t in need if t.startswith("/af/")]
+    waits = dict(zip(graph.sim.parameters["wait_for_topics"], graph.sim.parameters["wait_for_counts"], strict=True))
+    assert waits["/robot1/af/trial_events"] == 3 and waits["/tf"] == 1 and "/af/trial_events" not in waits
+    # The parameter file's sections apply in the namespace: a copy names the nodes' full names.
+    config = tmp_path / "graph.yaml"
+    config.write_text("sim_node:\n  ros__parameters:\n    study: single\n/**:\n  ros__parameters:\n    study: single\n")
+    graph = launcher.build_graph(config, {"observers": "0", "namespace": "/robot1"})
+    placed = supervision.placed_config(graph, tmp_path / "params")
+    assert placed.read_text().splitlines()[0] == "/robot1/sim_node:"
+    assert "/**:" in placed.read_text() and supervision.placed_config(launcher.build_graph(config, {}), tmp_path) == (
+        config.resolve()
+    )
+    overrides = supervision.write_overrides(graph.sim, tmp_path / "params")
+    assert overrides.read_text().startswith("/robot1/sim_node:")
+    text = launcher.describe(graph)
+    assert "namespace: /robot1; remap: none" in text and "\n/robot1/sim_node  (sim: " in text
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"namespace": "robot1"}, "launcher parameter 'namespace': bad namespace 'robot1': expected an absolute"),
+        ({"remap": ["/af/world_state"]}, "launcher parameter 'remap': bad remapping rule '/af/world_state'"),
+        ({"remap": ["__ns:=/x"]}, "__ns and __node are the launcher's"),
+        ({"remap": ["detector_90:/a:=/b"]}, "names node 'detector_90', which the graph does not have"),
+        ({"remap": [3]}, "'remap' must be a list of FROM:=TO strings"),
+    ],
+)
+def test_bad_namespaces_and_rules_are_refused_naming_them(options, message):
+    with pytest.raises(launcher.ConfigError, match=re.escape(message)):
+        launcher.build_graph(None, {"observers": "0", **options})
+
+
+def test_bad_namespace_option_exits_2_naming_it(tmp_path):
+    result = _af("graph", "--observers", "0", "--namespace", "robot 1")
+    assert result.returncode == 2 and "bad namespace 'robot 1'" in result.stderr, result.stderr
+    result = _af("graph", "--observers", "0", "--namespace", "/robot1", "-r", "/tf:=tf")
+    assert result.returncode == 0 and "namespace: /robot1; remap: /tf:=tf" in result.stdout, result.stderr
+    assert "  pub   /robot1/tf  [tf2_msgs/msg/TFMessage]" in result.stdout

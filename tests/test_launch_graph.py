@@ -264,6 +264,33 @@ def test_a_finished_schedule_stops_the_graph_with_exit_code_zero(tmp_path, proce
     assert "stopped 3 nodes" in text
 
 
+def test_a_namespaced_graph_with_a_remapped_topic_comes_up_ready_records_and_predicts(tmp_path, processes, model):
+    """``namespace`` in the parameter file and ``-r`` on the command line: the nodes start in /robot1 (the
+    file's ``sim_node`` section still applies to its node), the readiness and the live watch follow the moved
+    names, and the recorder records the namespace's topics, the remapped one under its new name."""
+    from af_bag.reader import open_bag, read_messages
+
+    config = write_config(tmp_path / "graph.yaml", (0,), "stop", realtime=0.0, namespace="/robot1")
+    bag = tmp_path / "bag"
+    rule = "af/observer_0/prediction:=af/recognised"
+    argv = [AF, "up", str(config), "-r", rule, "--model", str(model), "--trials", "1", "--record", str(bag)]
+    launcher = processes.start("launcher", [*argv, "--log-dir", str(tmp_path)])
+    code = launcher.popen.wait(timeout=240)
+    text = output(launcher)
+    assert code == 0, text[-3000:]
+    assert "graph ready in" in text and "schedule done: 2 trials" in text, text[-3000:]  # push and poke: the file's
+    assert re.search(r"observer_0 AF: trial \d+ recognised", text), text[-3000:]  # via /robot1/af/recognised
+    recorded = {t.name: t for t in open_bag(bag).topics}
+    assert {"/robot1/af/trial_events", "/robot1/af/world_state", "/robot1/af/recognised", "/tf", "/clock"} <= set(
+        recorded
+    ), sorted(recorded)
+    assert not [name for name in recorded if name.startswith("/af/") or name.endswith("/prediction")], sorted(recorded)
+    assert recorded["/robot1/af/recognised"].type == "af_msgs/msg/Prediction"
+    predictions = [msg for _, msg, _ in read_messages(bag, "/robot1/af/recognised")]
+    events = [msg for _, msg, _ in read_messages(bag, "/robot1/af/trial_events")]
+    assert len(events) == 4 and {p.trial_id for p in predictions} == {e.trial_id for e in events}
+
+
 def test_depth_and_sim_detectors_in_lockstep_flow_end_to_end_to_predictions(tmp_path, processes, rclpy_context, model):
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
     from sensor_msgs.msg import Image

@@ -30,6 +30,7 @@ from af_bag import qos
 from af_bag.errors import BagError
 from af_bag.foxglove_declaration import FOXGLOVE, chooser
 from af_bag.schema import message_class, message_definition, type_hash
+from af_core import names
 from af_core.node import declare_parameters, run, steady_timer
 
 TICK_S = 0.2
@@ -46,7 +47,8 @@ class FoxgloveBridge(Node):
         import foxglove
 
         self._foxglove = foxglove
-        self._wanted = chooser(values)
+        self._wanted = chooser(values, self.get_namespace())
+        self.include = names.resolve_patterns(self.include, self.get_namespace())  # as it is served, for the log
         self._served: dict[str, Any] = {}
         self._subscribed: dict[str, Any] = {}
         self._skipped: set[str] = set()

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from af_core import topics
+from af_core import names, topics
 from af_core.declaration import Check, NodeKind, Parameter, Topic, Topics, Values, above
 
 
@@ -16,11 +16,12 @@ def address(values: Values) -> str:
     return f"ws://{values['host']}:{values['port']}"
 
 
-def chooser(values: Values) -> Callable[[str, str], bool]:
-    """Whether the bridge with these parameters serves the topic ``(name, type)``: by name, any type."""
+def chooser(values: Values, namespace: str = names.ROOT) -> Callable[[str, str], bool]:
+    """Whether the bridge with these parameters, in ``namespace``, serves the topic ``(name, type)``: by name, any
+    type; its relative patterns (``af/*``) are in its namespace."""
     from af_bag.reader import topic_matcher
 
-    wanted = topic_matcher(values["topics"])
+    wanted = topic_matcher(names.resolve_patterns(values["topics"], namespace))
     return lambda name, type_name: wanted(name)
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from af_bag.writer import DEFAULT_CHUNK_SIZE
-from af_core import topics
+from af_core import names, topics
 from af_core.declaration import Check, NodeKind, Parameter, Topic, Topics, Values, above, at_least
 
 TAKE_BATCH = 64
@@ -17,12 +17,14 @@ still get their turn); parameter ``take_batch``."""
 IMAGE_TYPES = frozenset({"sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"})
 
 
-def chooser(values: Values) -> Callable[[str, str], bool]:
-    """Whether the recorder with these parameters records the topic ``(name, type)``."""
+def chooser(values: Values, namespace: str = names.ROOT) -> Callable[[str, str], bool]:
+    """Whether the recorder with these parameters, in ``namespace``, records the topic ``(name, type)``: its
+    relative patterns (``af/*``) are in its namespace."""
     from af_bag.reader import topic_matcher
 
-    wanted = topic_matcher(values["topics"])
-    unwanted = topic_matcher(values["exclude"]) if values["exclude"].strip() else lambda name: False
+    wanted = topic_matcher(names.resolve_patterns(values["topics"], namespace))
+    exclude = names.resolve_patterns(values["exclude"], namespace)
+    unwanted = topic_matcher(exclude) if exclude else lambda name: False
     images = values["images"]
     return lambda name, type_name: wanted(name) and not unwanted(name) and (images or type_name not in IMAGE_TYPES)
 
@@ -43,7 +45,7 @@ RECORDER = NodeKind(
             "topics",
             str,
             topics.RECORDED_BY_DEFAULT,
-            "comma-separated topic patterns",
+            "comma-separated topic patterns (relative ones in the node's namespace)",
             Check(lambda text: bool(text.strip()), "at least one pattern"),
         ),
         Parameter("exclude", str, "", "comma-separated topic patterns never recorded"),

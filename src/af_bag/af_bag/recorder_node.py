@@ -26,6 +26,7 @@ from af_bag.recorder_declaration import RECORDER, chooser
 from af_bag.recording import Recording, RecordingSummary
 from af_bag.schema import message_class
 from af_bag.writer import BagWriter
+from af_core import names
 from af_core import topics as af_topics
 from af_core.node import declare_parameters, run, steady_timer
 
@@ -57,8 +58,11 @@ class RecorderNode(Node):
         flush_period, split_on_trial = values["flush_period"], values["split_on_trial"]
         period, duration = values["discovery_period"], values["duration"]
 
+        # Relative patterns are in the node's namespace; the bag's metadata and the log say what they resolved to.
+        self.include = names.resolve_patterns(self.include, self.get_namespace())
+        self.exclude = names.resolve_patterns(self.exclude, self.get_namespace())
         self.output = self.output or default_output()
-        self.trial_topic = af_topics.TRIAL_EVENTS
+        self.trial_topic = self.resolve_topic_name(af_topics.relative(af_topics.TRIAL_EVENTS), only_expand=True)
         writer = BagWriter(
             self.output,
             max_bag_size=int(max_bag_mb * 1e6),
@@ -71,7 +75,7 @@ class RecorderNode(Node):
             flush_period=flush_period,
             is_trial_start=trial_start_detector(self.trial_topic) if split_on_trial else None,
         )
-        self.wanted = chooser(values)
+        self.wanted = chooser(values, self.get_namespace())
         self._recorded: dict[str, Any] = {}
         self._publisher_counts: dict[str, int] = {}
         self._skipped: set[str] = set()

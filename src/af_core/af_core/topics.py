@@ -18,10 +18,15 @@ TF = "/tf"
 TF_STATIC = "/tf_static"
 ROBOT_DESCRIPTION = "/robot_description"
 DIAGNOSTICS = "/diagnostics"
-RECORDED_BY_DEFAULT = f"{NAMESPACE}/*,{TF},{TF_STATIC},{ROBOT_DESCRIPTION},{CLOCK},{DIAGNOSTICS}"
-"""The recorder's default topic patterns: the graph's own topics, TF, the robot model, the clock, diagnostics."""
-SERVED_TO_FOXGLOVE = f"{NAMESPACE}/*,{TF},{TF_STATIC},{ROBOT_DESCRIPTION}"
-"""The Foxglove bridge's default topic patterns: the graph's own topics (camera images too), TF, the robot model."""
+STANDARD_TOPICS = frozenset({CLOCK, TF, TF_STATIC, ROBOT_DESCRIPTION, DIAGNOSTICS})
+"""Topics every node names absolutely, where ROS tools look for them; the graph's own (``/af/...``) are relative
+(:func:`relative`)."""
+RECORDED_BY_DEFAULT = f"{NAMESPACE[1:]}/*,{TF},{TF_STATIC},{ROBOT_DESCRIPTION},{CLOCK},{DIAGNOSTICS}"
+"""The recorder's default topic patterns: the graph's own topics (relative: in the recorder's namespace), TF, the
+robot model, the clock, diagnostics."""
+SERVED_TO_FOXGLOVE = f"{NAMESPACE[1:]}/*,{TF},{TF_STATIC},{ROBOT_DESCRIPTION}"
+"""The Foxglove bridge's default topic patterns: the graph's own topics (camera images too; in the bridge's
+namespace), TF, the robot model."""
 FOXGLOVE_PORT = 8765
 """The Foxglove bridge's default WebSocket port (Foxglove's own default)."""
 FOXGLOVE_HOST = "127.0.0.1"
@@ -64,6 +69,14 @@ def parse_observer_name(name: str) -> int:
 def observer_topic(viewpoint_deg: float, leaf: str) -> str:
     """``/af/observer_<k>/<leaf>``, for example ``observer_topic(-90, "window") == "/af/observer_m90/window"``."""
     return f"{NAMESPACE}/{observer_name(viewpoint_deg)}/{leaf.strip('/')}"
+
+
+def relative(topic: str) -> str:
+    """The name a node gives one of the graph's own topics: ``/af/world_state`` -> ``af/world_state``, relative
+    to the node's namespace, so ``--ros-args -r __ns:=/robot1`` moves it to ``/robot1/af/world_state`` (in the
+    root namespace it is ``/af/world_state`` again); the standard topics (:data:`STANDARD_TOPICS`) and names
+    outside ``/af/`` stay as they are."""
+    return topic[1:] if topic.startswith(NAMESPACE + "/") else topic
 
 
 def distinct_viewpoints(values) -> bool:

@@ -12,13 +12,16 @@ WINDOWS = WindowSettings()
 
 def _topics(values: Values) -> Topics:
     views = values["viewpoints"]
-    publishes = [Topic(topics.observer_topic(k, "window"), "af_msgs/msg/FrameWindow") for k in views]
+    publishes = [Topic(topics.relative(topics.observer_topic(k, "window")), "af_msgs/msg/FrameWindow") for k in views]
     publishes += [
-        Topic(topics.observer_topic(k, "action_frame_markers"), "visualization_msgs/msg/MarkerArray") for k in views
+        Topic(topics.relative(topics.observer_topic(k, "action_frame_markers")), "visualization_msgs/msg/MarkerArray")
+        for k in views
     ]
     publishes.append(Topic(topics.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray"))
-    subscribes = [Topic(topics.observer_topic(k, "detections"), "af_msgs/msg/Detection") for k in views]
-    subscribes.append(Topic(topics.TRIAL_EVENTS, "af_msgs/msg/TrialEvent"))
+    subscribes = [
+        Topic(topics.relative(topics.observer_topic(k, "detections")), "af_msgs/msg/Detection") for k in views
+    ]
+    subscribes.append(Topic(topics.relative(topics.TRIAL_EVENTS), "af_msgs/msg/TrialEvent"))
     return Topics(tuple(publishes), tuple(subscribes))
 
 

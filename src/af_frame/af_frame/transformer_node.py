@@ -119,24 +119,28 @@ class TransformerNode(Node):
         self.counts = self.assembler.counts
 
         self._window_publishers = {
-            k: self.create_publisher(FrameWindow, topics.observer_topic(k, "window"), reliable_qos(50))
+            k: self.create_publisher(FrameWindow, topics.relative(topics.observer_topic(k, "window")), reliable_qos(50))
             for k in self.viewpoints
         }
         self._marker_publishers = {
-            k: self.create_publisher(MarkerArray, topics.observer_topic(k, "action_frame_markers"), reliable_qos(10))
+            k: self.create_publisher(
+                MarkerArray, topics.relative(topics.observer_topic(k, "action_frame_markers")), reliable_qos(10)
+            )
             for k in self.viewpoints
         }
         self._inputs = [
             self.create_subscription(
                 Detection,
-                topics.observer_topic(k, "detections"),
+                topics.relative(topics.observer_topic(k, "detections")),
                 lambda msg, k=k: self._on_detection(k, msg),
                 reliable_qos(depth),
             )
             for k in self.viewpoints
         ]
         self._inputs.append(
-            self.create_subscription(TrialEvent, topics.TRIAL_EVENTS, self._on_trial_event, reliable_qos(50))
+            self.create_subscription(
+                TrialEvent, topics.relative(topics.TRIAL_EVENTS), self._on_trial_event, reliable_qos(50)
+            )
         )
         # Expiry runs on monotonic time: a timer on the node clock would stand still with /clock (use_sim_time).
         af_node.steady_timer(self, EXPIRE_PERIOD_S, lambda: self._publish(self.assembler.expire(time.monotonic())))

@@ -19,10 +19,10 @@ VIEWPOINT = Check(
 def _topics(values: Values) -> Topics:
     k = values["viewpoint_deg"]
     publishes = [
-        Topic(topics.observer_topic(k, "color/image_raw"), IMAGE),
-        Topic(topics.observer_topic(k, "depth/image_raw"), IMAGE),
-        Topic(topics.observer_topic(k, "camera_pose"), "geometry_msgs/msg/PoseStamped"),
-        Topic(topics.observer_topic(k, "camera_info"), "sensor_msgs/msg/CameraInfo"),
+        Topic(topics.relative(topics.observer_topic(k, "color/image_raw")), IMAGE),
+        Topic(topics.relative(topics.observer_topic(k, "depth/image_raw")), IMAGE),
+        Topic(topics.relative(topics.observer_topic(k, "camera_pose")), "geometry_msgs/msg/PoseStamped"),
+        Topic(topics.relative(topics.observer_topic(k, "camera_info")), "sensor_msgs/msg/CameraInfo"),
         Topic(topics.TF_STATIC, TF_TYPE),
     ]
     if k == topics.ACTOR_VIEWPOINT and values["follow_head"]:
@@ -59,7 +59,7 @@ CAMERA = NodeKind(
             "fixed or variable: with study, the pivot of the viewpoints ('': fixed).",
             one_of("", *SETTINGS),
         ),
-        Parameter("world_state_topic", str, topics.WORLD_STATE, "WorldState input topic."),
+        Parameter("world_state_topic", str, topics.relative(topics.WORLD_STATE), "WorldState input topic."),
         Parameter(
             "follow_head", bool, True, "Viewpoint 0 only: render from the actor's head as it moves (false: fixed)."
         ),

@@ -52,14 +52,14 @@ class CameraNode(Node):
         self.renderer = Renderer(self.scene.client, self.camera)
         self.frame_id = f"{topics.observer_name(viewpoint)}_optical"
         self.dropped = 0
-        self.color_pub = self.create_publisher(Image, topics.observer_topic(viewpoint, "color/image_raw"),
-                                               qos_profile_sensor_data)  # fmt: skip
-        self.depth_pub = self.create_publisher(Image, topics.observer_topic(viewpoint, "depth/image_raw"),
-                                               qos_profile_sensor_data)  # fmt: skip
-        self.pose_pub = self.create_publisher(PoseStamped, topics.observer_topic(viewpoint, "camera_pose"),
-                                              qos_profile_sensor_data)  # fmt: skip
-        self.info_pub = self.create_publisher(CameraInfo, topics.observer_topic(viewpoint, "camera_info"),
-                                              qos_profile_sensor_data)  # fmt: skip
+
+        def own(leaf: str) -> str:  # relative: the node's namespace moves it (af_core.topics.relative)
+            return topics.relative(topics.observer_topic(viewpoint, leaf))
+
+        self.color_pub = self.create_publisher(Image, own("color/image_raw"), qos_profile_sensor_data)
+        self.depth_pub = self.create_publisher(Image, own("depth/image_raw"), qos_profile_sensor_data)
+        self.pose_pub = self.create_publisher(PoseStamped, own("camera_pose"), qos_profile_sensor_data)
+        self.info_pub = self.create_publisher(CameraInfo, own("camera_info"), qos_profile_sensor_data)
         self.moving = self.follow_head and viewpoint == topics.ACTOR_VIEWPOINT
         self.tf_pub = self.create_publisher(TFMessage, topics.TF, TF_QOS) if self.moving else None
         self._publish_static_frames()

@@ -29,7 +29,7 @@ def flatten_bands(bands) -> list[int]:
 
 
 def _observer_topic(leaf: str):
-    return lambda values: topics.observer_topic(values["viewpoint_deg"], leaf)
+    return lambda values: topics.relative(topics.observer_topic(values["viewpoint_deg"], leaf))
 
 
 def _topics(values: Values) -> Topics:
@@ -67,7 +67,9 @@ DETECTOR = NodeKind(
         Parameter("depth_topic", str, _observer_topic("depth/image_raw"), "32FC1 (m) or 16UC1 (mm) input."),
         Parameter("camera_info_topic", str, _observer_topic("camera_info"), "Intrinsics."),
         Parameter("detections_topic", str, _observer_topic("detections"), "Output topic."),
-        Parameter("world_state_topic", str, topics.WORLD_STATE, "WorldState (sim source, auto shape)."),
+        Parameter(
+            "world_state_topic", str, topics.relative(topics.WORLD_STATE), "WorldState (sim source, auto shape)."
+        ),
         Parameter(
             "frame_id",
             str,

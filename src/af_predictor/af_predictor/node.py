@@ -85,13 +85,15 @@ class PredictorNode(Node):
             self.window_source = self.model.source
         self.counts: Counter = Counter()
         self._prediction_publishers = {
-            k: self.create_publisher(Prediction, topics.observer_topic(k, "prediction"), reliable_qos(depth))
+            k: self.create_publisher(
+                Prediction, topics.relative(topics.observer_topic(k, "prediction")), reliable_qos(depth)
+            )
             for k in viewpoints
         }
         self._inputs = [
             self.create_subscription(
                 FrameWindow,
-                topics.observer_topic(k, "window"),
+                topics.relative(topics.observer_topic(k, "window")),
                 lambda msg, k=k: self._on_window(k, msg),
                 reliable_qos(depth),
             )

@@ -22,9 +22,13 @@ RANGE_MARGIN = 0.05
 
 def _topics(values: Values) -> Topics:
     views = values["viewpoints"]
-    publishes = [Topic(topics.observer_topic(k, "prediction"), "af_msgs/msg/Prediction") for k in views]
+    publishes = [
+        Topic(topics.relative(topics.observer_topic(k, "prediction")), "af_msgs/msg/Prediction") for k in views
+    ]
     publishes.append(Topic(topics.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray"))
-    subscribes = tuple(Topic(topics.observer_topic(k, "window"), "af_msgs/msg/FrameWindow") for k in views)
+    subscribes = tuple(
+        Topic(topics.relative(topics.observer_topic(k, "window")), "af_msgs/msg/FrameWindow") for k in views
+    )
     return Topics(tuple(publishes), subscribes)
 
 

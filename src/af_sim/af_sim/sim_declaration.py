@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from af_core import topics
+from af_core import names, topics
 from af_core.declaration import (
     Check,
     NodeKind,
@@ -25,11 +25,11 @@ TF_TYPE = "tf2_msgs/msg/TFMessage"
 
 PUBLISHES = (
     Topic(topics.CLOCK, "rosgraph_msgs/msg/Clock"),
-    Topic(topics.WORLD_STATE, "af_msgs/msg/WorldState"),
-    Topic(topics.JOINT_STATES, "sensor_msgs/msg/JointState"),
-    Topic(GRIPPER_POSE, "geometry_msgs/msg/PoseStamped"),
-    Topic(OBJECT_POSE, "geometry_msgs/msg/PoseStamped"),
-    Topic(topics.TRIAL_EVENTS, "af_msgs/msg/TrialEvent"),
+    Topic(topics.relative(topics.WORLD_STATE), "af_msgs/msg/WorldState"),
+    Topic(topics.relative(topics.JOINT_STATES), "sensor_msgs/msg/JointState"),
+    Topic(topics.relative(GRIPPER_POSE), "geometry_msgs/msg/PoseStamped"),
+    Topic(topics.relative(OBJECT_POSE), "geometry_msgs/msg/PoseStamped"),
+    Topic(topics.relative(topics.TRIAL_EVENTS), "af_msgs/msg/TrialEvent"),
     Topic(topics.ROBOT_DESCRIPTION, "std_msgs/msg/String"),
     Topic(topics.TF, TF_TYPE),
     Topic(topics.TF_STATIC, TF_TYPE),
@@ -38,7 +38,9 @@ PUBLISHES = (
 
 def _topics(values: Values) -> Topics:
     ack = values["lockstep_ack"]
-    acks = tuple(Topic(topics.observer_topic(k, ack), ACK_TYPES[ack]) for k in values["lockstep_cameras"])
+    acks = tuple(
+        Topic(topics.relative(topics.observer_topic(k, ack)), ACK_TYPES[ack]) for k in values["lockstep_cameras"]
+    )
     return Topics(PUBLISHES, acks)
 
 
@@ -93,10 +95,12 @@ SIM = NodeKind(
             "wait_for_topics",
             list[str],
             [],
-            "start only once each of these publishers has matched wait_for_counts subscriptions",
+            "start only once each of these publishers has matched wait_for_counts subscriptions "
+            "(names as the graph has them: in the node's namespace, remapped)",
             Check(
-                lambda names: set(names) <= {t.name for t in PUBLISHES},
-                f"topics the sim publishes ({', '.join(t.name for t in PUBLISHES)})",
+                lambda given: all(name.startswith("/") for name in given),
+                f"fully qualified names of topics the sim publishes (in the root namespace "
+                f"{', '.join(names.resolve(t.name) for t in PUBLISHES)})",
             ),
             read_only=False,
         ),

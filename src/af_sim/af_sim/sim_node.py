@@ -155,17 +155,23 @@ class SimNode(Node):
             raise ValueError(str(error)) from None
 
         self.clock_pub = self.create_publisher(Clock, topics.CLOCK, STATE_QOS)
-        self.state_pub = self.create_publisher(WorldState, topics.WORLD_STATE, STATE_QOS)
-        self.joint_pub = self.create_publisher(JointState, topics.JOINT_STATES, STATE_QOS)
-        self.gripper_pub = self.create_publisher(PoseStamped, GRIPPER_POSE, STATE_QOS)
-        self.object_pub = self.create_publisher(PoseStamped, OBJECT_POSE, STATE_QOS)
-        self.event_pub = self.create_publisher(TrialEvent, topics.TRIAL_EVENTS, EVENT_QOS)
+        self.state_pub = self.create_publisher(WorldState, topics.relative(topics.WORLD_STATE), STATE_QOS)
+        self.joint_pub = self.create_publisher(JointState, topics.relative(topics.JOINT_STATES), STATE_QOS)
+        self.gripper_pub = self.create_publisher(PoseStamped, topics.relative(GRIPPER_POSE), STATE_QOS)
+        self.object_pub = self.create_publisher(PoseStamped, topics.relative(OBJECT_POSE), STATE_QOS)
+        self.event_pub = self.create_publisher(TrialEvent, topics.relative(topics.TRIAL_EVENTS), EVENT_QOS)
         self.tf_pub = self.create_publisher(TFMessage, topics.TF, TF_QOS)
         self.tf_static_pub = self.create_publisher(TFMessage, topics.TF_STATIC, LATCHED_QOS)
         self.description_pub = self.create_publisher(String, topics.ROBOT_DESCRIPTION, LATCHED_QOS)
         by_topic = {p.topic_name: p for p in (self.clock_pub, self.state_pub, self.joint_pub, self.gripper_pub)}
         by_topic.update({p.topic_name: p for p in (self.object_pub, self.event_pub, self.tf_pub)})
         by_topic.update({p.topic_name: p for p in (self.tf_static_pub, self.description_pub)})
+        unknown = [t for t in values["wait_for_topics"] if t not in by_topic]
+        if unknown:
+            raise ValueError(
+                f"bad parameter 'wait_for_topics': {unknown[0]} is not a topic this node publishes; "
+                f"expected some of {', '.join(sorted(by_topic))}"
+            )
         self.awaited = list(
             zip((by_topic[t] for t in values["wait_for_topics"]), values["wait_for_counts"], strict=True)
         )
@@ -173,7 +179,7 @@ class SimNode(Node):
         for viewpoint in self.cameras:
             self.create_subscription(
                 CameraInfo if ack == "camera_info" else Detection,
-                topics.observer_topic(viewpoint, ack),
+                topics.relative(topics.observer_topic(viewpoint, ack)),
                 lambda msg, k=viewpoint: self._on_ack(k, msg),
                 # Best effort matches the cameras' sensor-data QoS as well as reliable publishers.
                 qos_profile_sensor_data,

@@ -20,6 +20,7 @@ Examples:
   af up --observers 0,180 --model af.afm --model ef.afm   # an AF and an EF model side by side
   af up my_graph.yaml --source depth --observers 0 --lockstep --record out/bag_live
   af up --observers 0,90 --foxglove        # and open ws://127.0.0.1:8765 in the Foxglove app
+  af up --observers 0 --namespace /robot1 -r /tf:=tf   # topics under /robot1/af/..., TF on /robot1/tf
 """
 
 from __future__ import annotations
@@ -72,6 +73,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="address the Foxglove server binds (default 127.0.0.1, this machine only; any other is your choice and "
         "exposes the graph to whoever reaches it)",
     )
+    parser.add_argument(
+        "--namespace",
+        metavar="NS",
+        help="start every node in this namespace (-r __ns:=NS): the graph's own topics move to NS/af/...; "
+        "/clock, /tf, /tf_static, /robot_description and /diagnostics stay (default: the root namespace)",
+    )
+    parser.add_argument(
+        "-r",
+        "--remap",
+        action="append",
+        metavar="[NODE:]FROM:=TO",
+        help="a remapping rule given to every node (or to NODE only), as ros2 run's --ros-args -r; repeat for more "
+        "(replaces the parameter file's 'remap')",
+    )
 
 
 def options(args: argparse.Namespace) -> dict:
@@ -86,6 +101,8 @@ def options(args: argparse.Namespace) -> dict:
         "on_node_exit": args.on_node_exit,
         "foxglove": args.foxglove,
         "foxglove_host": args.foxglove_host,
+        "namespace": args.namespace,
+        "remap": args.remap,
     }
 
 

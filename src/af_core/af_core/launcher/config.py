@@ -14,7 +14,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from af_core import topics
+from af_core import names, topics
 from af_core.declaration import COMMON_PARAMETERS, NodeKind, ParameterError, node_kinds
 
 LAUNCHER_KEY = "launcher"
@@ -51,6 +51,8 @@ LAUNCHER_DEFAULTS: dict[str, Any] = {
     "foxglove": 0,
     "foxglove_host": topics.FOXGLOVE_HOST,
     "compose": "observer",
+    "namespace": names.ROOT,
+    "remap": [],
 }
 """The launcher's settings (``launcher: {ros__parameters: ...}``); the ``af up`` options override them."""
 
@@ -224,7 +226,27 @@ def settings(sections: dict[str, dict[str, Any]], cli: dict[str, Any]) -> dict[s
         )
     if not isinstance(host, str) or not host.strip():
         raise ConfigError(f"launcher parameter 'foxglove_host' must be an address like 127.0.0.1, got {host!r}")
+    chosen["namespace"], chosen["remap"] = naming(chosen["namespace"], chosen["remap"])
     return chosen
+
+
+def naming(namespace: Any, remap: Any) -> tuple[str, tuple[names.Rule, ...]]:
+    """The launcher's ``namespace`` (every node's, ``-r __ns:=``) and ``remap`` (rules ``[NODE:]FROM:=TO`` as
+    ``ros2 run ... --ros-args -r`` takes them, given to every node, or to the one named) settings, checked;
+    raises ConfigError naming the bad one."""
+    if not isinstance(namespace, str):
+        raise ConfigError(f"launcher parameter 'namespace' must be a string like /robot1, got {namespace!r}")
+    rules = [remap] if isinstance(remap, str) else remap
+    if not isinstance(rules, (list, tuple)) or not all(isinstance(rule, str) for rule in rules):
+        raise ConfigError(f"launcher parameter 'remap' must be a list of FROM:=TO strings, got {remap!r}")
+    try:
+        checked = names.check_namespace(namespace or names.ROOT)
+    except names.BadName as error:
+        raise ConfigError(f"launcher parameter 'namespace': {error}") from None
+    try:
+        return checked, tuple(names.parse_rule(rule) for rule in rules)
+    except names.BadName as error:
+        raise ConfigError(f"launcher parameter 'remap': {error}") from None
 
 
 def viewpoints(value: Any) -> list[int]:

@@ -9,6 +9,7 @@ Nothing here imports rclpy: ``af graph`` and the validation run without ROS.
 
 from __future__ import annotations
 
+import dataclasses
 import random
 import sys
 from collections import defaultdict
@@ -16,18 +17,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from af_core import topics
-from af_core.declaration import NodeKind, ParameterError, Topics, node_kinds
+from af_core import names, topics
+from af_core.declaration import NodeKind, ParameterError, Topic, Topics, node_kinds
 from af_core.launcher import config
 from af_core.launcher.config import ConfigError
 
 MAX_MODELS = 2
-CLOCKED_KINDS = frozenset({"sim", "camera", "transformer", "predictor", "recorder", "foxglove"})
-"""The node kinds whose own clock reaches what they publish (diagnostics, static frames, log times): they run on
-the sim's clock (``use_sim_time``; the sim publishes ``/clock``). A detector stamps its detections with its input's
-stamps and never reads its clock, so it is left on the wall clock: each node on sim time takes every /clock
-message (measured: 1.3 % -> 5.5 % of a core for an idle transformer with /clock at 32 Hz), and a graph has two
-detectors per observer."""
+CLOCKED_KINDS = frozenset({"sim", "camera", "detector", "transformer", "predictor", "recorder", "foxglove"})
+"""The node kinds that run on the sim's clock (``use_sim_time``; the sim publishes ``/clock``): every one, so that
+whatever a node stamps from its own clock (diagnostics, static frames, log times) is on the time base of the header
+stamps, the detectors included (they stamp with their input's stamps, but a graph on one clock is what ROS tools
+and users expect). A node on sim time takes every /clock message (measured: 1.3 % -> 5.5 % of a core for an idle
+transformer with /clock at 32 Hz)."""
 
 
 @dataclass(frozen=True)
@@ -41,6 +42,11 @@ class NodeSpec:
     """What the launcher decides for this node: its own parameter file."""
     parameters: dict[str, Any] = field(default_factory=dict)
     """Everything the node gets: the configuration's matching sections, then the overrides."""
+    namespace: str = names.ROOT
+    """The node's namespace (``-r __ns:=``; launcher setting ``namespace``)."""
+    rules: tuple[names.Rule, ...] = ()
+    """The graph's remapping rules (``-r``; launcher setting ``remap``), in their order (rcl applies the first that
+    matches); a node-specific one applies to its node only."""
 
     @property
     def declaration(self) -> NodeKind:
@@ -52,10 +58,28 @@ class NodeSpec:
 
     def argv(self, config_path: Path, override_path: Path) -> list[str]:
         argv = [str(self.executable), "--ros-args", "-r", f"__node:={self.name}"]
+        argv += names.ros_arguments(self.namespace, tuple(r for r in self.rules if r.applies_to(self.name)))
         return [*argv, "--params-file", str(config_path), "--params-file", str(override_path)]
 
+    @property
+    def full_name(self) -> str:
+        """The node's fully qualified name (``/robot1/sim_node``): what a parameter file's section must name."""
+        return names.resolve(self.name, self.namespace)
+
     def topics(self) -> Topics:
-        return self.declaration.topics(self.parameters)
+        """The node's topics as the graph has them: its declared names in its namespace, remapped by its rules."""
+        declared = self.declaration.topics(self.parameters)
+
+        def placed(topic: Topic) -> Topic:
+            if declared.records is not None:  # its patterns, not a topic (PATTERN_PARAMETERS)
+                return Topic(names.resolve_patterns(topic.name, self.namespace), topic.type)
+            return Topic(names.remap(topic.name, self.name, self.namespace, self.rules), topic.type)
+
+        return dataclasses.replace(
+            declared,
+            publishes=tuple(map(placed, declared.publishes)),
+            subscribes=tuple(map(placed, declared.subscribes)),
+        )
 
 
 CONTAINER_MODULE = "af_core.container"
@@ -81,8 +105,12 @@ class ProcessSpec:
         if not self.container:
             return self.nodes[0].argv(config_path, override_paths[0])
         members = [f"{node.kind}:{node.name}" for node in self.nodes]
+        # One namespace and one list of rules per graph: those for any member, in their order.
+        first = self.nodes[0]
+        rules = tuple(r for r in first.rules if any(r.applies_to(node.name) for node in self.nodes))
+        placing = names.ros_arguments(first.namespace, rules)
         files = [arg for path in (config_path, *override_paths) for arg in ("--params-file", str(path))]
-        return [sys.executable, "-m", CONTAINER_MODULE, *members, "--ros-args", *files]
+        return [sys.executable, "-m", CONTAINER_MODULE, *members, "--ros-args", *placing, *files]
 
 
 @dataclass(frozen=True)
@@ -112,13 +140,24 @@ def processes(nodes: list[NodeSpec], compose: str) -> list[ProcessSpec]:
     return [ProcessSpec(key if len(group) > 1 else group[0].name, tuple(group)) for key, group in groups.items()]
 
 
+WATCH_NODE = "af_launcher_watch"
+"""The node name of the launcher's live watch; it is in the graph's namespace and gets the graph-wide rules."""
+
+
+def watch_rules(settings: dict[str, Any]) -> tuple[names.Rule, ...]:
+    """The remapping rules the launcher's watch node gets: those for every node and those naming it."""
+    return tuple(rule for rule in settings["remap"] if rule.applies_to(WATCH_NODE))
+
+
 def own_subscriptions(settings: dict[str, Any], viewpoints: list[int]) -> dict[str, int]:
-    """The launcher's own subscriptions (its live view): windows, predictions with a model, trial events."""
-    own = {topics.observer_topic(k, "window"): 1 for k in viewpoints}
+    """The launcher's own subscriptions (its live view), as the graph names them: windows, predictions with a
+    model, trial events."""
+    own = [topics.observer_topic(k, "window") for k in viewpoints]
     if settings["model"]:
-        own.update({topics.observer_topic(k, "prediction"): 1 for k in viewpoints})
-    own[topics.TRIAL_EVENTS] = 1
-    return own
+        own += [topics.observer_topic(k, "prediction") for k in viewpoints]
+    own.append(topics.TRIAL_EVENTS)
+    rules = watch_rules(settings)
+    return {names.remap(topics.relative(t), WATCH_NODE, settings["namespace"], rules): 1 for t in own}
 
 
 def readiness(nodes: list[NodeSpec], own: dict[str, int]) -> dict[str, int]:
@@ -167,7 +206,7 @@ def _overrides(settings: dict[str, Any], viewpoints: list[int]) -> list[tuple[st
             nodes.append((f"sim_{name}", "detector", k, {"viewpoint_deg": k, "source": "sim"}))
         if depth:
             # The camera publishes the pose it rendered from with every image (viewpoint 0 rides on the head).
-            pose = topics.observer_topic(k, "camera_pose")
+            pose = topics.relative(topics.observer_topic(k, "camera_pose"))
             nodes.append((name, "detector", k, {"viewpoint_deg": k, "source": "depth", "camera_pose_topic": pose}))
         else:
             nodes.append((name, "detector", k, {"viewpoint_deg": k, "source": "sim"}))
@@ -225,6 +264,37 @@ def _spec(sections: dict[str, dict[str, Any]], name: str, kind: str, viewpoint: 
     return spec
 
 
+PATTERN_PARAMETERS = {"recorder": ("topics", "exclude"), "foxglove": ("topics",)}
+"""Topic patterns of the nodes that subscribe to whatever appears: in a namespace the launcher gives them their
+relative patterns resolved, so that ``af graph`` shows and the readiness counts what they will choose."""
+
+
+def _placed(spec: NodeSpec, settings: dict[str, Any]) -> NodeSpec:
+    """``spec`` in the graph's namespace, with the remapping rules that apply to it (launcher settings
+    ``namespace`` and ``remap``)."""
+    namespace = settings["namespace"]
+    if spec.kind not in PATTERN_PARAMETERS:
+        return dataclasses.replace(spec, namespace=namespace, rules=settings["remap"])
+    # No rules for these: they subscribe to the names they discover, which are already remapped; a rule would
+    # move such a subscription away from its publisher.
+    values = spec.declaration.resolve(spec.parameters)
+    patterns = {p: names.resolve_patterns(values[p], namespace) for p in PATTERN_PARAMETERS[spec.kind]}
+    patterns = patterns if namespace != names.ROOT else {}
+    overrides, parameters = {**spec.overrides, **patterns}, {**spec.parameters, **patterns}
+    return dataclasses.replace(spec, overrides=overrides, parameters=parameters, namespace=namespace)
+
+
+def _check_rules(settings: dict[str, Any], nodes: list[NodeSpec]) -> None:
+    """Refuse a node-specific remapping rule that names no node of the graph."""
+    known = [node.name for node in nodes]
+    for rule in settings["remap"]:
+        if rule.node and rule.node not in (*known, WATCH_NODE):
+            raise ConfigError(
+                f"launcher parameter 'remap': rule {str(rule)!r} names node {rule.node!r}, which the graph does not "
+                f"have (its nodes: {', '.join(known)})"
+            )
+
+
 def build_graph(config_path: Path | None, cli: dict[str, Any]) -> Graph:
     """Read and validate the configuration, apply the command-line options; nothing starts."""
     config_path = Path(config_path) if config_path else config.default_config_path()
@@ -232,11 +302,11 @@ def build_graph(config_path: Path | None, cli: dict[str, Any]) -> Graph:
     config.validate_sections(sections)
     settings = config.settings(sections, cli)
     viewpoints = config.viewpoints(settings["observers"])
-    nodes = [_spec(sections, *node) for node in _overrides(settings, viewpoints)]
+    nodes = [_placed(_spec(sections, *node), settings) for node in _overrides(settings, viewpoints)]
     sim = _sim_overrides(settings, viewpoints)
     if settings["random_seed"]:
         sim["seed"] = random.SystemRandom().randrange(1, 2**31 - 1)
-    draft = _spec(sections, config.fixed_names()["sim"], "sim", None, sim)
+    draft = _placed(_spec(sections, config.fixed_names()["sim"], "sim", None, sim), settings)
     # The sim also waits for its own publishers' matches, the recorder's on the topics only the sim publishes
     # included (/clock, /tf, the poses), so that a bag holds them from the first tick.
     published = {t.name for t in draft.topics().publishes}
@@ -244,7 +314,8 @@ def build_graph(config_path: Path | None, cli: dict[str, Any]) -> Graph:
     awaited = sorted((t, n) for t, n in readiness([*nodes, draft], own).items() if t in published and n > 0)
     if awaited:
         sim.update(wait_for_topics=[t for t, _ in awaited], wait_for_counts=[n for _, n in awaited])
-    nodes.append(_spec(sections, draft.name, "sim", None, sim))
+    nodes.append(_placed(_spec(sections, draft.name, "sim", None, sim), settings))
+    _check_rules(settings, nodes)
     return Graph(config_path.resolve(), settings, viewpoints, nodes, processes(nodes, settings["compose"]))
 
 
@@ -255,15 +326,19 @@ def describe(graph: Graph) -> str:
         f"launcher: on_node_exit={graph.settings['on_node_exit']}, grace_s={graph.settings['grace_s']}, "
         f"compose={graph.settings['compose']}"
     )
+    if graph.settings["namespace"] != names.ROOT or graph.settings["remap"]:
+        rules = ", ".join(map(str, graph.settings["remap"])) or "none"
+        lines.append(f"namespace: {graph.settings['namespace']}; remap: {rules}")
     host = {node.name: process for process in graph.processes for node in process.nodes}
     for process in graph.processes:
         if process.container:
-            names = ", ".join(node.name for node in process.nodes)
-            lines.append(f"process {process.name} (python -m {CONTAINER_MODULE}): {names}")
+            members = ", ".join(node.name for node in process.nodes)
+            lines.append(f"process {process.name} (python -m {CONTAINER_MODULE}): {members}")
     for node in graph.nodes:
         lines.append("")
         where = f", in process {host[node.name].name}" if host[node.name].container else ""
-        lines.append(f"{node.name}  ({node.kind}: {node.executable}{where})")
+        shown = node.full_name if node.namespace != names.ROOT else node.name
+        lines.append(f"{shown}  ({node.kind}: {node.executable}{where})")
         for key in sorted(node.parameters):
             lines.append(f"  param {key} = {node.parameters[key]!r}")
         node_topics = node.topics()

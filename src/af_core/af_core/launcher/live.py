@@ -8,6 +8,7 @@ from collections import defaultdict
 from dataclasses import dataclass, field
 
 from af_core import topics
+from af_core.launcher.graph import WATCH_NODE
 
 FRAME_ORDER = ("af", "ef")
 
@@ -93,7 +94,9 @@ class LiveState:
 class LiveWatch:
     """An rclpy node in the launcher: readiness (subscriber counts) and the :class:`LiveState` of the graph."""
 
-    def __init__(self, viewpoints: list[int], predictions: bool):
+    def __init__(self, viewpoints: list[int], predictions: bool, ros_arguments: list[str] | None = None):
+        """``ros_arguments``: the graph's namespace and remapping rules (``-r ...``), so that the watch's
+        relative topic names land where the graph's nodes publish."""
         import rclpy
         import rclpy.executors
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -102,8 +105,9 @@ class LiveWatch:
         from af_msgs.msg import FrameWindow, Prediction, TrialEvent
 
         self.context = rclpy.Context()
-        rclpy.init(args=[], context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("af_launcher_watch", context=self.context)
+        args = ["af_launcher", "--ros-args", *ros_arguments] if ros_arguments else []
+        rclpy.init(args=args, context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(WATCH_NODE, context=self.context)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.state = LiveState(viewpoints, predictions)
@@ -113,15 +117,18 @@ class LiveWatch:
             depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
         )
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        self.node.create_subscription(TrialEvent, topics.TRIAL_EVENTS, self._on_event, latched)
+        self.node.create_subscription(TrialEvent, topics.relative(topics.TRIAL_EVENTS), self._on_event, latched)
         for k in viewpoints:
             self.node.create_subscription(
-                FrameWindow, topics.observer_topic(k, "window"), lambda m, k=k: self._on_window(k, m), reliable
+                FrameWindow,
+                topics.relative(topics.observer_topic(k, "window")),
+                lambda m, k=k: self._on_window(k, m),
+                reliable,
             )
             if predictions:
                 self.node.create_subscription(
                     Prediction,
-                    topics.observer_topic(k, "prediction"),
+                    topics.relative(topics.observer_topic(k, "prediction")),
                     lambda m, k=k: self._on_prediction(k, m),
                     reliable,
                 )

@@ -15,8 +15,10 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from af_core import names
+from af_core.launcher import config
 from af_core.launcher.console import Console
-from af_core.launcher.graph import Graph, NodeSpec, ProcessSpec, own_subscriptions, readiness
+from af_core.launcher.graph import Graph, NodeSpec, ProcessSpec, own_subscriptions, readiness, watch_rules
 from af_core.launcher.live import LiveWatch
 from af_core.processes import ManagedProcess, Policy, ProcessGroup, exit_reason
 
@@ -86,7 +88,28 @@ def write_overrides(node: NodeSpec, directory: Path) -> Path:
 
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / f"{node.name}.yaml"
-    path.write_text(yaml.safe_dump({f"/{node.name}": {"ros__parameters": node.overrides}}, sort_keys=True))
+    path.write_text(yaml.safe_dump({node.full_name: {"ros__parameters": node.overrides}}, sort_keys=True))
+    return path
+
+
+def placed_config(graph: Graph, directory: Path) -> Path:
+    """The configuration as the nodes get it: the file itself in the root namespace; in another, a copy whose
+    node sections name the nodes' fully qualified names (``/robot1/sim_node``, ``/robot1/*``), as ROS matches
+    a parameter file's sections against them (``/**`` and ``**/name`` match as they are)."""
+    import yaml
+
+    namespace = graph.settings["namespace"]
+    if namespace == names.ROOT:
+        return graph.config_path
+    sections = config.load_config(graph.config_path)
+    placed = {
+        key if key.strip("/").startswith("**") else names.resolve(key.strip("/"), namespace): {"ros__parameters": v}
+        for key, v in sections.items()
+        if key.strip("/") != config.LAUNCHER_KEY
+    }
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / f"config_in{namespace.replace('/', '_')}.yaml"
+    path.write_text(yaml.safe_dump(placed, sort_keys=False))
     return path
 
 
@@ -111,7 +134,7 @@ class GraphRun:
 
     def start(self, spec: ProcessSpec) -> None:
         overrides = [write_overrides(node, self.out / "params") for node in spec.nodes]
-        argv = spec.argv(self.graph.config_path, overrides)
+        argv = spec.argv(placed_config(self.graph, self.out / "params"), overrides)
         policy = process_policy(spec, self.graph.settings)
         process = self.group.start(spec.name, argv, echo=self.console.node_line, policy=policy)
         members = f" ({', '.join(node.name for node in spec.nodes)})" if spec.container else ""
@@ -136,11 +159,11 @@ def start_until_ready(run: GraphRun) -> bool:
             return False
         run.start(spec)
     need = readiness(graph.nodes[:-1], own_subscriptions(graph.settings, graph.viewpoints))
-    names = frozenset(node.name for node in graph.nodes)
+    ours = frozenset(node.name for node in graph.nodes)
     startup = StartupProgress(graph.settings["ready_timeout_s"])
     while not run.stop_signal:
         run.watch.spin(0.1)
-        matched = sum(min(run.watch.subscribers(t, names), n) for t, n in need.items())
+        matched = sum(min(run.watch.subscribers(t, ours), n) for t, n in need.items())
         if matched == sum(need.values()):
             run.console.say(f"[launcher] graph ready in {time.monotonic() - run.began:.1f} s; starting the sim")
             run.start(graph.processes[-1])
@@ -149,7 +172,7 @@ def start_until_ready(run: GraphRun) -> bool:
             break
     if run.stop_signal:
         return False
-    missing = [t for t, n in need.items() if run.watch.subscribers(t, names) < n]
+    missing = [t for t, n in need.items() if run.watch.subscribers(t, ours) < n]
     dead = [f"{p.name} ({exit_reason(p.popen.returncode)})" for p in run.group.processes if not p.running()]
     run.console.say(f"[launcher] the graph did not come up: missing subscribers on {missing[:4]}; dead {dead}")
     run.startup_failed = True
@@ -213,7 +236,9 @@ def run_graph(graph: Graph, console: Console) -> int:
     os.environ.update(env)
     out = Path(graph.settings["log_dir"])
     group = ProcessGroup(out / "logs", env=env, grace=float(graph.settings["grace_s"]))
-    run = GraphRun(graph, console, group, LiveWatch(graph.viewpoints, bool(graph.settings["model"])), time.monotonic())
+    placing = names.ros_arguments(graph.settings["namespace"], watch_rules(graph.settings))
+    watch = LiveWatch(graph.viewpoints, bool(graph.settings["model"]), placing)
+    run = GraphRun(graph, console, group, watch, time.monotonic())
 
     def on_signal(signum, _frame):
         run.stop_signal = run.stop_signal or signal.Signals(signum).name
