@@ -239,6 +239,20 @@ def test_a_namespace_and_remapping_rules_reach_every_node_and_the_readiness(tmp_
     assert "namespace: /robot1; remap: none" in text and "\n/robot1/sim_node  (sim: " in text
 
 
+def test_a_container_gets_the_namespace_once_and_the_rules_of_its_members():
+    rules = ["/tf:=tf", "camera_0:af/observer_0/camera_info:=info", "af_transformer:/tf_static:=x"]
+    graph = launcher.build_graph(None, {"observers": "0", "source": "both", "namespace": "/robot1", "remap": rules})
+    container = graph.processes[0]
+    assert [n.name for n in container.nodes] == ["camera_0", "sim_detector_0", "detector_0"]
+    argv = container.argv(Path("/c.yaml"), [Path(f"/{n.name}.yaml") for n in container.nodes])
+    placing = argv[argv.index("--ros-args") + 1 : argv.index("--params-file")]
+    assert placing == ["-r", "__ns:=/robot1", "-r", "/tf:=tf", "-r", "camera_0:af/observer_0/camera_info:=info"]
+    camera = {t.name for t in container.nodes[0].topics().publishes}
+    assert {"/robot1/info", "/robot1/tf", "/tf_static"} <= camera
+    # camera_0's rule is its own: the depth detector still listens where the camera published before.
+    assert "/robot1/af/observer_0/camera_info" in {t.name for t in container.nodes[2].topics().subscribes}
+
+
 @pytest.mark.parametrize(
     ("options", "message"),
     [

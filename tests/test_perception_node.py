@@ -99,7 +99,11 @@ def test_a_moving_camera_s_pose_arrives_with_each_image(processes, rclpy_context
     from af_perception.geometry import Pose
     from af_perception.messages import pose_message
 
-    detector = start_detector(processes, 0, "object_shape:=none", "camera_pose_topic:=/af/observer_0/camera_pose")
+    # On the sim's clock as af up starts it (use_sim_time), with no /clock at all: its clock stands at 0, and it
+    # still detects every frame (it stamps with the input's stamps, its heartbeat is on the steady clock).
+    detector = start_detector(
+        processes, 0, "object_shape:=none", "camera_pose_topic:=/af/observer_0/camera_pose", "use_sim_time:=true"
+    )
     node, executor = probe_node(rclpy_context, "moving_camera_test")
     pubs = {
         leaf: node.create_publisher(kind, f"/af/observer_0/{leaf}", qos_profile_sensor_data)
