@@ -274,3 +274,16 @@ def test_bad_namespace_option_exits_2_naming_it(tmp_path):
     result = _af("graph", "--observers", "0", "--namespace", "/robot1", "-r", "/tf:=tf")
     assert result.returncode == 0 and "namespace: /robot1; remap: /tf:=tf" in result.stdout, result.stderr
     assert "  pub   /robot1/tf  [tf2_msgs/msg/TFMessage]" in result.stdout
+
+
+def test_the_parameter_file_holds_the_namespace_and_the_rules_and_the_command_line_replaces_them(tmp_path):
+    from af_core import names
+
+    config = tmp_path / "graph.yaml"
+    config.write_text("launcher:\n  ros__parameters:\n    namespace: /lab\n    remap: ['/tf:=tf', 'af/a:=af/b']\n")
+    graph = launcher.build_graph(config, {"observers": "0"})
+    assert graph.settings["namespace"] == "/lab"
+    assert graph.settings["remap"] == (names.Rule("/tf", "tf"), names.Rule("af/a", "af/b"))
+    graph = launcher.build_graph(config, {"observers": "0", "namespace": "/", "remap": ["/tf_static:=s"]})
+    assert graph.settings["namespace"] == "/" and graph.settings["remap"] == (names.Rule("/tf_static", "s"),)
+    assert "__ns:=" not in " ".join(graph.sim.argv(Path("c"), Path("o")))
