@@ -150,8 +150,10 @@ class LiveWatch:
     def subscribers(self, topic: str, nodes: frozenset[str]) -> int:
         """Subscriptions to ``topic`` of the nodes named ``nodes`` and of this watch node: another program's
         subscriber (a probe, a user's tool) must not make the graph look ready before its own nodes are."""
-        ours = nodes | {self.node.get_name()}
-        return sum(info.node_name in ours for info in self.node.get_subscriptions_info_by_topic(topic))
+        ours, namespace = nodes | {self.node.get_name()}, self.node.get_namespace()
+        infos = self.node.get_subscriptions_info_by_topic(topic)
+        # A node of the same name in another namespace (another graph, /robot2) is not ours either.
+        return sum(info.node_name in ours and info.node_namespace == namespace for info in infos)
 
     def spin(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
