@@ -288,7 +288,11 @@ def test_a_namespaced_graph_with_a_remapped_topic_comes_up_ready_records_and_pre
     assert recorded["/robot1/af/recognised"].type == "af_msgs/msg/Prediction"
     predictions = [msg for _, msg, _ in read_messages(bag, "/robot1/af/recognised")]
     events = [msg for _, msg, _ in read_messages(bag, "/robot1/af/trial_events")]
-    assert len(events) == 4 and {p.trial_id for p in predictions} == {e.trial_id for e in events}
+    # The first trial's prediction comes while the second runs; the last one may land after the recorder stopped
+    # (the launcher stops the newest node, the recorder, first once the schedule is done).
+    trial_ids = [e.trial_id for e in events if e.event == e.START]
+    predicted = {p.trial_id for p in predictions}
+    assert len(events) == 4 and trial_ids[0] in predicted and predicted <= set(trial_ids), predictions
 
 
 def test_depth_and_sim_detectors_in_lockstep_flow_end_to_end_to_predictions(tmp_path, processes, rclpy_context, model):
