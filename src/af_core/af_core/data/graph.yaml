@@ -18,6 +18,8 @@ launcher:  # the launcher's own settings (no node has this name; ROS ignores it)
     foxglove: 0             # serve the graph to the Foxglove app on this WebSocket port (af up --foxglove); 0: off
     foxglove_host: 127.0.0.1  # the address it binds: this machine only; any other is your choice (--foxglove-host)
     compose: observer       # observer: each observer's camera and detectors in one process; none: one per node
+    namespace: /            # every node's namespace (-r __ns:=, af up --namespace); its own topics move to NS/af/...
+    # remap: ['/tf:=tf']    # remapping rules '[NODE:]FROM:=TO' for every node (af up -r), as ros2 run's -r
 
 sim_node:
   ros__parameters:
