@@ -52,7 +52,19 @@ def test_two_models_of_one_frame_count_each_trial_once_and_say_so():
     state.truth[1] = "push"
     state.on_prediction(0, 1, "af", "push", 1.0)
     state.on_prediction(0, 1, "af", "poke", 1.0)
-    assert state.shared == {"af"} and state.total[(0, "af")] == 1 and state.correct[(0, "af")] == 1
+    assert state.shared == {"af"} and state.counted((0, "af")) == (1, 1)
+
+
+def test_early_predictions_are_refined_and_the_accuracy_counts_each_trial_once_by_its_most_samples():
+    state = LiveState([0], predictions=True)
+    state.truth.update({1: "push", 2: "poke"})
+    for samples, action in ((1, "poke"), (2, "poke"), (3, "push"), (4, "push"), (5, "push")):
+        state.on_prediction(0, 1, "af", action, 0.5 + samples / 10, samples)
+        assert state.table()[1].split()[4] == action  # the newest refinement is shown
+    assert state.shared == set() and state.counted((0, "af")) == (1, 1)
+    state.on_prediction(0, 2, "af", "poke", 0.6, 1)
+    state.on_prediction(0, 2, "af", "push", 0.9, 5)
+    assert state.counted((0, "af")) == (1, 2) and state.plain()[-1].endswith("accuracy 0.50 (1/2)")
 
 
 class _Terminal(io.StringIO):

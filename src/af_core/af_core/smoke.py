@@ -93,6 +93,7 @@ def sample_messages(index: int, stamp_ns: int) -> dict[str, Any]:
         viewpoint_deg=30,
         frame_kind="ef",
         object_type="sphere",
+        samples_seen=1 + index % 5,
         action_names=["push", "move_away"],
         action_scores=[0.25, 0.75],
         action="move_away",

@@ -6,6 +6,8 @@ uint32 trial_id
 int32 viewpoint_deg
 string frame_kind               # "af" | "ef"
 string object_type
+uint32 samples_seen              # window samples past the vicinity entry the prediction rests on (fewer than
+                                # the window length: an early prediction from a prefix window)
 string[] action_names
 float32[] action_scores         # ensemble-mean score per action, same order as action_names
 string action                   # recognised action (argmax of action_scores)

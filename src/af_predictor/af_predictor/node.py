@@ -3,7 +3,10 @@
 Subscribes ``/af/observer_<k>/window`` (af_msgs/FrameWindow) for the configured viewpoints and publishes
 ``/af/observer_<k>/prediction`` (af_msgs/Prediction): per-action scores, the recognised action with the
 fraction of members voting for it, the action angle, effect and initial object position as ensemble means
-with their ensemble spread, and ``out_of_range`` when the input lies outside what training saw. Counts go
+with their ensemble spread, ``out_of_range`` when the input lies outside what training saw, and
+``samples_seen``, the window samples the prediction rests on. A model trained with ``--early`` predicts from
+the transformer's prefix windows too (``prefix_windows``): a refined prediction of the trial after each sample
+past the vicinity entry, each by the ensemble of its length, the last from the full window. Counts go
 to the log (one line per change) and to ``/diagnostics``.
 
 The transformer publishes an AF and an EF window per trial; a model uses one kind, so windows of the other
@@ -55,6 +58,7 @@ def prediction_message(window: FrameWindow, actions: tuple[str, ...], p: Ensembl
         viewpoint_deg=window.viewpoint_deg,
         frame_kind=window.frame_kind,
         object_type=window.object_type,
+        samples_seen=len(window.hand),
         action_names=list(actions),
         action_scores=[float(s) for s in p.action_scores],
         action=p.action,

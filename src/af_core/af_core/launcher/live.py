@@ -23,23 +23,33 @@ class LiveState:
     trials_ended: int = 0
     windows: dict[int, int] = field(default_factory=lambda: defaultdict(int))
     last: dict[tuple[int, str], tuple[int, str, float, str]] = field(default_factory=dict)
-    correct: dict[tuple[int, str], int] = field(default_factory=lambda: defaultdict(int))
-    total: dict[tuple[int, str], int] = field(default_factory=lambda: defaultdict(int))
-    seen: set[tuple[int, str, int]] = field(default_factory=set)
+    final: dict[tuple[int, str, int], tuple[int, bool]] = field(default_factory=dict)
+    """Per (viewpoint, frame kind, trial) the samples seen by its prediction from the most samples and whether it
+    was right: what the running accuracy counts (an early prediction is refined by the next)."""
+    seen: set[tuple[int, str, int, int]] = field(default_factory=set)
     shared: set[str] = field(default_factory=set)
-    """Frame kinds predicted twice for the same trial and observer: two models of one frame share a column."""
+    """Frame kinds predicted twice for the same trial, observer and samples seen: two models of one frame share a
+    column."""
 
-    def on_prediction(self, viewpoint: int, trial_id: int, frame: str, action: str, confidence: float) -> None:
-        key = (viewpoint, frame, trial_id)
+    def on_prediction(
+        self, viewpoint: int, trial_id: int, frame: str, action: str, confidence: float, samples: int = 0
+    ) -> None:
+        """A prediction from ``samples`` window samples (``Prediction.samples_seen``): the newest is shown."""
+        key = (viewpoint, frame, trial_id, samples)
         if key in self.seen:
             self.shared.add(frame)
             return  # counted once: the column cannot tell two models of one frame apart
         self.seen.add(key)
         true = self.truth.get(trial_id, "?")
         self.last[(viewpoint, frame)] = (trial_id, action, confidence, true)
-        if true != "?":
-            self.total[(viewpoint, frame)] += 1
-            self.correct[(viewpoint, frame)] += int(true == action)
+        best = self.final.get((viewpoint, frame, trial_id))
+        if true != "?" and (best is None or samples > best[0]):
+            self.final[(viewpoint, frame, trial_id)] = (samples, true == action)
+
+    def counted(self, key: tuple[int, str]) -> tuple[int, int]:
+        """Right and all trials the running accuracy of (viewpoint, frame kind) counts."""
+        verdicts = [right for (v, f, _), (_, right) in self.final.items() if (v, f) == key]
+        return sum(verdicts), len(verdicts)
 
     def frames(self) -> list[str]:
         """The frame kinds predicted so far, AF first."""
@@ -47,9 +57,8 @@ class LiveState:
         return sorted(kinds, key=lambda k: (FRAME_ORDER.index(k) if k in FRAME_ORDER else len(FRAME_ORDER), k))
 
     def _accuracy(self, key: tuple[int, str]) -> str:
-        if not self.total[key]:
-            return "-"
-        return f"{self.correct[key] / self.total[key]:.2f} ({self.correct[key]}/{self.total[key]})"
+        correct, total = self.counted(key)
+        return f"{correct / total:.2f} ({correct}/{total})" if total else "-"
 
     def table(self) -> list[str]:
         """The terminal table: a row per observer; with predictions the last trial and its true action, then per
@@ -138,7 +147,9 @@ class LiveWatch:
 
     def _on_prediction(self, viewpoint: int, msg) -> None:
         self.first_prediction = self.first_prediction or time.monotonic()
-        self.state.on_prediction(viewpoint, int(msg.trial_id), msg.frame_kind, msg.action, float(msg.confidence))
+        self.state.on_prediction(
+            viewpoint, int(msg.trial_id), msg.frame_kind, msg.action, float(msg.confidence), int(msg.samples_seen)
+        )
 
     def subscribers(self, topic: str, nodes: frozenset[str]) -> int:
         """Subscriptions to ``topic`` of the nodes named ``nodes`` and of this watch node: another program's
