@@ -129,3 +129,27 @@ def early_figure(runs: list[dict[str, Any]]) -> Figure:
 def plot_early(runs: list[dict[str, Any]], path: Path) -> Path:
     """:func:`early_figure` saved as ``path`` (PNG, SVG and PDF)."""
     return save_figure(early_figure(runs), path)
+
+
+def early_contact_figure(runs: list[dict[str, Any]]) -> Figure:
+    """Accuracy of the early predictions against the time before contact (``af eval``'s
+    ``early.before_contact``, bins of ``bin_s``: a point at each bin's centre), a panel per source, a line per
+    frame kind; time runs left to right towards the contact at 0. ``runs``: results with that entry."""
+    sources = list(dict.fromkeys(run["source"] for run in runs))
+    fig, axes = plt.subplots(1, len(sources), figsize=(4.5 * len(sources), 3.6), squeeze=False, layout="constrained")
+    for ax, source in zip(axes[0], sources, strict=True):
+        for run in (r for r in runs if r["source"] == source):
+            contact = run["early"]["before_contact"]
+            centres = [lower + contact["bin_s"] / 2 for lower in contact["lower_s"]]
+            ax.plot(centres, contact["accuracy"], marker="o", markersize=3, label=run["frame"])
+        ax.axvline(0.0, color="grey", linewidth=0.8, linestyle="--")
+        ax.invert_xaxis()
+        ax.set(ylim=(0, 1.02), title=f"{source} data", xlabel="time before contact (s)")
+        ax.set_ylabel("accuracy (all viewpoints)")
+        ax.legend(fontsize=7)
+    return fig
+
+
+def plot_early_contact(runs: list[dict[str, Any]], path: Path) -> Path:
+    """:func:`early_contact_figure` saved as ``path`` (PNG, SVG and PDF)."""
+    return save_figure(early_contact_figure(runs), path)

@@ -550,6 +550,64 @@ def early_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
         "",
         f"![early recognition]({figure.relative_to(out)})",
         "",
+        *early_contact_lines(scored, out),
+    ]
+
+
+def early_contact_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
+    """The early-recognition section's part on the time before contact (``early.before_contact``, evaluated
+    from bags with the sim's world states), with its figure written under ``out``; empty for runs without it."""
+    from af_experiment.figures import plot_early_contact
+    from af_predictor.contact import MOTION_THRESHOLD
+
+    scored = [run for run in runs if "before_contact" in run["early"]]
+    if not scored:
+        return []
+    samples = scored[0]["early"]["samples"]
+    timing = {}  # one row per study and source: the frames share the windows' times (their entries)
+    for run in scored:
+        contact = run["early"]["before_contact"]
+        cells = [
+            "-" if median is None else f"{median:.2f} ({low:.2f} to {high:.2f})"
+            for median, low, high in zip(contact["median_s"], contact["min_s"], contact["max_s"], strict=True)
+        ]
+        timing.setdefault((f"{run['study']}-{run['setting']}", run["source"]), [*cells, str(contact["windows"])])
+    counts = [f"after {k} sample{'s' if k > 1 else ''}" for k in samples]
+    bin_s = scored[0]["early"]["before_contact"]["bin_s"]
+    lowers = sorted({lower for run in scored for lower in run["early"]["before_contact"]["lower_s"]}, reverse=True)
+    rows = []
+    for run in scored:
+        contact = run["early"]["before_contact"]
+        pairs = zip(contact["accuracy"], contact["predictions"], strict=True)
+        found = dict(zip(contact["lower_s"], pairs, strict=True))
+        cells = [f"{found[b][0]:.2f} ({found[b][1]})" if b in found else "-" for b in lowers]
+        rows.append([f"{run['study']}-{run['setting']}", run["frame"], run["source"], *cells])
+    figure = plot_early_contact(scored, out / "figures" / "early_time.png")
+    return [
+        "### Accuracy against time before contact",
+        "",
+        "Contact is the first sample at which the object has moved more than "
+        f"{1000 * MOTION_THRESHOLD:.0f} mm (the touch lies within the sample period before it); the time before "
+        "contact of a prediction after k samples is the contact's stamp minus the k-th window sample's (negative: "
+        "the object already moved). Per study and source, median (min to max) over the test windows, seconds:",
+        "",
+        *_table(
+            [[*key, *cells] for key, cells in timing.items()],
+            ["study", "source", *counts, "windows"],
+            ["---"] * 2 + ["---:"] * (len(samples) + 1),
+        ),
+        "",
+        f"Accuracy (mean over the seeds) of every (window, samples seen) prediction made in each {bin_s:.1f} s bin "
+        "of time before contact, with the predictions it counts:",
+        "",
+        *_table(
+            rows,
+            ["study", "frame", "source", *(f"{b:.1f} to {b + bin_s:.1f} s" for b in lowers)],
+            ["---"] * 3 + ["---:"] * len(lowers),
+        ),
+        "",
+        f"![early recognition against time before contact]({figure.relative_to(out)})",
+        "",
     ]
 
 

@@ -92,8 +92,12 @@ def trial_counts(data: Dataset) -> dict[tuple[str, str, int], int]:
     return counts
 
 
-def evaluate(model: PredictorModel, data: Dataset, setting: str = "") -> dict[str, Any]:
-    """Results of ``model`` on ``data`` (normally the test split from all viewpoints).
+def evaluate(
+    model: PredictorModel, data: Dataset, setting: str = "", before_contact: np.ndarray | None = None
+) -> dict[str, Any]:
+    """Results of ``model`` on ``data`` (normally the test split from all viewpoints); ``before_contact``
+    (N, window) the seconds before contact of each window's prediction after 1 .. window samples
+    (:mod:`af_predictor.contact`, NaN where unknown), for the early results of a model with prefix ensembles.
 
     Shape: ``{"study", "setting", "source", "frame", "effect_targets", "seeds", "objects", "actions", "viewpoints_deg",
     "n_samples", "n_trials", metric: {object: {action: {"mean": [13], "std": [13]}}}}`` for each metric in
@@ -147,7 +151,7 @@ def evaluate(model: PredictorModel, data: Dataset, setting: str = "") -> dict[st
                     results[metric][obj][action]["std"].append(std)
     results |= confidence_results(model, data, outputs, viewpoints)
     if model.prefixes:
-        results["early"] = early_results(model, data, viewpoints)
+        results["early"] = early_results(model, data, viewpoints, before_contact)
     return results
 
 
@@ -184,24 +188,69 @@ def write_predictions(model: PredictorModel, data: Dataset, path: str | Path) ->
     return path
 
 
-def early_results(model: PredictorModel, data: Dataset, viewpoints: np.ndarray) -> dict[str, Any]:
+def early_results(
+    model: PredictorModel, data: Dataset, viewpoints: np.ndarray, before_contact: np.ndarray | None = None
+) -> dict[str, Any]:
     """Accuracy after ``k`` samples past the vicinity entry (``af_predictor.early``), over the windows made:
     ``samples`` the prefix lengths k (the last is the full window), ``accuracy`` per k the mean over members of
     the share of all windows recognised, ``viewpoints`` per k the same per report viewpoint (13, None without
-    windows), and ``windows`` the windows per report viewpoint."""
+    windows), and ``windows`` the windows per report viewpoint. With ``before_contact`` (N, window) seconds,
+    ``before_contact`` holds :func:`contact_results`."""
     outputs = early_outputs(model, data.X)
     truth = np.argmax(data.Y[:, model.layout.action], axis=-1)
     masks = [viewpoints == canonical_viewpoint(v) for v in REPORT_AXIS_DEG]
-    accuracy, per_view = [], []
+    accuracy, per_view, correct_k = [], [], []
     for out in outputs.values():
         correct = np.argmax(out[..., model.layout.action], axis=-1) == truth[None, :]  # (S, N)
+        correct_k.append(correct)
         accuracy.append(float(correct.mean()))
         per_view.append([float(correct[:, m].mean()) if m.any() else None for m in masks])
-    return {
+    results: dict[str, Any] = {
         "samples": list(outputs),
         "accuracy": accuracy,
         "viewpoints": per_view,
         "windows": [int(m.sum()) for m in masks],
+    }
+    if before_contact is not None:
+        seconds = np.asarray(before_contact, dtype=float)[:, [k - 1 for k in outputs]].T  # (K, N)
+        results["before_contact"] = contact_results(np.stack(correct_k), seconds)
+    return results
+
+
+CONTACT_BIN_S = 0.1
+"""Width of the bins of time before contact the early accuracy is counted in, s (one sample at 10 Hz)."""
+
+
+def contact_results(correct: np.ndarray, seconds: np.ndarray, bin_s: float = CONTACT_BIN_S) -> dict[str, Any]:
+    """Accuracy against time before contact, from ``correct`` (K, S, N) bool (member S's prediction of window N
+    after the K-th number of samples) and ``seconds`` (K, N) before contact of those predictions (NaN unknown).
+
+    ``lower_s``: each bin's lower edge (a bin holds the times in [lower, lower + ``bin_s``), the latest first);
+    ``accuracy``: the mean over members of the share of the (window, samples) predictions in the bin that are
+    right; ``predictions``: how many there are. ``median_s``, ``min_s``, ``max_s``: per K the time before contact
+    over the windows (None where none is known); ``windows``: the windows with a known contact.
+    """
+    known = np.isfinite(seconds)
+    bins = np.floor(np.where(known, seconds, 0.0) / bin_s + 1e-9).astype(int)  # 1e-9: a time on an edge opens its bin
+    lower, accuracy, counts = [], [], []
+    for b in sorted(set(bins[known].tolist()), reverse=True):
+        chosen = known & (bins == b)  # (K, N)
+        lower.append(round(b * bin_s, 6))
+        accuracy.append(float(correct.transpose(1, 0, 2)[:, chosen].mean()))
+        counts.append(int(chosen.sum()))
+
+    def per_k(reduce) -> list[float | None]:
+        return [float(reduce(row[np.isfinite(row)])) if np.isfinite(row).any() else None for row in seconds]
+
+    return {
+        "bin_s": bin_s,
+        "lower_s": lower,
+        "accuracy": accuracy,
+        "predictions": counts,
+        "median_s": per_k(np.median),
+        "min_s": per_k(np.min),
+        "max_s": per_k(np.max),
+        "windows": int(known.any(axis=0).sum()),
     }
 
 

@@ -8,7 +8,8 @@ split of the input, --split test the whole input; both are refused (exit 2) wher
 training window.
 
 Writes DIR/results.json (the results structure, with "windows": what was evaluated; with the calibration and
-early-recognition figures), DIR/results.csv (long form), DIR/predictions.csv (per window the ensemble's
+early-recognition figures; with bags, early accuracy against the time before contact from the sim's world
+states), DIR/results.csv (long form), DIR/predictions.csv (per window the ensemble's
 prediction, probability, members' disagreement and out-of-range flag) and DIR/results.png (rows accuracy,
 angle RMSE, effect RMSE; a column per object; mean and std over the ensemble's seeds). DIR may exist; its
 results files are replaced.
@@ -68,6 +69,22 @@ def _text(value: float | None) -> str:
     return "  -  " if value is None else f"{value:5.3f}"
 
 
+def _before_contact(args: argparse.Namespace, model, data):
+    """Seconds before contact (N, window) of each window's early predictions, from the bags' world states
+    (:mod:`af_predictor.contact`); None for a model without early ensembles, or for trial files (no world states)."""
+    import numpy as np
+
+    from af_predictor.contact import from_bags
+
+    if not model.prefixes or not args.bags:
+        return None
+    length = model.layout.window
+    found = from_bags(args.bags, length)
+    missing = np.full(length, np.nan)
+    keys = zip(data.trial_id.tolist(), data.viewpoint_deg.tolist(), strict=True)
+    return np.stack([found.get((t, v, data.source), missing) for t, v in keys]) if len(data) else None
+
+
 def run(args: argparse.Namespace) -> int:
     import json
 
@@ -93,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(str(error)) from None
     out = output_dir(args.out, "--out")
     print(selection.summary(), flush=True)
-    results = evaluate(model, selection.data, setting)
+    results = evaluate(model, selection.data, setting, _before_contact(args, model, selection.data))
     results["windows"] = selection.to_json()
     write_atomic(out / "results.json", json.dumps(results, indent=1, allow_nan=False) + "\n")
     write_csv(results, out / "results.csv")
