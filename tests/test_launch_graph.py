@@ -28,34 +28,35 @@ VIEWS = (0, 180)
 
 
 @pytest.fixture(scope="module")
-def model(tmp_path_factory) -> Path:
-    """A small AF model trained on a few simulated push and poke trials (it only has to predict something)."""
+def trials(tmp_path_factory) -> Path:
+    """A few simulated push and poke trials as ``af trial --json`` lines."""
     from af_sim.trial import TrialRunner, make_trial_spec
 
-    out = tmp_path_factory.mktemp("model")
-    trials = out / "trials.jsonl"
-    with TrialRunner() as runner, trials.open("w") as handle:
+    path = tmp_path_factory.mktemp("trials") / "trials.jsonl"
+    with TrialRunner() as runner, path.open("w") as handle:
         for a, action in enumerate(("push", "poke")):
             for i in range(4):
                 spec = make_trial_spec(action, "vertical_cylinder", study="single", seed=100 * a + i)
                 handle.write(json.dumps(runner.run(spec).to_json()) + "\n")
-    path = out / "model.afm"
-    train = [
-        AF,
-        "train",
-        "--trials",
-        str(trials),
-        "--frame",
-        "af",
-        "--epochs",
-        "30",
-        "--seeds",
-        "7",
-        "--out",
-        str(path),
-    ]
-    subprocess.run(train, check=True, capture_output=True, timeout=300)
     return path
+
+
+def train(trials: Path, path: Path, *options: str) -> Path:
+    argv = [AF, "train", "--trials", str(trials), "--frame", "af", "--epochs", "30", "--seeds", "7", "--out", str(path)]
+    subprocess.run([*argv, *options], check=True, capture_output=True, timeout=300)
+    return path
+
+
+@pytest.fixture(scope="module")
+def model(trials, tmp_path_factory) -> Path:
+    """A small AF model trained on :func:`trials` (it only has to predict something)."""
+    return train(trials, tmp_path_factory.mktemp("model") / "model.afm")
+
+
+@pytest.fixture(scope="module")
+def early_model(trials, tmp_path_factory) -> Path:
+    """:func:`model` with its early-recognition ensembles (``af train --early``)."""
+    return train(trials, tmp_path_factory.mktemp("early") / "early.afm", "--early")
 
 
 def write_config(path: Path, observers, on_node_exit: str, realtime: float = 1.0, **launcher) -> Path:
@@ -386,3 +387,45 @@ def test_a_recording_that_fails_stops_the_graph_with_exit_code_1(tmp_path, proce
     assert "restarted af_recorder" not in text
     assert code == 1, "a recording that failed fails the graph"
     assert_all_gone({p.pid: p for p in nodes.values()})
+
+
+def test_the_predictor_publishes_a_refined_prediction_at_every_sample_past_the_vicinity_entry(
+    tmp_path, processes, rclpy_context, early_model
+):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from af_core.stamps import to_ns
+    from af_msgs.msg import FrameWindow, Prediction, WorldState
+
+    config = write_config(tmp_path / "graph.yaml", VIEWS, "stop", realtime=0.0)
+    config.write_text(config.read_text() + "af_transformer:\n  ros__parameters:\n    prefix_windows: true\n")
+    node, executor = probe_node(rclpy_context, "launch_early_probe")
+    seen: dict[str, list] = {"states": [], "windows": [], "predictions": []}
+    qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+    node.create_subscription(WorldState, topics.WORLD_STATE, seen["states"].append, qos)
+    for k in VIEWS:
+        node.create_subscription(FrameWindow, topics.observer_topic(k, "window"), seen["windows"].append, qos)
+        node.create_subscription(Prediction, topics.observer_topic(k, "prediction"), seen["predictions"].append, qos)
+    argv = [AF, "up", str(config), "--source", "sim", "--trials", "1", "--model", str(early_model)]
+    launcher = processes.start("launcher", [*argv, "--log-dir", str(tmp_path)])
+    try:
+        while launcher.running():
+            executor.spin_once(timeout_sec=0.05)
+        for _ in range(40):  # what is still in flight
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+    text = output(launcher)
+    assert launcher.popen.returncode == 0, text[-3000:]
+    # Per trial and observer, in the order they arrived: a prediction after 1, 2, 3, 4 samples and the full window's.
+    tick_of = {(s.trial_id, to_ns(s.header.stamp)): s.tick for s in seen["states"]}
+    full = {(w.trial_id, w.viewpoint_deg): w for w in seen["windows"] if w.frame_kind == "af" and len(w.hand) == 5}
+    assert len(full) == 2 * len(VIEWS), full.keys()
+    for (trial_id, viewpoint), window in full.items():
+        got = [p for p in seen["predictions"] if (p.trial_id, p.viewpoint_deg) == (trial_id, viewpoint)]
+        assert [p.samples_seen for p in got] == [1, 2, 3, 4, 5], [p.samples_seen for p in got]
+        # each rests on the samples up to the k-th past the entry: its stamp is that sample's tick
+        ticks = [tick_of[(trial_id, to_ns(p.header.stamp))] for p in got]
+        first = min(t for (tid, _), t in tick_of.items() if tid == trial_id)
+        assert ticks == [first + window.entry_index + k - 1 for k in range(1, 6)], (ticks, window.entry_index)
