@@ -240,7 +240,8 @@ def contact_results(correct: np.ndarray, seconds: np.ndarray, bin_s: float = CON
         counts.append(int(chosen.sum()))
 
     def per_k(reduce) -> list[float | None]:
-        return [float(reduce(row[np.isfinite(row)])) if np.isfinite(row).any() else None for row in seconds]
+        known_k = [row[np.isfinite(row)] for row in seconds]  # sample periods 1/16, 1/10 s: 6 decimals keep them
+        return [round(float(reduce(row)), 6) if len(row) else None for row in known_k]
 
     return {
         "bin_s": bin_s,
