@@ -135,6 +135,31 @@ def test_a_graph_that_did_not_come_up_is_started_once_more(tmp_path, monkeypatch
         run_stages(experiment("other", Flaky([1])), client, retries=0, say=lines.append)
 
 
+def test_early_models_are_trained_with_their_early_ensembles(tmp_path, monkeypatch, client):
+    # The model task builds its own Experiment on the worker: it must keep --early (it once did not, and
+    # 'af experiment --early' wrote models without early ensembles and a report without early recognition).
+    profile = with_overrides(PROFILES["quick"], train_trials=1, test_trials=1, seeds=(7,), observers=(0,))
+
+    class Recording(FakeStages):
+        def __init__(self) -> None:
+            super().__init__()
+            self.trained: list[list[str]] = []
+
+        def trainer(self, argvs: list[list[str]], log: Path) -> int:
+            self.trained += argvs
+            return super().trainer(argvs, log)
+
+    monkeypatch.setattr("af_experiment.tasks.check_trials", lambda *args: None)
+    for early in (True, False):
+        fakes = Recording()
+        experiment = Experiment(
+            profile, tmp_path / f"exp-{early}", runner=fakes.graph, model_runner=fakes.model,
+            study_trainer=fakes.trainer, early=early,
+        )  # fmt: skip
+        run_stages(experiment, client, say=lambda line: None)
+        assert len(fakes.trained) == 4 and all(("--early" in argv) == early for argv in fakes.trained), fakes.trained
+
+
 @pytest.fixture
 def fake_experiment(tmp_path, monkeypatch, client):
     """An experiment of two graph stages (train, test) and four model stages run by :class:`FakeStages`, on the

@@ -197,7 +197,7 @@ class StageRun:
             bags = {name: read_files(x.bag(name)) for name in sorted(needed)}
         job = ModelJob(
             x.profile, x.sources, study.name, untrained, evaluate, self.storage, x.model_runner, x.study_trainer,
-            bags=bags,
+            bags=bags, early=x.early,
         )  # fmt: skip
         return _Task(f"models-{study.name}", job)
 

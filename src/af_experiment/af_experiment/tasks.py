@@ -212,6 +212,8 @@ class ModelJob:
     study_trainer: StudyTrainer
     bags: dict[str, dict[str, bytes]] | None = None
     """The study's bags, for a worker that does not share the experiment directory."""
+    early: bool = False
+    """Train the early-recognition ensembles too (``af experiment --early``)."""
 
 
 @dataclass
@@ -245,7 +247,7 @@ def train_and_evaluate(job: ModelJob) -> ModelResult:
     with tempfile.TemporaryDirectory(prefix=f"af-models-{job.study}-") as tmp:
         root = Path(tmp)
         _bags_for(job, root)
-        local = Experiment(job.profile, root, job.sources)
+        local = Experiment(job.profile, root, job.sources, early=job.early)
         (root / "models").mkdir()
         began = time.monotonic()
         if job.train:
