@@ -192,6 +192,24 @@ def test_a_finished_stage_records_the_hashes_of_its_outputs_and_is_kept(fake_exp
     assert fake_experiment.fakes.calls == [] and sum("done before, kept" in line for line in lines) == 6
 
 
+def test_a_kept_model_whose_evaluation_is_redone_is_evaluated_from_its_file(fake_experiment):
+    # Interrupted after training, before its evaluation finished: the model's training marker stands and only the
+    # evaluation runs again, on the worker, which must have the model file (it once had not: 'no such file').
+    fake_experiment.run()
+    (fake_experiment.out / "stages" / "multi-fixed-sim-af.json").unlink()
+    fakes = fake_experiment.fakes  # the task gets this very object (InProcess); a closure's list would be a copy
+    fakes.seen, model = [], fakes.model
+
+    def checked(argv: list[str], log: Path) -> int:
+        if argv[0] == "eval":
+            fakes.seen.append(Path(argv[argv.index("--model") + 1]).is_file())
+        return model(argv, log)
+
+    fakes.model = checked
+    lines = fake_experiment.run()
+    assert fakes.calls == ["eval multi-fixed-sim-af"] and fakes.seen == [True], (fakes.seen, lines)
+
+
 def test_an_interrupted_redo_is_not_taken_as_done(fake_experiment):
     # A finished bag was removed; its redo is interrupted after the recorder wrote metadata.yaml: the old
     # marker must not make that half bag look finished on the next run.

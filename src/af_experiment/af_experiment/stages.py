@@ -195,9 +195,10 @@ class StageRun:
         if not self.shared:
             needed = {name for stage in stages for name in (*stage.train_bags, *stage.test_bags)}
             bags = {name: read_files(x.bag(name)) for name in sorted(needed)}
+        kept = [stage for stage in evaluate if stage not in untrained]  # trained before: the worker needs the file
         job = ModelJob(
             x.profile, x.sources, study.name, untrained, evaluate, self.storage, x.model_runner, x.study_trainer,
-            bags=bags, early=x.early,
+            bags=bags, early=x.early, models={x.model(s).name: x.model(s).read_bytes() for s in kept},
         )  # fmt: skip
         return _Task(f"models-{study.name}", job)
 

@@ -214,6 +214,8 @@ class ModelJob:
     """The study's bags, for a worker that does not share the experiment directory."""
     early: bool = False
     """Train the early-recognition ensembles too (``af experiment --early``)."""
+    models: dict[str, bytes] = field(default_factory=dict)
+    """The model files of the stages to evaluate that were trained before (not in ``train``), by file name."""
 
 
 @dataclass
@@ -249,6 +251,7 @@ def train_and_evaluate(job: ModelJob) -> ModelResult:
         _bags_for(job, root)
         local = Experiment(job.profile, root, job.sources, early=job.early)
         (root / "models").mkdir()
+        write_files(job.models, root / "models")  # kept models whose evaluation is redone
         began = time.monotonic()
         if job.train:
             log = root / "logs" / f"{job.study}-train.log"
