@@ -129,3 +129,37 @@ def test_the_report_shows_accuracy_against_time_before_contact_per_frame_with_it
     no_contact = run("af", [1.0, 1.0, 1.0])
     del no_contact["early"]["before_contact"]
     assert "time before contact" not in "\n".join(early_lines([no_contact], tmp_path))
+
+
+def test_af_eval_on_bags_writes_the_accuracy_against_time_before_contact(tmp_path):
+    import json
+    import subprocess
+
+    from rclpy.serialization import serialize_message
+
+    from af_bag.writer import BagWriter
+    from af_core import topics
+    from helpers import AF, trial_dicts, write_bag
+
+    trials = trial_dicts()
+    train = tmp_path / "train.jsonl"  # the same reaches 2 mm higher: other windows than the test bag's
+    moved = [t | {"trial_id": 10 + t["trial_id"], "hand": (np.array(t["hand"]) + 0.002).tolist()} for t in trials]
+    train.write_text("".join(json.dumps(t) + "\n" for t in moved))
+    model = tmp_path / "early.afm"
+    argv = [AF, "train", "--trials", str(train), "--frame", "af", "--early", "--epochs", "5", "--seeds", "7"]
+    subprocess.run([*argv, "--out", str(model)], check=True, capture_output=True, timeout=300)
+    write_bag(tmp_path / "windows", trials)  # every observer's windows of trials 1 and 2, entry index 0
+    with BagWriter(tmp_path / "states") as writer:
+        writer.add_topic(topics.WORLD_STATE, "af_msgs/msg/WorldState")
+        for t, state in enumerate(trial_states(1, 12) + trial_states(2, 10), start=1):
+            writer.write(topics.WORLD_STATE, serialize_message(state), t)
+    bags = [str(tmp_path / "windows"), str(tmp_path / "states")]
+    subprocess.run([AF, "eval", "--model", str(model), "--bags", *bags, "--out", str(tmp_path / "ev")], check=True,
+                   capture_output=True, timeout=300)  # fmt: skip
+    early = json.loads((tmp_path / "ev" / "results.json").read_text())["early"]
+    contact = early["before_contact"]
+    # 12 observers' windows of trial 1 (contact 1.2 s after the entry sample) and of trial 2 (1.0 s)
+    assert contact["windows"] == 24 and sum(contact["predictions"]) == 24 * 5
+    assert contact["median_s"] == pytest.approx([1.1, 1.0, 0.9, 0.8, 0.7])
+    assert contact["min_s"][0] == pytest.approx(1.0) and contact["max_s"][-1] == pytest.approx(0.8)
+    assert contact["lower_s"] == [1.2, 1.1, 1.0, 0.9, 0.8, 0.7, 0.6]
