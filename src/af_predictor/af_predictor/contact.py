@@ -2,9 +2,11 @@
 
 Contact is when the effect begins, as the recorded world states show it: the first sample of a trial whose object
 position lies more than :data:`MOTION_THRESHOLD` from its position at the trial's first sample (the touch itself
-lies between that sample and the one before, so the figure is resolved to one sample period). The ``k``-th
-sample past the vicinity entry of a window is the trial's sample ``entry_index + k - 1`` (the transformer counts
-a trial's samples from its first tick, :mod:`af_frame.assembly`); its stamp is that world state's. The time
+lies between that sample and the one before, so the figure is resolved to one sample period; for a grasp the
+object first moves when the lift begins). The ``k``-th sample past the vicinity entry of a window is the trial's
+sample ``entry_index + k - 1`` (the transformer counts a trial's samples from the first tick any of its detectors
+delivered, :mod:`af_frame.assembly`: the trial's first in a graph with the simulator source, which misses none);
+its stamp is that world state's. The time
 before contact after ``k`` samples is the contact's stamp minus that sample's: negative when the object was
 already moving.
 """
