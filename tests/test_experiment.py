@@ -135,6 +135,31 @@ def test_a_graph_that_did_not_come_up_is_started_once_more(tmp_path, monkeypatch
         run_stages(experiment("other", Flaky([1])), client, retries=0, say=lines.append)
 
 
+def test_early_models_are_trained_with_their_early_ensembles(tmp_path, monkeypatch, client):
+    # The model task builds its own Experiment on the worker: it must keep --early (it once did not, and
+    # 'af experiment --early' wrote models without early ensembles and a report without early recognition).
+    profile = with_overrides(PROFILES["quick"], train_trials=1, test_trials=1, seeds=(7,), observers=(0,))
+
+    class Recording(FakeStages):
+        def __init__(self) -> None:
+            super().__init__()
+            self.trained: list[list[str]] = []
+
+        def trainer(self, argvs: list[list[str]], log: Path) -> int:
+            self.trained += argvs
+            return super().trainer(argvs, log)
+
+    monkeypatch.setattr("af_experiment.tasks.check_trials", lambda *args: None)
+    for early in (True, False):
+        fakes = Recording()
+        experiment = Experiment(
+            profile, tmp_path / f"exp-{early}", runner=fakes.graph, model_runner=fakes.model,
+            study_trainer=fakes.trainer, early=early,
+        )  # fmt: skip
+        run_stages(experiment, client, say=lambda line: None)
+        assert len(fakes.trained) == 4 and all(("--early" in argv) == early for argv in fakes.trained), fakes.trained
+
+
 @pytest.fixture
 def fake_experiment(tmp_path, monkeypatch, client):
     """An experiment of two graph stages (train, test) and four model stages run by :class:`FakeStages`, on the
@@ -165,6 +190,24 @@ def test_a_finished_stage_records_the_hashes_of_its_outputs_and_is_kept(fake_exp
     assert set(model["settings"]["bags"]) == {"multi-fixed-train-000", "multi-fixed-test-000"}
     lines = fake_experiment.run()
     assert fake_experiment.fakes.calls == [] and sum("done before, kept" in line for line in lines) == 6
+
+
+def test_a_kept_model_whose_evaluation_is_redone_is_evaluated_from_its_file(fake_experiment):
+    # Interrupted after training, before its evaluation finished: the model's training marker stands and only the
+    # evaluation runs again, on the worker, which must have the model file (it once had not: 'no such file').
+    fake_experiment.run()
+    (fake_experiment.out / "stages" / "multi-fixed-sim-af.json").unlink()
+    fakes = fake_experiment.fakes  # the task gets this very object (InProcess); a closure's list would be a copy
+    fakes.seen, model = [], fakes.model
+
+    def checked(argv: list[str], log: Path) -> int:
+        if argv[0] == "eval":
+            fakes.seen.append(Path(argv[argv.index("--model") + 1]).is_file())
+        return model(argv, log)
+
+    fakes.model = checked
+    lines = fake_experiment.run()
+    assert fakes.calls == ["eval multi-fixed-sim-af"] and fakes.seen == [True], (fakes.seen, lines)
 
 
 def test_an_interrupted_redo_is_not_taken_as_done(fake_experiment):

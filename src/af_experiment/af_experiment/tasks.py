@@ -212,6 +212,10 @@ class ModelJob:
     study_trainer: StudyTrainer
     bags: dict[str, dict[str, bytes]] | None = None
     """The study's bags, for a worker that does not share the experiment directory."""
+    early: bool = False
+    """Train the early-recognition ensembles too (``af experiment --early``)."""
+    models: dict[str, bytes] = field(default_factory=dict)
+    """The model files of the stages to evaluate that were trained before (not in ``train``), by file name."""
 
 
 @dataclass
@@ -245,8 +249,9 @@ def train_and_evaluate(job: ModelJob) -> ModelResult:
     with tempfile.TemporaryDirectory(prefix=f"af-models-{job.study}-") as tmp:
         root = Path(tmp)
         _bags_for(job, root)
-        local = Experiment(job.profile, root, job.sources)
+        local = Experiment(job.profile, root, job.sources, early=job.early)
         (root / "models").mkdir()
+        write_files(job.models, root / "models")  # kept models whose evaluation is redone
         began = time.monotonic()
         if job.train:
             log = root / "logs" / f"{job.study}-train.log"
