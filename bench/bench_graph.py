@@ -14,7 +14,11 @@ their ratio (goal >= 0.75). With ``--json`` the last line is one JSON object wit
 
 Also printed: the graph's CPU seconds by process kind (sampled from its processes every second).
 
-    .venv/bin/python bench/bench_graph.py [--trials 1] [--objects sphere] [--processes 2] [--compose observer] [--json]
+With ``--perception thesis`` the depth detectors are the thesis's (closest point per blob), with ``--sensor ideal``
+the cameras give the exact depth (defaults: the experiment's, model and kinect).
+
+    .venv/bin/python bench/bench_graph.py [--trials 1] [--objects sphere] [--processes 2] [--compose observer]
+        [--perception model|thesis] [--sensor kinect|ideal] [--json]
 """
 
 from __future__ import annotations
@@ -36,10 +40,11 @@ import psutil
 
 from af_core import ros_env, topics
 from af_experiment.experiment import (
-    DEPTH_PERCEPTION,
-    DEPTH_SENSOR,
+    DEFAULT_PERCEPTION,
     MULTI_FIXED,
+    PERCEPTIONS,
     PROFILES,
+    SENSORS,
     SOURCES,
     GraphStage,
     graph_config,
@@ -139,7 +144,7 @@ def world_states(bag: Path) -> list[tuple[list[str], list[float], str, tuple[np.
     return states
 
 
-def render_and_detect(args: tuple[list, tuple[int, ...], str, str, bool]) -> tuple[int, float]:
+def render_and_detect(args: tuple[list, tuple[int, ...], str, str, bool, str, str]) -> tuple[int, float]:
     """Render and detect ``states`` from every observer as the camera and depth detector nodes do; returns the
     views done and the seconds they took (the scene's construction not counted, as the graph's start-up is not)."""
     from af_perception import camera as camera_model
@@ -148,27 +153,28 @@ def render_and_detect(args: tuple[list, tuple[int, ...], str, str, bool]) -> tup
     from af_perception.scene import SimScene
     from af_perception.sensor import measure, sensor_rng
 
-    states, observers, study, setting, hand_model = args
+    states, observers, study, setting, hand_model, perception, sensor = args
     with SimScene(study, setting) as scene:
         camera = camera_model.kinect(camera_model.DEFAULT_DOWNSAMPLE)
         renderer = Renderer(scene.client, camera)
-        detectors = {vp: ObserverDetector(study, hand=hand_target(model=hand_model)) for vp in observers}
+        detectors = {vp: ObserverDetector(study, perception, hand_target(model=hand_model)) for vp in observers}
         began = time.perf_counter()
         for tick, (names, positions, object_type, pose) in enumerate(states):
             scene.apply(names, positions, object_type, pose)
             for vp in observers:
                 in_world, in_observer = scene.camera_poses(vp)
                 image = renderer.render(in_world)
-                depth = measure(image.depth, camera, DEPTH_SENSOR, sensor_rng(0, 0, tick, vp))
+                depth = measure(image.depth, camera, sensor, sensor_rng(0, 0, tick, vp))
                 detectors[vp].detect(image.rgb, depth, camera, in_observer, 0.1 * tick, object_type=object_type)
         return len(states) * len(observers), time.perf_counter() - began
 
 
-def bare_rate(states: list, observers: tuple[int, ...], processes: int, hand_model: bool) -> float:
+def bare_rate(states: list, observers: tuple[int, ...], processes: int, stage: GraphStage, hand_model: bool) -> float:
     """View-ticks per second of :func:`render_and_detect` over ``states`` split among ``processes``, each the
     processes' views over the longest of their times (they run at once)."""
     shares = [states[i::processes] for i in range(processes)]
-    jobs = [(share, observers, MULTI_FIXED.study, MULTI_FIXED.node_setting, hand_model) for share in shares]
+    study = (MULTI_FIXED.study, MULTI_FIXED.node_setting)
+    jobs = [(share, observers, *study, hand_model, stage.perception, stage.sensor) for share in shares]
     with multiprocessing.get_context("spawn").Pool(processes) as pool:
         done = pool.map(render_and_detect, jobs)
     return sum(views for views, _ in done) / max(seconds for _, seconds in done)
@@ -182,17 +188,23 @@ def main() -> int:
                         help="processes for the bare render and detect (default: this machine's cores)")  # fmt: skip
     parser.add_argument("--compose", choices=("none", "observer"), default="observer",
                         help="launcher setting compose: per node or per observer (default observer)")  # fmt: skip
+    parser.add_argument("--perception", choices=PERCEPTIONS, default=DEFAULT_PERCEPTION,
+                        help=f"the depth detectors (default {DEFAULT_PERCEPTION})")  # fmt: skip
+    parser.add_argument("--sensor", choices=SENSORS, default=SENSORS[0],
+                        help=f"the cameras' depth sensor (default {SENSORS[0]})")  # fmt: skip
     parser.add_argument("--keep", type=Path, help="keep the graph's bag and log in this directory")
     parser.add_argument("--json", action="store_true", help="end with one JSON object of the figures")
     args = parser.parse_args()
     if args.trials < 1 or args.processes < 1:
         parser.error("--trials and --processes must be at least 1")
-    profile = with_overrides(PROFILES["quick"], objects=tuple(args.objects.split(",")), test_trials=args.trials)
+    profile = with_overrides(
+        PROFILES["quick"], objects=tuple(args.objects.split(",")), test_trials=args.trials, sensor=args.sensor
+    )
     observers = profile.observers
-    stage = GraphStage(MULTI_FIXED, "test", 0, observers, args.trials, 1, SOURCES)
+    stage = GraphStage(MULTI_FIXED, "test", 0, observers, args.trials, 1, SOURCES, args.perception, args.sensor)
     trials = args.trials * profile.combinations(MULTI_FIXED)
     print(f"graph: {trials} trials, {len(observers)} observers, sources {', '.join(SOURCES)}, "
-          f"{DEPTH_PERCEPTION} detector, {DEPTH_SENSOR} sensor, compose {args.compose}; "
+          f"{stage.perception} detector, {stage.sensor} sensor, compose {args.compose}; "
           f"bare: {args.processes} processes")  # fmt: skip
     with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
         out = args.keep or Path(tmp)
@@ -201,7 +213,7 @@ def main() -> int:
         states = world_states(Path(graph["bag"]))
     if len(states) != graph["ticks"]:
         print(f"warning: the bag holds {len(states)} world states of trials, the sim node counted {graph['ticks']}")
-    bare = bare_rate(states, observers, args.processes, profile.hand_model)
+    bare = bare_rate(states, observers, args.processes, stage, profile.hand_model)
     graph_rate = graph["ticks"] * len(observers) / graph["running_s"]
     print(f"graph: {graph['ticks']} ticks x {len(observers)} views in {graph['running_s']:.1f} s running "
           f"({graph['start_up_s']:.1f} s start-up, {graph['wall_s']:.1f} s wall): {graph_rate:.1f} view-ticks/s; "

@@ -32,8 +32,10 @@ from af_experiment.experiment import (
     ExperimentError,
     GraphStage,
     Interrupted,
+    estimate_seconds,
     graph_config,
     plan,
+    run_sources,
     with_overrides,
 )
 from af_experiment.report import headline, headline_table, shortfalls, window_deviations
@@ -76,7 +78,69 @@ def test_a_graph_stage_config_is_one_the_launcher_accepts(tmp_path):
     everyone = yaml.safe_load(path.read_text())["/**"]["ros__parameters"]
     assert everyone["hand_model"] is True and (everyone["study"], everyone["setting"]) == ("multi", "fixed")
     assert graph.nodes[0].parameters["setting"] == "fixed"  # the cameras' pivot (single study: "")
-    assert graph.nodes[0].parameters["sensor"] == "ideal"  # the experiment's cameras keep the exact depth
+    assert graph.nodes[0].parameters["sensor"] == "kinect"  # the experiment's cameras model a Kinect by default
+    assert next(n for n in graph.nodes if n.name == "detector_90").parameters["perception"] == "model"
+
+    thesis = GraphStage(profile.studies[0], "test", 2, (0, 90), 4, 301, ("depth",), "thesis", "ideal")
+    path.write_text(graph_config(profile, thesis, tmp_path / "logs"))
+    graph = launcher.build_graph(path, {"record": str(tmp_path / "bag")})
+    assert "sim_detector_90" not in [node.name for node in graph.nodes]
+    assert next(n for n in graph.nodes if n.name == "detector_90").parameters["perception"] == "thesis"
+    assert graph.nodes[0].parameters["sensor"] == "ideal"
+
+
+def test_perception_both_records_every_chunk_once_per_mode_and_keys_the_runs_apart():
+    profile = with_overrides(PROFILES["quick"], chunk_trials=12)
+    both = plan(profile, run_sources(SOURCES, "both"))
+    assert run_sources(SOURCES, "both") == ("sim", "depth", "depth-thesis")
+    assert run_sources(SOURCES, "thesis") == ("sim", "depth-thesis") and run_sources(("sim",), "both") == ("sim",)
+    model = [g for g in both.graphs if g.perception == "model"]
+    thesis = [g for g in both.graphs if g.perception == "thesis"]
+    assert model == plan(profile).graphs  # the model mode's stages are those of a run without the thesis mode
+    # The same trials (ids, observers, chunks) in both modes, under names of their own.
+    assert [(g.split, g.first_trial_id, g.observers) for g in thesis] == [
+        (g.split, g.first_trial_id, g.observers) for g in model
+    ]
+    assert {g.name for g in thesis}.isdisjoint(g.name for g in model)
+    assert all(g.name.endswith("-thesis") and g.sensor == "kinect" for g in thesis)
+    runs = {(m.source, m.frame): m for m in both.models}
+    assert set(runs) == {(s, f) for s in ("sim", "depth", "depth-thesis") for f in ("af", "ef")}
+    assert set(runs["depth-thesis", "af"].train_bags + runs["depth-thesis", "af"].test_bags) == {g.name for g in thesis}
+    assert set(runs["depth", "af"].test_bags + runs["sim", "ef"].test_bags) <= {g.name for g in model}
+    # Only the depth detectors' work is done twice: the thesis mode's graphs render and detect again (cheaper
+    # than the model detector), the training has a third source.
+    single, double = estimate_seconds(profile), estimate_seconds(profile, run_sources(SOURCES, "both"))
+    assert 1.2 * single < double < 2.0 * single
+
+
+def test_a_changed_perception_or_sensor_makes_the_graph_stages_stale(tmp_path, monkeypatch, client):
+    monkeypatch.setattr("af_experiment.tasks.check_trials", lambda *args: None)
+    fakes = FakeStages()
+    base = with_overrides(PROFILES["quick"], train_trials=1, test_trials=1, seeds=(7,), observers=(0,))
+
+    def run(sensor: str, perception: str) -> list[str]:
+        fakes.calls.clear()
+        profile, lines = with_overrides(base, sensor=sensor), []
+        experiment = Experiment(
+            profile, tmp_path, run_sources(SOURCES, perception), runner=fakes.graph, model_runner=fakes.model,
+            study_trainer=fakes.trainer,
+        )  # fmt: skip
+        run_stages(experiment, client, say=lines.append)
+        return lines
+
+    run("kinect", "model")
+    marker = json.loads((tmp_path / "stages" / "multi-fixed-test-000.json").read_text())["settings"]
+    assert (marker["perception"], marker["sensor"]) == ("model", "kinect")
+    lines = run("ideal", "model")
+    assert "graph multi-fixed-test-000: redoing it: its settings or its inputs changed" in " ".join(lines)
+    assert [c for c in fakes.calls if c.startswith("multi-fixed")] == ["multi-fixed-train-000", "multi-fixed-test-000"]
+    lines = run("ideal", "both")  # the model mode's stages are kept, the thesis mode's recorded
+    assert [c for c in fakes.calls if c.startswith("multi-fixed")] == [
+        "multi-fixed-train-000-thesis",
+        "multi-fixed-test-000-thesis",
+    ]
+    assert any("multi-fixed-test-000: done before, kept" in line for line in lines)
+    assert "train multi-fixed-depth-thesis-af.afm" in fakes.calls
 
 
 def test_bad_overrides_name_the_problem():
@@ -398,7 +462,7 @@ def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
     test_windows = recorded_windows([out / "bags" / "multi-fixed-test-000"])
     for run in results["runs"]:
         assert (run["study"], run["setting"], run["seeds"]) == ("multi", "fixed", [7])
-        expected = ("model", "ideal") if run["source"] == "depth" else ("simulator", "none")
+        expected = ("model", "kinect") if run["source"] == "depth" else ("simulator", "none")
         assert (run["perception"], run["sensor"]) == expected
         assert run["effect_targets"] == ("perception" if run["source"] == "depth" else "simulator")
         for metric in ("accuracy", "angle_rmse_deg", "effect_rmse_cm", "accuracy_all_trials", "coverage"):
@@ -444,11 +508,55 @@ def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
     assert (out / "figures" / "multi-fixed-trajectories.png").stat().st_size > 10_000
 
 
+def test_perception_both_through_the_graph_records_and_reports_both_modes(tmp_path):
+    # --perception both --sensor ideal: each chunk recorded by a graph of each mode (their detectors and cameras
+    # say so in the logs), the same trials in both, and runs of both modes in results.json and the report.
+    out = tmp_path / "both"
+    tiny = ["--train-trials", "1", "--test-trials", "1", "--seeds", "7", "--epochs", "40", "--observers", "0,180"]
+    tiny += ["--actions", "push,bring_left", "--objects", "sphere", "--perception", "both", "--sensor", "ideal"]
+    result = subprocess.run([AF, "experiment", "--out", str(out), *tiny], capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    for stage, mode in (("multi-fixed-test-000", "model"), ("multi-fixed-test-000-thesis", "thesis")):
+        log = (out / "logs" / stage / "af_up.log").read_text()
+        assert log.count(f"({mode} detector)") == 2 and "detector)" not in log.replace(f"({mode} detector)", "")
+        assert log.count("ideal sensor") == 2 and "kinect sensor" not in log
+    windows = {
+        mode: recorded_windows([out / "bags" / f"multi-fixed-test-000{suffix}"])
+        for mode, suffix in (("model", ""), ("thesis", "-thesis"))
+    }
+
+    def points(mode: str, source: str) -> dict:
+        return {
+            (w.trial_id, w.viewpoint_deg, w.frame_kind): [(p.x, p.y, p.z) for p in w.hand]
+            for w, _ in windows[mode]
+            if w.source == source
+        }
+
+    assert points("model", "sim") == points("thesis", "sim") and len(points("model", "sim")) == 2 * 2 * 2
+    assert points("model", "depth") != points("thesis", "depth")  # the two detectors saw the same frames apart
+
+    results = json.loads((out / "results.json").read_text())
+    expected = {"sim": ("simulator", "none"), "depth": ("model", "ideal"), "depth-thesis": ("thesis", "ideal")}
+    assert {(r["source"], r["frame"]) for r in results["runs"]} == {(s, f) for s in expected for f in ("af", "ef")}
+    for run in results["runs"]:
+        assert (run["perception"], run["sensor"]) == expected[run["source"]]
+        suffix = "-thesis" if run["source"] == "depth-thesis" else ""
+        assert run["test_bags"] == [f"bags/multi-fixed-test-000{suffix}"]
+    assert set(results["perception_error_cm"]) == {"multi-fixed", "multi-fixed/depth-thesis"}
+    report = (out / "report.md").read_text()
+    for row in ("| multi-fixed | AF | depth | model | ideal |", "| multi-fixed | AF | depth-thesis | thesis | ideal |"):
+        assert row in report and row in result.stdout
+    assert "figures/multi-fixed-perception-modes.png" in report and "depth-thesis: min" in report
+    assert "thesis detector, ideal sensor" in report
+
+
 def test_bad_input_is_a_usage_error(tmp_path):
     for extra, message in [
         (["--observers", "90,180"], "viewpoint 0"),
         (["--observers", "45"], "45"),
         (["--sources", "lidar"], "--sources"),
+        (["--perception", "kinect"], "--perception"),
+        (["--sensor", "lidar"], "--sensor"),
         (["--objects", "cube"], "cube"),
     ]:
         result = subprocess.run(

@@ -11,6 +11,12 @@ in chunks of at most ``chunk_trials`` trials per action and object. Then for eac
 kind ``af train`` fits an ensemble on the training bags and ``af eval`` scores it on the test bags. Both sources
 see the same trials: the two detectors of an observer watch the same run.
 
+The depth detectors run in one perception mode per graph (``--perception model|thesis``); with ``both`` every chunk
+is recorded twice, once per mode, by graphs of the same seeds and trial ids (so the same trials and, the sensor
+noise being seeded per camera and tick, the same depth frames). A run is keyed by its source: ``depth`` for the
+model detector, ``depth-thesis`` for the thesis's (:data:`DEPTH_SOURCES`); the thesis mode's graph stages are named
+``<study>-<split>-<chunk>-thesis``.
+
 Every stage that finishes writes a marker (``DIR/stages/<name>.json``: its settings and the SHA-256 of every file
 it produced) after its output; a rerun skips the stages whose marker matches their settings and whose outputs
 still have the recorded hashes, and redoes the others, removing their marker first, so an interrupted run (or an
@@ -45,10 +51,21 @@ FRAMES = ("af", "ef")
 """The frame kinds an experiment trains by default (``af experiment --frames`` adds the baselines of
 ``af_predictor.kinds``)."""
 SOURCES = ("sim", "depth")
+"""The perception sources of ``af experiment --sources``: simulator positions, depth images."""
+PERCEPTIONS = ("model", "thesis")
+"""The depth detector's modes (af_perception.names.PERCEPTIONS); ``af experiment --perception`` also takes both."""
+DEFAULT_PERCEPTION = "model"
+DEPTH_SOURCES = {"model": "depth", "thesis": "depth-thesis"}
+"""The run key of each perception mode's depth runs (model stages, results.json's ``source``, figures)."""
+SENSORS = ("kinect", "ideal")
+"""The cameras' depth sensor profiles (af_perception.names.SENSORS); the experiment's default is kinect."""
 TICKS_PER_TRIAL = 21
 """Recorded samples of every trial: 20 equal intervals of the spline (thesis 4.3)."""
 HAND_MODEL_S = 0.009
 """Graph time per tick and depth camera that the gripper model fit adds (measured with the quick profile)."""
+THESIS_DETECTOR_S = 0.002
+"""Graph time per tick and depth camera of the thesis detector (closest points on images down-sampled by 8), in
+place of the model detector's blob and shape fit (docs/experiment.md)."""
 
 
 TRAIN_STEP_S = 8.0e-5
@@ -114,6 +131,8 @@ class Profile:
     median, 6-8 cm from the hand's centre point (docs/perception.md)."""
     seed: int = 1
     """The trial with id t draws from seed + t - 1."""
+    sensor: str = "kinect"
+    """The cameras' depth sensor profile (``SENSORS``): a Kinect-like sensor by default, ``ideal`` the exact depth."""
 
     @property
     def summary(self) -> str:
@@ -215,15 +234,49 @@ class GraphStage:
     per_combination: int
     first_trial_id: int
     sources: tuple[str, ...]
+    """What the graph's detectors detect from: ``sim`` and/or ``depth`` (in the mode ``perception``)."""
+    perception: str = DEFAULT_PERCEPTION
+    sensor: str = "kinect"
 
     @property
     def name(self) -> str:
-        return f"{self.study.name}-{self.split}-{self.chunk:03d}"
+        mode = "" if self.perception == DEFAULT_PERCEPTION else f"-{self.perception}"
+        return f"{self.study.name}-{self.split}-{self.chunk:03d}{mode}"
+
+
+def run_sources(sources: Sequence[str], perception: str) -> tuple[str, ...]:
+    """The run keys of ``--sources`` with ``--perception`` (model|thesis|both): ``depth`` becomes the depth source
+    of each mode (:data:`DEPTH_SOURCES`)."""
+    modes = PERCEPTIONS if perception == "both" else (perception,)
+    keys = []
+    for source in sources:
+        keys += [DEPTH_SOURCES[mode] for mode in modes] if source == "depth" else [source]
+    return tuple(keys)
+
+
+def window_source(source: str) -> str:
+    """The windows' ``source`` field (sim|depth) of a run key (``depth-thesis``: the depth windows of the thesis
+    mode's bags)."""
+    return "depth" if source in DEPTH_SOURCES.values() else source
+
+
+def perception_of(source: str, sensor: str) -> tuple[str, str]:
+    """(perception, sensor) of a run key's windows as results.json records them: the depth detector's mode and
+    the cameras' sensor profile, or ``simulator`` positions with no sensor (``none``)."""
+    modes = {key: mode for mode, key in DEPTH_SOURCES.items()}
+    return (modes[source], sensor) if source in modes else ("simulator", "none")
+
+
+def graph_perceptions(sources: Sequence[str]) -> tuple[str, ...]:
+    """The perception mode of each set of graph stages of run keys ``sources``: one set per depth mode, or one
+    set without depth."""
+    return tuple(mode for mode in PERCEPTIONS if DEPTH_SOURCES[mode] in sources) or (DEFAULT_PERCEPTION,)
 
 
 @dataclass(frozen=True)
 class ModelStage:
-    """``af train`` on a study's training bags and ``af eval`` on its test bags, for one source and frame."""
+    """``af train`` on a study's training bags and ``af eval`` on its test bags, for one run key (``source``:
+    sim, depth or depth-thesis) and frame."""
 
     study: Study
     source: str
@@ -247,23 +300,32 @@ def _chunks(total: int, size: int) -> list[int]:
 
 
 def plan(profile: Profile, sources: Sequence[str] = SOURCES, frames: Sequence[str] = FRAMES) -> Plan:
-    """Every stage of ``profile``: the graph runs in order, then the models."""
+    """Every stage of ``profile`` for the run keys ``sources`` (:func:`run_sources`): the graph runs in order (the
+    thesis mode's after the model's), then the models."""
     result = Plan()
+    modes = graph_perceptions(sources)
     for study in profile.studies:
-        next_id = 1
-        bags: dict[str, list[str]] = {"train": [], "test": []}
-        for split, total, observers in (
-            ("train", profile.train_trials, (ACTOR,)),
-            ("test", profile.test_trials, profile.observers),
-        ):
-            for chunk, size in enumerate(_chunks(total, profile.chunk_trials)):
-                stage = GraphStage(study, split, chunk, observers, size, next_id, tuple(sources))
-                result.graphs.append(stage)
-                bags[split].append(stage.name)
-                next_id += size * profile.combinations(study)
+        bags: dict[tuple[str, str], list[str]] = {}
+        for mode in modes:
+            # Every mode's graphs run the same trials, and each also detects from the simulator: its bag holds the
+            # simulator's windows its depth windows are compared with (the report's shortfalls).
+            detects = ("sim",) * ("sim" in sources) + ("depth",) * (DEPTH_SOURCES[mode] in sources)
+            next_id = 1
+            for split, total, observers in (
+                ("train", profile.train_trials, (ACTOR,)),
+                ("test", profile.test_trials, profile.observers),
+            ):
+                for chunk, size in enumerate(_chunks(total, profile.chunk_trials)):
+                    stage = GraphStage(study, split, chunk, observers, size, next_id, detects, mode, profile.sensor)
+                    result.graphs.append(stage)
+                    bags.setdefault((mode, split), []).append(stage.name)
+                    next_id += size * profile.combinations(study)
         for source in sources:
+            mode = perception_of(source, profile.sensor)[0]
+            mode = mode if mode in modes else modes[0]
             for frame in frames:
-                result.models.append(ModelStage(study, source, frame, tuple(bags["train"]), tuple(bags["test"])))
+                train, test = tuple(bags[mode, "train"]), tuple(bags[mode, "test"])
+                result.models.append(ModelStage(study, source, frame, train, test))
     return result
 
 
@@ -271,14 +333,19 @@ def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES, frames:
     """Rough wall time on the 2-core development machine, from measured rates (docs/experiment.md)."""
     from af_predictor import kinds as frame_kinds
 
-    depth = "depth" in sources
     graph_s = 0.0
     for stage in plan(profile, sources).graphs:
+        depth = "depth" in stage.sources
         ticks = stage.per_combination * profile.combinations(stage.study) * TICKS_PER_TRIAL
         cameras = len(stage.observers) if depth else 0
-        # Measured with the quick profile: 0.031 s per tick with one camera, 0.26 s with twelve.
-        per_tick = 0.010 + 0.0115 * cameras + (HAND_MODEL_S * cameras if profile.hand_model else 0.0)
-        graph_s += 8.0 + 1.0 * len(stage.observers) * (2 + depth) + ticks * per_tick
+        # Measured with the quick profile: 0.031 s per tick with one camera, 0.26 s with twelve. With
+        # --perception both each chunk is rendered again for the thesis detector, whose work replaces the model's.
+        if stage.perception == "thesis":
+            detector_s = THESIS_DETECTOR_S
+        else:
+            detector_s = HAND_MODEL_S if profile.hand_model else 0.0
+        per_tick = 0.010 + 0.0115 * cameras + detector_s * cameras
+        graph_s += 8.0 + 1.0 * len(stage.observers) * (len(stage.sources) + depth) + ticks * per_tick
     train_s = 0.0
     for study in profile.studies:
         epochs = profile.epochs or (4000 if study.study == "single" else 5000)
@@ -299,17 +366,6 @@ def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES, frames:
 
 
 # -- running stages -------------------------------------------------------------------------------------------
-DEPTH_PERCEPTION, DEPTH_SENSOR = "model", "ideal"
-"""The depth detectors' perception mode and the cameras' sensor profile: the experiment's figures were measured
-with the model detector on the exact rendered depth."""
-
-
-def perception_of(source: str) -> tuple[str, str]:
-    """(perception, sensor) of a perception source's windows as the experiment records them in results.json:
-    the depth detector's mode and sensor, or ``simulator`` positions with no sensor (``none``)."""
-    return (DEPTH_PERCEPTION, DEPTH_SENSOR) if source == "depth" else ("simulator", "none")
-
-
 def graph_config(profile: Profile, stage: GraphStage, log_dir: Path) -> str:
     """The ROS 2 parameter file of one graph run (docs/launch.md): reproducible, as fast as the cameras allow."""
     depth = "depth" in stage.sources
@@ -343,8 +399,8 @@ def graph_config(profile: Profile, stage: GraphStage, log_dir: Path) -> str:
     ]
     if depth:
         lines.append(f"    hand_model: {'true' if profile.hand_model else 'false'}")
-        lines.append(f"    perception: {DEPTH_PERCEPTION}")
-        lines.append(f"    sensor: {DEPTH_SENSOR}")
+        lines.append(f"    perception: {stage.perception}")
+        lines.append(f"    sensor: {stage.sensor}")
     return "\n".join(lines) + "\n"
 
 
@@ -578,7 +634,7 @@ class Experiment:
     def train_argv(self, stage: ModelStage) -> list[str]:
         """``af train`` of a model stage: the actor's view of its training bags, the profile's seeds and epochs."""
         train = ["train", "--bags", *map(str, map(self.bag, stage.train_bags)), "--split", "train"]
-        train += ["--frame", stage.frame, "--source", stage.source, "--out", str(self.model(stage))]
+        train += ["--frame", stage.frame, "--source", window_source(stage.source), "--out", str(self.model(stage))]
         train += ["--seeds", ",".join(map(str, self.profile.seeds))]
         if self.profile.epochs is not None:
             train += ["--epochs", str(self.profile.epochs)]
@@ -615,6 +671,8 @@ def with_overrides(profile: Profile, **overrides: Any) -> Profile:
         raise ValueError("trial counts must be at least 1 per action and object")
     if changed.epochs is not None and changed.epochs < 1:
         raise ValueError(f"epochs must be at least 1, got {changed.epochs}")
+    if changed.sensor not in SENSORS:
+        raise ValueError(f"unknown sensor {changed.sensor!r}: expected one of {', '.join(SENSORS)}")
     if changed.seed < 0 or not changed.seeds:
         raise ValueError(f"the trial seed must be >= 0 (got {changed.seed}) and there must be at least one seed")
     if ACTOR not in changed.observers:

@@ -129,3 +129,41 @@ def early_figure(runs: list[dict[str, Any]]) -> Figure:
 def plot_early(runs: list[dict[str, Any]], path: Path) -> Path:
     """:func:`early_figure` saved as ``path`` (PNG, SVG and PDF)."""
     return save_figure(early_figure(runs), path)
+
+
+def perception_modes_figure(runs: list[dict[str, Any]]) -> Figure:
+    """Accuracy over all test trials against the viewpoint, a panel per frame kind (rows) and object (columns,
+    the last the mean over the objects), a line per source (simulator, each depth perception mode), labelled
+    with its perception and sensor: the modes side by side, like thesis figure 22 per object. ``runs``:
+    results.json runs of one study (runs without trial counts: the accuracy over the windows made)."""
+    from af_core.topics import REPORT_AXIS_DEG
+
+    frames = list(dict.fromkeys(run["frame"] for run in runs))
+    objects = list(dict.fromkeys(obj for run in runs for obj in run["objects"]))
+    columns = [*objects, "mean"] if len(objects) > 1 else objects
+    fig, axes = plt.subplots(
+        len(frames), len(columns), figsize=(3.3 * len(columns), 2.8 * len(frames)), squeeze=False, layout="constrained"
+    )
+    for row, frame in zip(axes, frames, strict=True):
+        for ax, column in zip(row, columns, strict=True):
+            for run in (r for r in runs if r["frame"] == frame):
+                metric = "accuracy_all_trials" if "accuracy_all_trials" in run else "accuracy"
+                chosen = run["objects"] if column == "mean" else [column] if column in run["objects"] else []
+                cells = [run[metric][obj][action]["mean"] for obj in chosen for action in run["actions"]]
+                values = [[cell[i] for cell in cells if cell[i] is not None] for i in range(len(REPORT_AXIS_DEG))]
+                points = [(v, float(np.mean(kept))) for v, kept in zip(REPORT_AXIS_DEG, values, strict=True) if kept]
+                if points:
+                    label = f"{run['source']} ({run.get('perception', '-')}, {run.get('sensor', '-')})"
+                    ax.plot(*zip(*points, strict=True), marker="o", markersize=3, linewidth=1, label=label)
+            ax.set(ylim=(-0.02, 1.02), xticks=range(-180, 181, 60), title=f"{frame.upper()}, {column}")
+            ax.set_xlabel("viewpoint (deg)", fontsize=8)
+            ax.set_ylabel("accuracy, all trials", fontsize=8)
+            ax.grid(alpha=0.3)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=max(1, len(labels)), fontsize=8, frameon=False)
+    return fig
+
+
+def plot_perception_modes(runs: list[dict[str, Any]], path: Path) -> Path:
+    """:func:`perception_modes_figure` saved as ``path`` (PNG, SVG and PDF)."""
+    return save_figure(perception_modes_figure(runs), path)

@@ -24,10 +24,11 @@ import numpy as np
 from af_core import topics
 from af_core.files import write_atomic
 from af_core.trial_events import END
-from af_experiment.experiment import Experiment, ModelStage, Study, perception_of
+from af_experiment.experiment import DEPTH_SOURCES, Experiment, ModelStage, Study, perception_of, window_source
 
 TARGETS = {"sim": 0.98, "depth": 0.95}
-"""The AF accuracy every viewpoint, action and object must reach (the quick profile's acceptance figures)."""
+"""The AF accuracy every viewpoint, action and object must reach (the quick profile's acceptance figures), by the
+windows' source (both perception modes of depth data: 0.95)."""
 
 THESIS = {
     ("af", "sim"): "100 % at every viewpoint (5.1.2; 6.1.1, figure 26)",
@@ -176,7 +177,8 @@ def shortfalls(
     every cell reaches the target."""
     if run["frame"] != "af":
         return []
-    target = TARGETS[run["source"]]
+    depth = window_source(run["source"]) == "depth"
+    target = TARGETS[window_source(run["source"])]
     metric = _metric(run, ALL_TRIALS)
     seeds = f", {_seeds(run)}" if run.get("seeds") else ""
     lines = []
@@ -198,10 +200,10 @@ def shortfalls(
                     if cell and cell["samples"][i]:
                         error = "-" if cell["mean"][i] is None else f"{cell['mean'][i]:.1f} cm"
                         why.append(f"{name} error {error}, unseen {cell['unseen'][i]:.0%}")
-                if run["source"] == "depth" and why:
+                if depth and why:
                     line += "; depth perception there: " + "; ".join(why)
                 window = (deviations or {}).get((obj, action, topics.canonical_viewpoint(viewpoint)))
-                if run["source"] == "depth" and window:
+                if depth and window:
                     errors = window["error_cm"]
                     line += (
                         f"; its {len(errors)} depth windows lie {np.median(errors):.1f} cm (median; largest "
@@ -264,7 +266,8 @@ HEADLINE_NOTE = (
 def thesis_table(runs: list[dict[str, Any]]) -> list[str]:
     rows = []
     for run in runs:
-        text = THESIS.get((run["frame"], run["source"]), "not in the thesis: a baseline (docs/predictor.md)")
+        baseline = "not in the thesis: a baseline (docs/predictor.md)"
+        text = THESIS.get((run["frame"], window_source(run["source"])), baseline)
         h = headline(run)["all_trials"] if "n_trials" in run else headline(run)["made"]
         form = "all trials" if "n_trials" in run else "windows made"
         ours = f"{form}: " + ", ".join(
@@ -425,7 +428,8 @@ def collect_runs(experiment: Experiment) -> list[dict[str, Any]]:
             continue
         run = json.loads(results.read_text())
         run["setting"] = stage.study.setting
-        run["perception"], run["sensor"] = perception_of(stage.source)
+        run["source"] = stage.source  # the run key: af eval names the windows' source (depth for both modes)
+        run["perception"], run["sensor"] = perception_of(stage.source, experiment.profile.sensor)
         run["model"] = str(experiment.model(stage).relative_to(experiment.out))
         run["train_bags"] = [f"bags/{name}" for name in stage.train_bags]
         run["test_bags"] = [f"bags/{name}" for name in stage.test_bags]
@@ -433,14 +437,27 @@ def collect_runs(experiment: Experiment) -> list[dict[str, Any]]:
     return runs
 
 
-def _test_bags(experiment: Experiment, study: Study) -> list[Path]:
-    stage: ModelStage = next(s for s in experiment.plan.models if s.study == study)
+def _test_bags(experiment: Experiment, study: Study, source: str | None = None) -> list[Path]:
+    """The test bags of ``study``'s runs of ``source`` (a run key; None: its first run's)."""
+    stage: ModelStage = next(s for s in experiment.plan.models if s.study == study and source in (None, s.source))
     return [experiment.bag(name) for name in stage.test_bags]
+
+
+def perception_key(study: str, source: str) -> str:
+    """The key of a study's depth-perception errors in results.json's ``perception_error_cm``: the study for the
+    model detector's (``depth``), ``<study>/<source>`` for the other modes' (``multi-fixed/depth-thesis``)."""
+    return study if source == DEPTH_SOURCES["model"] else f"{study}/{source}"
 
 
 def missing_bags(experiment: Experiment) -> list[Path]:
     """The test bags of the plan that are not complete rosbag2 directories (their report sections are left out)."""
-    bags = [bag for study in experiment.profile.studies for bag in _test_bags(experiment, study)]
+    bags = [
+        bag
+        for study in experiment.profile.studies
+        for source in experiment.sources
+        for bag in _test_bags(experiment, study, source)
+    ]
+    bags = list(dict.fromkeys(bags))
     return [bag for bag in bags if not (bag / "metadata.yaml").is_file()]
 
 
@@ -494,6 +511,33 @@ CALIBRATION_NOTE = (
     "doubt as detectors of the wrong predictions: AUROC 0.5 is chance, 1 a perfect detector (- where every "
     "prediction is right or every one wrong)."
 )
+
+
+def perception_modes_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
+    """The report's section on the depth perception modes (``af experiment --perception both``): per study the
+    accuracy curves of every source side by side (:func:`af_experiment.figures.plot_perception_modes`), written
+    under ``out``; empty unless a study has runs of both modes."""
+    from af_experiment.figures import plot_perception_modes
+
+    lines = []
+    for study in dict.fromkeys(f"{run['study']}-{run['setting']}" for run in runs):
+        mine = [run for run in runs if f"{run['study']}-{run['setting']}" == study]
+        if not set(DEPTH_SOURCES.values()) <= {run["source"] for run in mine}:
+            continue
+        figure = plot_perception_modes(mine, out / "figures" / f"{study}-perception-modes.png")
+        lines += [f"![{study}: perception modes side by side]({figure.relative_to(out)})", ""]
+    if not lines:
+        return []
+    return [
+        "## Perception modes side by side (accuracy over all test trials)",
+        "",
+        "The same test trials seen through the same cameras by both depth detectors: `depth`, the model detector "
+        "(shape priors, the gripper model), and `depth-thesis`, the thesis's (the closest point of each colour "
+        "blob on images down-sampled by 8, unseen samples replaced as the thesis did), beside the simulator's "
+        "positions; a panel per frame and object, the last the mean over the objects.",
+        "",
+        *lines,
+    ]
 
 
 def calibration_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
@@ -553,6 +597,14 @@ def early_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
     ]
 
 
+def perception_line(sources: Iterable[str]) -> str:
+    """Which depth detector each depth run key of ``sources`` used, e.g. ``model (depth runs) and thesis
+    (depth-thesis runs)``; ``none`` without depth runs."""
+    modes = {key: mode for mode, key in DEPTH_SOURCES.items()}
+    parts = [f"{modes[s]} ({s} runs)" for s in sources if s in modes]
+    return " and ".join(parts) or "none"
+
+
 def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: float) -> dict[str, Any]:
     """Write ``results.json``, ``report.md``, ``report.html`` and the figures from ``runs`` (the model stages'
     evaluations, :func:`collect_runs`) and the test bags; returns the results. ``minutes``: the wall time of the
@@ -575,20 +627,27 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
         if not all((bag / "metadata.yaml").is_file() for bag in bags):
             sections += lines
             continue
-        if "depth" in experiment.sources:
-            table = perception_table(bags, study)
-            table.write(out / "perception" / study.name)
-            perception[study.name] = table.to_dict()
-            deviations[study.name] = bag_window_deviations(bags)
+        depth_sources = [source for source in experiment.sources if window_source(source) == "depth"]
+        for source in depth_sources:
+            mode_bags, key = _test_bags(experiment, study, source), perception_key(study.name, source)
+            if not all((bag / "metadata.yaml").is_file() for bag in mode_bags):
+                continue
+            table = perception_table(mode_bags, study)
+            table.write(out / "perception" / key)
+            perception[key] = table.to_dict()
+            deviations[key] = bag_window_deviations(mode_bags)
+            mode, sensor = perception_of(source, profile.sensor)
             lines += [
-                "### Depth-perception error (test trials, every observer; like thesis tables 1-6)",
+                f"### Depth-perception error, {mode} detector, {sensor} sensor ({source} runs; test trials, every "
+                "observer; like thesis tables 1-6)",
                 "",
                 "Mean ± std of the 3D distance between the depth detector's estimate and the simulator's position, "
                 "over the samples the detector saw, and in brackets the fraction it did not see (the thesis "
-                f"replaced those by a 5 m placeholder). CSV: `perception/{study.name}/perception_errors.csv`.",
+                f"replaced those by a 5 m placeholder). CSV: `perception/{key}/perception_errors.csv`.",
                 "",
                 table.markdown().replace("### ", "#### "),
             ]
+        if depth_sources:
             frames = camera_frames(
                 bags[0], study, list(profile.observers), profile.hand_model, figures / f"{study.name}-frames.png"
             )
@@ -611,7 +670,8 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
     short = []
     for run in runs:
         name = f"{run['study']}-{run['setting']}"
-        found = shortfalls(run, perception.get(name), deviations.get(name))
+        key = perception_key(name, run["source"])
+        found = shortfalls(run, perception.get(key), deviations.get(key))
         if found:
             short += [f"- {run['frame'].upper()}, {run['source']} data, {name}:"]
             short += [f"    - {line}" for line in found]  # four spaces: a nested list in Markdown
@@ -625,7 +685,8 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
         f"# AF mirror experiment: profile {profile.name}",
         "",
         f"{profile.summary}. Through the live graph (sim in lockstep, a camera, a depth detector and a simulator "
-        f"detector per observer, transformer, recorder); trained on the actor's view (0 deg) of the training "
+        f"detector per observer, transformer, recorder; {profile.sensor} depth sensor, depth detectors: "
+        f"{perception_line(experiment.sources)}); trained on the actor's view (0 deg) of the training "
         f"trials, tested on other trials from observers {list(profile.observers)}; seeds {seeds}, {epochs} epochs; "
         f"gripper model fit {'on' if profile.hand_model else 'off'}; {minutes:.1f} minutes of graph runs and training.",
         "",
@@ -637,6 +698,7 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
         "",
         *headline_table(runs),
         "",
+        *perception_modes_lines(runs, out),
         "## Frame kinds side by side (accuracy over all test trials)",
         "",
         "The AF and EF of the thesis beside the baselines trained on the same windows (docs/predictor.md): "

@@ -3,8 +3,11 @@
 For each study of the profile: the graph (sim in lockstep, per observer a camera, a depth detector and a
 simulator detector, the transformer and the recorder) records training trials from the actor's viewpoint and
 test trials from every observer; an AF and an EF ensemble per perception source are trained on the actor's view
-and evaluated from every viewpoint. Writes DIR/results.json, DIR/report.md and DIR/report.html and prints the
-headline table. Interrupted (Ctrl-C), it keeps every finished stage: the same command resumes the run.
+and evaluated from every viewpoint. The cameras model a Kinect-like depth sensor by default (--sensor ideal: the
+exact rendered depth); the depth detector is the model detector by default (--perception thesis: the thesis's
+closest point per colour blob; both: every chunk recorded once per mode, the two side by side in the report).
+Writes DIR/results.json, DIR/report.md and DIR/report.html and prints the headline table. Interrupted
+(Ctrl-C), it keeps every finished stage: the same command resumes the run.
 
 Profiles: quick (the README's main job), single (chapter V), multi (chapter VI), thesis (both at full size).
 The options after --profile change a profile's sizes (a smaller run to try things, or a test).
@@ -15,6 +18,7 @@ stopped by the command, on 127.0.0.1 only), or with --scheduler on an existing c
 Examples:
   af experiment --profile quick
   af experiment --profile quick --out /tmp/tiny --train-trials 2 --test-trials 1 --observers 0,180 --epochs 50
+  af experiment --profile quick --out out/quick-both --perception both
   af experiment --profile multi --workers 16
   af experiment --profile thesis --scheduler tcp://127.0.0.1:8786
 """
@@ -33,7 +37,7 @@ HELP = "run the experiment through the live graph (profiles quick, single, multi
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from af_experiment.experiment import FRAMES, PROFILES, SOURCES
+    from af_experiment.experiment import DEFAULT_PERCEPTION, FRAMES, PERCEPTIONS, PROFILES, SENSORS, SOURCES
     from af_predictor.names import FRAME_KINDS
 
     listing = "; ".join(f"{p.name}: {p.summary}" for p in PROFILES.values())
@@ -49,6 +53,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objects", type=name_list, help="comma-separated subset of the studies' objects")
     parser.add_argument(
         "--sources", type=name_list, default=SOURCES, help="perception sources, comma-separated (default sim,depth)"
+    )
+    parser.add_argument(
+        "--perception",
+        choices=[*PERCEPTIONS, "both"],
+        default=DEFAULT_PERCEPTION,
+        help="the depth detectors: model (shape priors, the gripper model; the default), thesis (the thesis's "
+        "closest point per colour blob on images down-sampled by 8) or both (each chunk recorded once per mode; "
+        "runs 'depth' and 'depth-thesis' side by side)",
+    )
+    parser.add_argument(
+        "--sensor",
+        choices=SENSORS,
+        default=SENSORS[0],
+        help="the cameras' depth sensor: kinect (the default: axial noise growing with the square of the depth, "
+        "disparity steps, holes at edges and in the projector's shadow) or ideal (the exact rendered depth)",
     )
     parser.add_argument(
         "--frames",
@@ -124,6 +143,7 @@ def _profile(args: argparse.Namespace):
             objects=args.objects,
             hand_model=args.hand_model,
             seed=args.seed,
+            sensor=args.sensor,
         )
     except ValueError as error:
         raise UsageError(str(error)) from None
@@ -135,12 +155,19 @@ def _interrupt(_signum, _frame) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from af_experiment.cluster import check_scheduler, default_workers, open_cluster
-    from af_experiment.experiment import SOURCES, Experiment, ExperimentError, Interrupted, estimate_seconds
+    from af_experiment.experiment import (
+        SOURCES,
+        Experiment,
+        ExperimentError,
+        Interrupted,
+        estimate_seconds,
+        run_sources,
+    )
     from af_experiment.report import collect_runs, headline_table, write_report
     from af_experiment.stages import RETRIES, run_stages
 
     profile = _profile(args)
-    sources = tuple(s for s in SOURCES if s in args.sources)
+    sources = run_sources([s for s in SOURCES if s in args.sources], args.perception)
     if args.scheduler is not None:
         check_scheduler(args.scheduler)
         if args.workers is not None or args.dashboard:
@@ -153,7 +180,8 @@ def run(args: argparse.Namespace) -> int:
     workers, why = (args.workers, "--workers") if args.workers else default_workers(experiment.plan)
     print(
         f"af experiment {profile.name}: {profile.summary}\n"
-        f"  {len(graphs)} graph runs ({trials} trials), {len(models)} models ({', '.join(sources)}; "
+        f"  {len(graphs)} graph runs ({trials} trials; {profile.sensor} sensor), {len(models)} models "
+        f"({', '.join(sources)}; "
         f"{', '.join(frames)}); "
         f"estimated {estimate_seconds(profile, sources, frames) / 60:.0f} minutes on a 2-core machine; writing {out}",
         flush=True,
