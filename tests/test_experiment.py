@@ -399,6 +399,31 @@ def test_headline_counts_the_180_degree_observer_once_and_shortfalls_name_the_pe
     assert shortfalls(_run({0: 1.0, 90: 0.5}, frame="ef"), None) == []
 
 
+def test_the_thesis_modes_runs_are_reported_as_depth_data_of_their_own_perception(tmp_path):
+    from af_experiment.figures import perception_modes_figure
+    from af_experiment.report import perception_key, perception_line, thesis_table
+
+    cell = {k: [None] * 13 for k in ("mean", "std", "unseen")}
+    cell["samples"] = [0] * 13
+    i = REPORT_AXIS_DEG.index(60)
+    cell["mean"][i], cell["unseen"][i], cell["samples"][i] = 9.5, 0.4, 20
+    thesis = _run({0: 1.0, 60: 0.9}, source="depth-thesis") | {"perception": "thesis", "sensor": "kinect"}
+    (line,) = shortfalls(thesis, {"sphere": {"gripper": {"push": cell}}})
+    assert "at 60 deg: 0.90" in line and "(target 0.95)" in line and "gripper error 9.5 cm, unseen 40%" in line
+    assert "drops at -30 and 60 deg" in thesis_table([thesis])[-1]
+    assert headline_table([thesis])[-1].startswith("| multi-fixed | AF | depth-thesis | thesis | kinect |")
+    assert perception_key("multi-fixed", "depth") == "multi-fixed"
+    assert perception_key("multi-fixed", "depth-thesis") == "multi-fixed/depth-thesis"
+    assert perception_line(("sim", "depth", "depth-thesis")) == "model (depth runs) and thesis (depth-thesis runs)"
+    model = _run({0: 1.0, 60: 1.0}, source="depth") | {"perception": "model", "sensor": "kinect"}
+    runs = [model, thesis, _run({0: 1.0, 60: 0.2}, frame="ef", source="depth-thesis")]
+    figure = perception_modes_figure(runs)
+    assert len(figure.axes) == 2  # AF and EF, one object
+    lines = {line.get_label(): line for line in figure.axes[0].get_lines()}
+    assert set(lines) == {"depth (model, kinect)", "depth-thesis (thesis, kinect)"}
+    assert dict(zip(*lines["depth-thesis (thesis, kinect)"].get_data(), strict=True))[60] == 0.9
+
+
 def test_shortfalls_say_how_far_the_depth_windows_lie_from_the_simulators():
     def point(x, y, z=0.0):
         return SimpleNamespace(x=x, y=y, z=z)
