@@ -3,6 +3,8 @@
 Prints milliseconds per view for both and their ratio (target: render+detect at most 1.3x the bare render at the
 default resolution), the same ratio without the gripper model fit (colour blobs only), and the object and hand
 errors per down-sampling factor (the error-versus-cost table of docs/perception.md). No ROS involved.
+Last, at the default resolution, the detection alone per view for each perception mode on the same Kinect-profile
+frames (the thesis mode's graphs of ``af experiment --perception both`` detect with the cheaper one).
 
     .venv/bin/python bench/bench_perception.py [--repeats 3] [--downsample 1,2,4,8]
 """
@@ -17,9 +19,11 @@ import numpy as np
 from af_core.topics import VIEWPOINTS_DEG
 from af_perception import camera as camera_model
 from af_perception.detector import detect
+from af_perception.names import PERCEPTIONS
 from af_perception.observer_detector import ObserverDetector, hand_target
 from af_perception.render import Renderer
 from af_perception.scene import SimScene
+from af_perception.sensor import measure, sensor_rng
 from af_sim.trial import TrialRunner, make_trial_spec
 
 
@@ -72,6 +76,34 @@ def main() -> None:
             print(f"| {factor}{mark} | {camera.width}x{camera.height} | {bare:.2f} | {full:.2f} | {full / bare:.2f} | "
                   f"{blob / bare:.2f} | {np.nanmean(obj):.2f}, {np.nanmax(obj):.2f} | {np.nanmean(hand):.2f}, "
                   f"{np.nanmax(hand):.2f}; {np.mean(np.isfinite(hand)):.2f} |")  # fmt: skip
+        detector_costs(scene, result, ticks, args.repeats)
+
+
+def detector_costs(scene: SimScene, result, ticks: tuple[int, ...], repeats: int) -> None:
+    """Print the detection alone, ms per view (median over ``repeats``), of each perception mode on the same
+    rendered Kinect-profile frames of ``ticks``, at the default resolution."""
+    camera = camera_model.kinect(camera_model.DEFAULT_DOWNSAMPLE)
+    renderer = Renderer(scene.client, camera)
+    frames = []
+    for tick in ticks:
+        scene.apply(result.joint_names, result.joints[tick], "sphere",
+                    (result.object_positions[tick], result.object_orientations[tick]))  # fmt: skip
+        for vp in VIEWPOINTS_DEG:
+            pose, in_observer = scene.camera_poses(vp)
+            image = renderer.render(pose)
+            frames.append((image.rgb, measure(image.depth, camera, "kinect", sensor_rng(0, 1, tick, vp)), in_observer))
+    costs = {}
+    for perception in PERCEPTIONS:
+        detector = ObserverDetector("multi", perception)
+        times = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            for n, (rgb, depth, in_observer) in enumerate(frames):
+                detector.detect(rgb, depth, camera, in_observer, 0.1 * n, 1, "sphere")
+            times.append((time.perf_counter() - start) / len(frames))
+        costs[perception] = float(np.median(times)) * 1000
+    print(f"detection alone at {camera.width}x{camera.height}, kinect sensor, ms per view: "
+          + ", ".join(f"{perception} {ms:.2f}" for perception, ms in costs.items()))  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -63,9 +63,6 @@ TICKS_PER_TRIAL = 21
 """Recorded samples of every trial: 20 equal intervals of the spline (thesis 4.3)."""
 HAND_MODEL_S = 0.009
 """Graph time per tick and depth camera that the gripper model fit adds (measured with the quick profile)."""
-THESIS_DETECTOR_S = 0.002
-"""Graph time per tick and depth camera of the thesis detector (closest points on images down-sampled by 8), in
-place of the model detector's blob and shape fit (docs/experiment.md)."""
 
 
 TRAIN_STEP_S = 8.0e-5
@@ -338,13 +335,11 @@ def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES, frames:
         depth = "depth" in stage.sources
         ticks = stage.per_combination * profile.combinations(stage.study) * TICKS_PER_TRIAL
         cameras = len(stage.observers) if depth else 0
-        # Measured with the quick profile: 0.031 s per tick with one camera, 0.26 s with twelve. With
-        # --perception both each chunk is rendered again for the thesis detector, whose work replaces the model's.
-        if stage.perception == "thesis":
-            detector_s = THESIS_DETECTOR_S
-        else:
-            detector_s = HAND_MODEL_S if profile.hand_model else 0.0
-        per_tick = 0.010 + 0.0115 * cameras + detector_s * cameras
+        # Measured with the quick profile: 0.031 s per tick with one camera, 0.26 s with twelve. The thesis mode's
+        # graphs (--perception thesis|both) render again; their detector has no gripper fit and costs a sixth of
+        # the model detector's blobs and fit (bench/bench_perception.py): less than the blobs the camera rate counts.
+        fit = profile.hand_model and stage.perception == "model"
+        per_tick = 0.010 + 0.0115 * cameras + (HAND_MODEL_S * cameras if fit else 0.0)
         graph_s += 8.0 + 1.0 * len(stage.observers) * (len(stage.sources) + depth) + ticks * per_tick
     train_s = 0.0
     for study in profile.studies:
