@@ -544,7 +544,7 @@ def test_perception_both_through_the_graph_records_and_reports_both_modes(tmp_pa
     for stage, mode in (("multi-fixed-test-000", "model"), ("multi-fixed-test-000-thesis", "thesis")):
         log = (out / "logs" / stage / "af_up.log").read_text()
         assert log.count(f"({mode} detector)") == 2 and "detector)" not in log.replace(f"({mode} detector)", "")
-        assert log.count("ideal sensor") == 2 and "kinect sensor" not in log
+        assert log.count("ideal sensor, listening") == 2 and "kinect sensor" not in log  # the two cameras
     windows = {
         mode: recorded_windows([out / "bags" / f"multi-fixed-test-000{suffix}"])
         for mode, suffix in (("model", ""), ("thesis", "-thesis"))
