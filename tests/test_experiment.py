@@ -480,6 +480,8 @@ def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
     assert "graph multi-fixed-train-000: done before, kept" in second.stdout
     assert {p.name: p.read_bytes() for p in finished.iterdir()} == before, "a finished bag was rewritten"
     assert "| multi-fixed | AF | sim |" in second.stdout and "report:" in second.stdout
+    log = (out / "logs" / "multi-fixed-test-000" / "af_up.log").read_text()  # the defaults reached the nodes
+    assert log.count("kinect sensor, listening") == 2 and log.count("(model detector)") == 2
 
     results = json.loads((out / "results.json").read_text())
     assert results["profile"] == "quick" and results["viewpoints_deg"] == list(range(-180, 181, 30))
