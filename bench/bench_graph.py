@@ -42,14 +42,13 @@ from af_core import ros_env, topics
 from af_experiment.experiment import (
     DEFAULT_PERCEPTION,
     MULTI_FIXED,
-    PERCEPTIONS,
     PROFILES,
-    SENSORS,
     SOURCES,
     GraphStage,
     graph_config,
     with_overrides,
 )
+from af_perception.names import DEFAULT_SENSOR, PERCEPTIONS, SENSORS
 
 AF = str(Path(sys.prefix) / "bin" / "af")
 _SIM_LINE = re.compile(r"\[sim_node\] \[INFO\] \[(?P<stamp>\d+\.\d+)\] \[sim_node\]: (?P<text>.*)")
@@ -190,8 +189,8 @@ def main() -> int:
                         help="launcher setting compose: per node or per observer (default observer)")  # fmt: skip
     parser.add_argument("--perception", choices=PERCEPTIONS, default=DEFAULT_PERCEPTION,
                         help=f"the depth detectors (default {DEFAULT_PERCEPTION})")  # fmt: skip
-    parser.add_argument("--sensor", choices=SENSORS, default=SENSORS[0],
-                        help=f"the cameras' depth sensor (default {SENSORS[0]})")  # fmt: skip
+    parser.add_argument("--sensor", choices=SENSORS, default=DEFAULT_SENSOR,
+                        help=f"the cameras' depth sensor (default {DEFAULT_SENSOR})")  # fmt: skip
     parser.add_argument("--keep", type=Path, help="keep the graph's bag and log in this directory")
     parser.add_argument("--json", action="store_true", help="end with one JSON object of the figures")
     args = parser.parse_args()

@@ -45,6 +45,7 @@ from af_core import topics
 from af_core.files import write_atomic
 from af_core.lifeline import Lifeline
 from af_core.study import STUDY_ACTIONS, STUDY_OBJECTS
+from af_perception.names import DEFAULT_SENSOR, PERCEPTIONS, SENSORS
 
 ACTOR = topics.ACTOR_VIEWPOINT
 FRAMES = ("af", "ef")
@@ -52,13 +53,11 @@ FRAMES = ("af", "ef")
 ``af_predictor.kinds``)."""
 SOURCES = ("sim", "depth")
 """The perception sources of ``af experiment --sources``: simulator positions, depth images."""
-PERCEPTIONS = ("model", "thesis")
-"""The depth detector's modes (af_perception.names.PERCEPTIONS); ``af experiment --perception`` also takes both."""
-DEFAULT_PERCEPTION = "model"
+DEFAULT_PERCEPTION = PERCEPTIONS[0]
+"""The depth detectors' mode unless ``--perception`` says otherwise: ``model``; ``--perception both`` runs every
+one of ``PERCEPTIONS``."""
 DEPTH_SOURCES = {"model": "depth", "thesis": "depth-thesis"}
 """The run key of each perception mode's depth runs (model stages, results.json's ``source``, figures)."""
-SENSORS = ("kinect", "ideal")
-"""The cameras' depth sensor profiles (af_perception.names.SENSORS); the experiment's default is kinect."""
 TICKS_PER_TRIAL = 21
 """Recorded samples of every trial: 20 equal intervals of the spline (thesis 4.3)."""
 HAND_MODEL_S = 0.009
@@ -128,7 +127,7 @@ class Profile:
     median, 6-8 cm from the hand's centre point (docs/perception.md)."""
     seed: int = 1
     """The trial with id t draws from seed + t - 1."""
-    sensor: str = "kinect"
+    sensor: str = DEFAULT_SENSOR
     """The cameras' depth sensor profile (``SENSORS``): a Kinect-like sensor by default, ``ideal`` the exact depth."""
 
     @property
@@ -233,7 +232,7 @@ class GraphStage:
     sources: tuple[str, ...]
     """What the graph's detectors detect from: ``sim`` and/or ``depth`` (in the mode ``perception``)."""
     perception: str = DEFAULT_PERCEPTION
-    sensor: str = "kinect"
+    sensor: str = DEFAULT_SENSOR
 
     @property
     def name(self) -> str:

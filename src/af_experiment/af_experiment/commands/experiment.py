@@ -37,7 +37,8 @@ HELP = "run the experiment through the live graph (profiles quick, single, multi
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from af_experiment.experiment import DEFAULT_PERCEPTION, FRAMES, PERCEPTIONS, PROFILES, SENSORS, SOURCES
+    from af_experiment.experiment import DEFAULT_PERCEPTION, FRAMES, PROFILES, SOURCES
+    from af_perception.names import DEFAULT_SENSOR, PERCEPTIONS, SENSORS
     from af_predictor.names import FRAME_KINDS
 
     listing = "; ".join(f"{p.name}: {p.summary}" for p in PROFILES.values())
@@ -65,7 +66,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--sensor",
         choices=SENSORS,
-        default=SENSORS[0],
+        default=DEFAULT_SENSOR,
         help="the cameras' depth sensor: kinect (the default: axial noise growing with the square of the depth, "
         "disparity steps, holes at edges and in the projector's shadow) or ideal (the exact rendered depth)",
     )
