@@ -58,6 +58,8 @@ DEFAULT_PERCEPTION = PERCEPTIONS[0]
 one of ``PERCEPTIONS``."""
 DEPTH_SOURCES = {"model": "depth", "thesis": "depth-thesis"}
 """The run key of each perception mode's depth runs (model stages, results.json's ``source``, figures)."""
+DEPTH_MODES = {source: mode for mode, source in DEPTH_SOURCES.items()}
+"""The perception mode of each depth run key."""
 TICKS_PER_TRIAL = 21
 """Recorded samples of every trial: 20 equal intervals of the spline (thesis 4.3)."""
 HAND_MODEL_S = 0.009
@@ -253,14 +255,13 @@ def run_sources(sources: Sequence[str], perception: str) -> tuple[str, ...]:
 def window_source(source: str) -> str:
     """The windows' ``source`` field (sim|depth) of a run key (``depth-thesis``: the depth windows of the thesis
     mode's bags)."""
-    return "depth" if source in DEPTH_SOURCES.values() else source
+    return "depth" if source in DEPTH_MODES else source
 
 
 def perception_of(source: str, sensor: str) -> tuple[str, str]:
     """(perception, sensor) of a run key's windows as results.json records them: the depth detector's mode and
     the cameras' sensor profile, or ``simulator`` positions with no sensor (``none``)."""
-    modes = {key: mode for mode, key in DEPTH_SOURCES.items()}
-    return (modes[source], sensor) if source in modes else ("simulator", "none")
+    return (DEPTH_MODES[source], sensor) if source in DEPTH_MODES else ("simulator", "none")
 
 
 def graph_perceptions(sources: Sequence[str]) -> tuple[str, ...]:
@@ -317,8 +318,7 @@ def plan(profile: Profile, sources: Sequence[str] = SOURCES, frames: Sequence[st
                     bags.setdefault((mode, split), []).append(stage.name)
                     next_id += size * profile.combinations(study)
         for source in sources:
-            mode = perception_of(source, profile.sensor)[0]
-            mode = mode if mode in modes else modes[0]
+            mode = DEPTH_MODES.get(source, modes[0])  # the simulator's runs: the first mode's bags
             for frame in frames:
                 train, test = tuple(bags[mode, "train"]), tuple(bags[mode, "test"])
                 result.models.append(ModelStage(study, source, frame, train, test))

@@ -24,7 +24,15 @@ import numpy as np
 from af_core import topics
 from af_core.files import write_atomic
 from af_core.trial_events import END
-from af_experiment.experiment import DEPTH_SOURCES, Experiment, ModelStage, Study, perception_of, window_source
+from af_experiment.experiment import (
+    DEPTH_MODES,
+    DEPTH_SOURCES,
+    Experiment,
+    ModelStage,
+    Study,
+    perception_of,
+    window_source,
+)
 
 TARGETS = {"sim": 0.98, "depth": 0.95}
 """The AF accuracy every viewpoint, action and object must reach (the quick profile's acceptance figures), by the
@@ -600,8 +608,7 @@ def early_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
 def perception_line(sources: Iterable[str]) -> str:
     """Which depth detector each depth run key of ``sources`` used, e.g. ``model (depth runs) and thesis
     (depth-thesis runs)``; ``none`` without depth runs."""
-    modes = {key: mode for mode, key in DEPTH_SOURCES.items()}
-    parts = [f"{modes[s]} ({s} runs)" for s in sources if s in modes]
+    parts = [f"{DEPTH_MODES[s]} ({s} runs)" for s in sources if s in DEPTH_MODES]
     return " and ".join(parts) or "none"
 
 
