@@ -576,9 +576,14 @@ class Experiment:
         return [self.model(stage), self.evaluation(stage) / "results.json"]
 
     def train_argv(self, stage: ModelStage) -> list[str]:
-        """``af train`` of a model stage: the actor's view of its training bags, the profile's seeds and epochs."""
+        """``af train`` of a model stage: the actor's view of its training bags, the profile's seeds and epochs; the
+        MLP kinds record the RMSE on the actor's view of the test bags over the epochs (thesis figure 13)."""
+        from af_predictor.kinds import kind
+
         train = ["train", "--bags", *map(str, map(self.bag, stage.train_bags)), "--split", "train"]
         train += ["--frame", stage.frame, "--source", stage.source, "--out", str(self.model(stage))]
+        if not kind(stage.frame).learned:
+            train += ["--test-bags", *map(str, map(self.bag, stage.test_bags))]
         train += ["--seeds", ",".join(map(str, self.profile.seeds))]
         if self.profile.epochs is not None:
             train += ["--epochs", str(self.profile.epochs)]

@@ -129,3 +129,82 @@ def early_figure(runs: list[dict[str, Any]]) -> Figure:
 def plot_early(runs: list[dict[str, Any]], path: Path) -> Path:
     """:func:`early_figure` saved as ``path`` (PNG, SVG and PDF)."""
     return save_figure(early_figure(runs), path)
+
+
+RMSE_LABELS = ("angle RMSE (deg)", "effect RMSE (cm)")
+"""The axis labels of :func:`rmse_epochs_figure`'s panels, one per ``af_predictor.rmse_history.METRICS``."""
+
+
+def rmse_epochs_figure(runs: list[dict[str, Any]]) -> Figure:
+    """The held-out RMSE of the angle and of the effect over the training epochs, like thesis figure 13: a panel
+    each, a line per run (frame and source; the study too where there are several) with the mean over the seeds
+    and a band of ± one standard deviation, clipped at 0. ``runs``: results with an ``rmse_epochs`` entry."""
+    from af_predictor.rmse_history import KEY, METRICS
+
+    studies = {f"{run['study']}-{run['setting']}" for run in runs}
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), layout="constrained")
+    for run in runs:
+        history = run[KEY]
+        label = f"{run['frame'].upper()}, {run['source']}"
+        if len(studies) > 1:
+            label = f"{run['study']}-{run['setting']} {label}"
+        for ax, key in zip(axes, METRICS, strict=True):
+            values = np.asarray(history[key], dtype=float)  # (epochs, seeds)
+            mean, std = values.mean(axis=1), values.std(axis=1)
+            (line,) = ax.plot(history["epochs"], mean, marker=".", markersize=3, label=label)
+            band = np.maximum(mean - std, 0.0), mean + std
+            ax.fill_between(history["epochs"], *band, color=line.get_color(), alpha=0.2)
+    for ax, ylabel in zip(axes, RMSE_LABELS, strict=True):
+        ax.set(xlabel="epoch", ylabel=ylabel, ylim=(0, None))
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    windows = sorted({run[KEY]["windows"] for run in runs})
+    fig.suptitle(
+        f"test RMSE over the epochs (the actor's view of {'/'.join(map(str, windows))} held-out windows; "
+        "mean and std over the seeds)",
+        fontsize=9,
+    )
+    return fig
+
+
+def plot_rmse_epochs(runs: list[dict[str, Any]], path: Path) -> Path:
+    """:func:`rmse_epochs_figure` saved as ``path`` (PNG, SVG and PDF)."""
+    return save_figure(rmse_epochs_figure(runs), path)
+
+
+def sequence_figure(sequence: dict[str, Any]) -> Figure:
+    """One trial as observers saw it, like thesis figures 28-31: a 3D panel per viewpoint in that observer's
+    egocentric frame (x forward from the observer, z up, metres), the gripper's path coloured by time, the object
+    at every tick, and the window the egocentric network is given (large dots).
+
+    ``sequence``: ``action``, ``object``, ``trial_id`` and ``views``: {viewpoint (deg): {``hand`` (T, 3),
+    ``object`` (T, 3), ``window`` (W, 3) or None}}, in the observer's frame (:func:`af_experiment.report.sequences`).
+    """
+    views = sequence["views"]
+    fig = plt.figure(figsize=(5.2 * len(views), 4.8), layout="constrained")
+    for index, (viewpoint, view) in enumerate(sorted(views.items(), key=lambda item: abs(item[0])), start=1):
+        ax = fig.add_subplot(1, len(views), index, projection="3d")
+        hand, obj = np.asarray(view["hand"], dtype=float), np.asarray(view["object"], dtype=float)
+        ax.plot(*hand.T, color="grey", linewidth=0.8)
+        points = ax.scatter(*hand.T, c=np.arange(len(hand)), cmap="viridis", s=8, label="gripper")
+        ax.scatter(*obj.T, color="red", marker="s", s=8, label="object")
+        if view.get("window") is not None:
+            window = np.asarray(view["window"], dtype=float)
+            ax.scatter(*window.T, facecolors="none", edgecolors="black", s=60, label="EF window")
+        ax.set(xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
+        ax.set_aspect("equal")
+        who = "the actor" if viewpoint == 0 else "an observer"
+        ax.set_title(f"{who} at {viewpoint} deg", fontsize=9)
+        ax.legend(fontsize=7, loc="upper left")
+    fig.colorbar(points, ax=fig.axes, shrink=0.6, label="sample (tick order)")
+    fig.suptitle(
+        f"{sequence['action']} of the {sequence['object'].replace('_', ' ')} (trial {sequence['trial_id']}), in "
+        "each observer's egocentric frame",
+        fontsize=10,
+    )
+    return fig
+
+
+def plot_sequence(sequence: dict[str, Any], path: Path) -> Path:
+    """:func:`sequence_figure` saved as ``path`` (PNG, SVG and PDF)."""
+    return save_figure(sequence_figure(sequence), path)

@@ -361,6 +361,84 @@ def trials_from_bag(bag: Path) -> list[dict[str, Any]]:
     return trials
 
 
+SEQUENCE_VIEWPOINTS = (0, 90)
+"""The viewpoints of the sample action sequences (thesis figures 28-31: the actor's and 90 degrees)."""
+SEQUENCE_OBJECT = "vertical_cylinder"
+"""The object of the sample sequences where the study has it (the thesis's figures 28-31 show it)."""
+
+
+def sequences(
+    bags: list[Path], viewpoints: tuple[int, ...] = SEQUENCE_VIEWPOINTS, source: str = "sim"
+) -> list[dict[str, Any]]:
+    """One sample trial per action (the first of :data:`SEQUENCE_OBJECT`, else the first) as the observers at
+    ``viewpoints`` saw it, for :func:`af_experiment.figures.sequence_figure`: the gripper and object positions
+    of every tick the ``source`` detections of each observer hold, in its egocentric frame, and its EF window
+    in the same frame (None where it made none). Viewpoints the bags lack are left out."""
+    from af_bag.reader import read_messages
+
+    ticks: dict[tuple[int, int], list[tuple[int, list[float], list[float]]]] = defaultdict(list)
+    windows: dict[tuple[int, int], np.ndarray] = {}
+    ends = {}
+    names = {topics.observer_topic(v, "detections"): v for v in viewpoints}
+    names |= {topics.observer_topic(v, "window"): v for v in viewpoints}
+    for bag in bags:
+        for topic, msg, _ in read_messages(bag, [*names, topics.TRIAL_EVENTS]):
+            if topic == topics.TRIAL_EVENTS:
+                if msg.event == END:
+                    ends[int(msg.trial_id)] = (msg.action, msg.object_type)
+            elif msg.source != source or not msg.trial_id:
+                continue
+            elif topic.endswith("/window"):
+                if msg.frame_kind == "ef":
+                    axes = np.array([[a.x, a.y, a.z] for a in (msg.x_axis, msg.y_axis, msg.z_axis)])
+                    hand = np.array([[h.x, h.y, h.z] for h in msg.hand])
+                    origin = np.array([msg.origin.x, msg.origin.y, msg.origin.z])
+                    windows[(int(msg.trial_id), names[topic])] = origin + hand @ axes
+            elif msg.hand_visible and msg.object_visible:
+                hand, obj = [msg.hand.x, msg.hand.y, msg.hand.z], [msg.object.x, msg.object.y, msg.object.z]
+                ticks[(int(msg.trial_id), names[topic])].append((int(msg.tick), hand, obj))
+    chosen: dict[str, int] = {}
+    for trial_id in sorted(ends, key=lambda t: (ends[t][1] != SEQUENCE_OBJECT, t)):
+        if any((trial_id, v) in ticks for v in viewpoints):
+            chosen.setdefault(ends[trial_id][0], trial_id)
+    found = []
+    for action, trial_id in chosen.items():
+        views = {}
+        for v in viewpoints:
+            rows = sorted(ticks.get((trial_id, v), []))
+            if rows:
+                views[v] = {
+                    "hand": np.array([r[1] for r in rows]),
+                    "object": np.array([r[2] for r in rows]),
+                    "window": windows.get((trial_id, v)),
+                }
+        found.append({"action": action, "object": ends[trial_id][1], "trial_id": trial_id, "views": views})
+    return found
+
+
+def sequence_lines(bags: list[Path], out: Path, prefix: str = "sequences") -> list[str]:
+    """The report's sample action sequences (thesis figures 28-31) of the test ``bags``, one figure per action
+    written as ``figures/<prefix>_<action>.png`` under ``out``; empty where the bags hold no detections of
+    :data:`SEQUENCE_VIEWPOINTS`."""
+    from af_experiment.figures import plot_sequence
+
+    found = sequences(bags)
+    if not found:
+        return []
+    lines = [
+        "### Sample action sequences (like thesis figures 28-31)",
+        "",
+        "One test trial per action as the actor (0 deg) and the observer at 90 deg saw it (simulator-source "
+        "detections, each in its own egocentric frame; circles: the EF window the network is given).",
+        "",
+    ]
+    (out / "figures").mkdir(parents=True, exist_ok=True)
+    for sequence in found:
+        figure = plot_sequence(sequence, out / "figures" / f"{prefix}_{sequence['action']}.png")
+        lines += [f"![{sequence['action']}]({figure.relative_to(out)})", ""]
+    return lines
+
+
 def perception_table(bags: list[Path], study: Study):
     """The depth-perception error table of the test bags (:func:`af_perception.errors.table_from_messages`)."""
     from af_bag.reader import read_messages
@@ -517,6 +595,40 @@ def calibration_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
     ]
 
 
+RMSE_HEADER = ["study", "frame", "source", "windows", "angle RMSE (deg)", "effect RMSE (cm)"]
+
+
+def rmse_epochs_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
+    """The report's test RMSE over the training epochs (thesis figure 13), its figure written as
+    ``figures/rmse_epochs.png`` under ``out``: per run the RMSE after the last epoch; empty for runs trained
+    without held-out windows."""
+    from af_experiment.figures import plot_rmse_epochs
+    from af_predictor.rmse_history import KEY, METRICS
+
+    recorded = [run for run in runs if KEY in run]
+    if not recorded:
+        return []
+    rows = []
+    for run in recorded:
+        history = run[KEY]
+        cells = [f"{np.mean(history[key][-1]):.2f} ± {np.std(history[key][-1]):.2f}" for key in METRICS]
+        rows.append([f"{run['study']}-{run['setting']}", run["frame"], run["source"], str(history["windows"]), *cells])
+    figure = plot_rmse_epochs(recorded, out / "figures" / "rmse_epochs.png")
+    epochs = recorded[0][KEY]["epochs"]
+    return [
+        "## Test RMSE over the training epochs (like thesis figure 13)",
+        "",
+        "The angle and effect RMSE of each ensemble on the actor's view of the held-out test windows during "
+        f"training, after epochs {', '.join(map(str, epochs[:2]))}, ... {epochs[-1]} (over every held-out window, "
+        "recognised or not; the table: mean ± std over the seeds after the last epoch).",
+        "",
+        *_table(rows, RMSE_HEADER, ["---"] * 3 + ["---:"] * 3),
+        "",
+        f"![test RMSE over the epochs]({figure.relative_to(out)})",
+        "",
+    ]
+
+
 def early_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
     """The report's section on early recognition (runs trained with ``--early``), with its figure written under
     ``out``: per run the accuracy over all test windows after each number of samples, and at 0 and 180 deg."""
@@ -598,6 +710,8 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
         trajectories = plot_trajectories(trials_from_bag(bags[0]), figures / f"{study.name}-trajectories.png")
         lines += ["### Sample trajectories (like thesis figures 9-10)", ""]
         lines += [f"![trajectories]({trajectories.relative_to(out)})", ""]
+        first = study == profile.studies[0]  # the plain names; a second study's carry its name
+        lines += sequence_lines(bags, out, "sequences" if first else f"sequences_{study.name}")
         sections += lines
     results = {
         "profile": profile.name,
@@ -646,6 +760,7 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
         "",
         *frames_table(runs),
         "",
+        *rmse_epochs_lines(runs, out),
         *calibration_lines(runs, out),
         *early_lines(runs, out),
         "## Against the thesis",

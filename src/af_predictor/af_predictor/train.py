@@ -25,6 +25,8 @@ from af_predictor.schedule import BatchSchedule
 from af_predictor.stack import StackedMLP
 
 EPOCHS = {"single": 4000, "multi": 5000}
+HELD_OUT_EVERY = 100
+"""Epochs between two evaluations on the held-out windows (thesis figure 13's test RMSE over the epochs)."""
 
 
 @dataclass(frozen=True)
@@ -52,13 +54,17 @@ class TrainConfig:
 @dataclass
 class Trained:
     """A trained ensemble with the scalers fitted on its training set; ``loss`` (epochs, S) is the mean
-    scaled training MSE of each member per epoch."""
+    scaled training MSE of each member per epoch. Where held-out windows were given, ``held_out_mse`` (K, S, out)
+    is each member's mean squared error per output in raw units on them after the epochs ``held_out_epochs``
+    (K,), counted from 1; otherwise both are None."""
 
     ensemble: Ensemble
     x_scaler: MinMaxScaler
     y_scaler: MinMaxScaler
     config: TrainConfig
     loss: np.ndarray = field(repr=False)
+    held_out_epochs: np.ndarray | None = field(default=None, repr=False)
+    held_out_mse: np.ndarray | None = field(default=None, repr=False)
 
 
 def shuffle_generators(seeds: Sequence[int]) -> list[torch.Generator]:
@@ -80,20 +86,41 @@ def train_ensemble(
     return train_study([(X, Y)], config, report)[0]
 
 
+def held_out_epochs(epochs: int, every: int = HELD_OUT_EVERY) -> np.ndarray:
+    """(K,) the epochs (from 1) after which the held-out windows are evaluated: every ``every``-th and the last."""
+    return np.unique(np.append(np.arange(every, epochs + 1, every), epochs))
+
+
+def _held_out_mse(ensemble: Ensemble, y_scaler: MinMaxScaler, xs: torch.Tensor, Y: np.ndarray) -> np.ndarray:
+    """(S, out) each member's mean squared error per output, raw units, on scaled inputs ``xs`` (N, in) with raw
+    targets ``Y`` (N, out)."""
+    outputs = y_scaler.inverse(ensemble.predict(xs).numpy())
+    return ((outputs - Y) ** 2).mean(axis=1)
+
+
 def train_study(
     datasets: Sequence[tuple[np.ndarray, np.ndarray]],
     config: TrainConfig = TrainConfig(),
     on_epoch: Callable[[int, np.ndarray], None] | None = None,
+    held_out: Sequence[tuple[np.ndarray, np.ndarray] | None] | None = None,
+    every: int = HELD_OUT_EVERY,
 ) -> list[Trained]:
     """Train one ensemble of ``len(config.seeds)`` members per data set ``(X (N_m, in), Y (N_m, out))``, all
     of them as one stacked batch; the data sets may differ in size but not in ``in`` and ``out``.
 
     Each result is what :func:`train_ensemble` on that data set alone gives (and each member what its seed
     alone gives). ``on_epoch(epoch, loss)`` is called after each epoch with the mean losses (M, S).
+    ``held_out``: per data set its held-out windows ``(X (K_m, in), Y (K_m, out))`` or None; each given one is
+    evaluated after the epochs of :func:`held_out_epochs` (``every``), which changes no training step.
     """
     arrays = [(np.asarray(X), np.asarray(Y)) for X, Y in datasets]
     if not arrays:
         raise ValueError("no data sets to train on")
+    held_out = list(held_out) if held_out is not None else [None] * len(arrays)
+    if len(held_out) != len(arrays):
+        raise ValueError(f"{len(held_out)} held-out sets for {len(arrays)} data sets: expected one (or None) each")
+    if every < 1:
+        raise ValueError(f"held-out evaluations every {every} epochs: expected at least 1")
     for X, Y in arrays:
         if X.ndim != 2 or Y.ndim != 2 or len(X) != len(Y) or len(X) == 0:
             raise ValueError(f"training arrays have shapes {X.shape} and {Y.shape}: expected (N>0, in) and (N, out)")
@@ -121,6 +148,14 @@ def train_study(
     data = torch.from_numpy(np.concatenate(scaled))
     generators = [g for _ in arrays for g in shuffle_generators(config.seeds)]
     history = np.zeros((config.epochs, len(arrays), seeds))
+    checks = held_out_epochs(config.epochs, every)
+    check_index = {int(e): k for k, e in enumerate(checks)}
+    tested = {
+        m: (torch.from_numpy(scalers[m][0].transform(pair[0])), np.asarray(pair[1], dtype=np.float64))
+        for m, pair in enumerate(held_out)
+        if pair is not None
+    }
+    tested_mse = {m: np.zeros((len(checks), seeds, n_out)) for m in tested}
     losses = torch.zeros(schedule.steps, stack.size)
     step_losses, row_weights = list(losses), list(schedule.row_weight)
     with torch.no_grad():
@@ -131,10 +166,16 @@ def train_study(
             history[epoch] = (losses * schedule.loss_factor).sum(dim=0).view(len(arrays), seeds).numpy()
             if on_epoch is not None:
                 on_epoch(epoch, history[epoch])
+            for m, (xs, Y) in tested.items() if epoch + 1 in check_index else ():
+                ensembles[m].load_arrays(stack.arrays(m))
+                tested_mse[m][check_index[epoch + 1]] = _held_out_mse(ensembles[m], scalers[m][1], xs, Y)
     results = []
     for m, (ensemble, (x_scaler, y_scaler)) in enumerate(zip(ensembles, scalers, strict=True)):
         ensemble.load_arrays(stack.arrays(m))
-        results.append(Trained(ensemble, x_scaler, y_scaler, config, history[:, m]))
+        trained = Trained(ensemble, x_scaler, y_scaler, config, history[:, m])
+        if m in tested:
+            trained.held_out_epochs, trained.held_out_mse = checks, tested_mse[m]
+        results.append(trained)
     return results
 
 

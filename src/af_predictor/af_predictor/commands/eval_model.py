@@ -8,7 +8,8 @@ split of the input, --split test the whole input; both are refused (exit 2) wher
 training window.
 
 Writes DIR/results.json (the results structure, with "windows": what was evaluated; with the calibration and
-early-recognition figures), DIR/results.csv (long form), DIR/predictions.csv (per window the ensemble's
+early-recognition figures; with "rmse_epochs", the held-out RMSE over the training epochs, where 'af train
+--test-bags' recorded it), DIR/results.csv (long form), DIR/predictions.csv (per window the ensemble's
 prediction, probability, members' disagreement and out-of-range flag) and DIR/results.png (rows accuracy,
 angle RMSE, effect RMSE; a column per object; mean and std over the ensemble's seeds). DIR may exist; its
 results files are replaced.
@@ -76,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
     from af_predictor.model import configure_torch
     from af_predictor.modelfile import ModelFileError, load_model
     from af_predictor.plots import plot_results
+    from af_predictor.rmse_history import KEY as RMSE_KEY
 
     output_dir(args.out, "--out", create=False)
     configure_torch()
@@ -95,6 +97,8 @@ def run(args: argparse.Namespace) -> int:
     print(selection.summary(), flush=True)
     results = evaluate(model, selection.data, setting)
     results["windows"] = selection.to_json()
+    if RMSE_KEY in model.extra:  # the held-out RMSE over the training epochs, from 'af train --test-bags'
+        results[RMSE_KEY] = model.extra[RMSE_KEY]
     write_atomic(out / "results.json", json.dumps(results, indent=1, allow_nan=False) + "\n")
     write_csv(results, out / "results.csv")
     write_predictions(model, selection.data, out / "predictions.csv")

@@ -9,9 +9,15 @@ each training window, so that 'af eval' can leave the training windows out of wh
 random 80 % per action, seeded by --split-seed; multi-object study: the last 80 % by trial id); --split train
 takes every trial of the input (separate training and test inputs, as 'af experiment' records them).
 
+--test-bags records the held-out RMSE of the angle and effect outputs over the epochs (thesis figure 13): the
+actor's view (0 degrees) of those bags' trials, evaluated every --test-every epochs and after the last; the model
+file keeps it (extra "rmse_epochs") and 'af eval' copies it into its results. It changes no training step.
+
 Examples:
   af train --bags out/quick/bags/multi-fixed-train-000 --split train --frame af --source depth --out af.afmodel
   af train --trials single100.jsonl --frame ef --epochs 300 --seeds 7,13 --out ef.afmodel
+  af train --bags bags/multi-fixed-train-000 --split train --frame af --test-bags bags/multi-fixed-test-000 \
+      --out af.afmodel
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
-from af_core.arguments import float_in, int_in, int_list, new_output_file
+from af_core.arguments import existing_dir, float_in, int_in, int_list, new_output_file
 from af_core.cli import UsageError
 from af_core.study import STUDIES
 from af_predictor.commands.data import add_input_arguments, load_dataset
@@ -33,6 +39,9 @@ from af_predictor.names import FRAME_KINDS
 if TYPE_CHECKING:
     from af_predictor.dataset import Dataset
     from af_predictor.train import TrainConfig
+
+HELD_OUT_EVERY = 100
+"""--test-every's default (``af_predictor.train.HELD_OUT_EVERY``, which this module must not import: torch)."""
 
 HELP = "train the predictor ensemble from bags or simulated trials into a model file"
 
@@ -67,6 +76,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="also train the early-recognition ensembles that predict after 1..4 samples past the vicinity entry "
         "(one per prefix length; not for pca and view-adaptive, whose frame needs the whole window)",
     )
+    parser.add_argument(
+        "--test-bags",
+        nargs="+",
+        type=existing_dir,
+        metavar="BAG",
+        help="held-out bags whose actor-view windows are evaluated during training (the RMSE over the epochs, above)",
+    )
+    parser.add_argument(
+        "--test-every",
+        type=int_in(1),
+        default=HELD_OUT_EVERY,
+        help=f"epochs between two evaluations on --test-bags (default {HELD_OUT_EVERY})",
+    )
     parser.add_argument("--threads", type=int_in(1), default=1, help="torch CPU threads (default 1: fastest here)")
 
 
@@ -80,7 +102,8 @@ def check_split_seed(args: argparse.Namespace) -> int:
 @dataclass
 class _Job:
     """One model to train: the parsed options, its training split, the trials' setting, the configuration, the
-    split seed and what the network is fitted on (the training split, turned copies of it for augmented kinds)."""
+    split seed, what the network is fitted on (the training split, turned copies of it for augmented kinds) and
+    the held-out windows evaluated over the epochs (None without --test-bags)."""
 
     args: argparse.Namespace
     train: Dataset
@@ -88,6 +111,7 @@ class _Job:
     config: TrainConfig
     split_seed: int
     fit: Dataset
+    held_out: Dataset | None = None
 
 
 def _prepare(args: argparse.Namespace) -> _Job:
@@ -114,7 +138,28 @@ def _prepare(args: argparse.Namespace) -> _Job:
     except ValueError as error:
         raise UsageError(str(error)) from None
     fit = augmented(train) if kind(args.frame).augment else train
-    return _Job(args, train, setting, config, split_seed, fit)
+    return _Job(args, train, setting, config, split_seed, fit, _held_out(args, train, split_seed))
+
+
+def _held_out(args: argparse.Namespace, train: Dataset, split_seed: int) -> Dataset | None:
+    """The actor-view windows of --test-bags, or None without it; UsageError where there are none or where one
+    is a training window."""
+    from af_core.topics import ACTOR_VIEWPOINT
+    from af_predictor.kinds import kind
+
+    if not args.test_bags:
+        return None
+    if kind(args.frame).learned:
+        raise UsageError(f"--test-bags: the held-out RMSE is recorded for the MLP kinds, not for {args.frame}")
+    source = argparse.Namespace(**{**vars(args), "bags": args.test_bags, "trials": None})
+    data, _, _ = load_dataset(source, args.frame, args.source, train.layout.study, split_seed, "train")
+    held_out = data.subset(data.viewpoint_deg == ACTOR_VIEWPOINT)
+    bags = " ".join(map(str, args.test_bags))
+    if len(held_out) == 0:
+        raise UsageError(f"--test-bags {bags}: no {args.frame} windows from the actor's viewpoint (0 degrees)")
+    if set(held_out.window_digests()) & set(train.window_digests()):
+        raise UsageError(f"--test-bags {bags}: holds training windows; pass bags of other trials")
+    return held_out
 
 
 def _groups(jobs: Sequence[_Job]) -> list[tuple[list[_Job], bool, TrainConfig]]:
@@ -176,7 +221,10 @@ def _fit(jobs: Sequence[_Job]) -> None:
             (job,) = group
             results = [train_view_adaptive(job.fit.X, job.fit.Y, job.fit.layout, config, on_epoch)]
         else:
-            results = train_study([(job.fit.X, job.fit.Y) for job in group], config, on_epoch)
+            held_out = [None if job.held_out is None else (job.held_out.X, job.held_out.Y) for job in group]
+            results = train_study(
+                [(job.fit.X, job.fit.Y) for job in group], config, on_epoch, held_out, jobs[0].args.test_every
+            )
         bar.close()
         print(f"trained in {time.perf_counter() - started:.1f} s")
         trained |= {id(job): result for job, result in zip(group, results, strict=True)}
@@ -197,13 +245,24 @@ def _fit(jobs: Sequence[_Job]) -> None:
 def _save(job: _Job, trained, prefixes: dict) -> None:
     """Write ``job``'s model file: the ``trained`` ensemble, and by prefix length (trained ensemble, layout) its
     early-recognition ensembles."""
+    import numpy as np
+
     from af_predictor.modelfile import PredictorModel, save_model
+    from af_predictor.rmse_history import KEY as RMSE_KEY
+    from af_predictor.rmse_history import rmse_history
 
     train = job.train
     model = PredictorModel.from_training(
         trained, train.layout, train.frame, train.source, train.sha256(), len(train), job.setting
     )
     model.extra["split_seed"] = job.split_seed
+    if trained.held_out_mse is not None:
+        history = rmse_history(trained.held_out_epochs, trained.held_out_mse, train.layout, len(job.held_out))
+        model.extra[RMSE_KEY] = history
+        print(
+            f"held-out RMSE after {history['epochs'][-1]} epochs ({history['windows']} windows): angle "
+            f"{np.mean(history['angle_rmse_deg'][-1]):.2f} deg, effect {np.mean(history['effect_rmse_cm'][-1]):.2f} cm"
+        )
     model.extra["train_windows"] = train.window_digests()
     if job.fit is not train:
         model.extra["augmented_copies"] = len(job.fit) // len(train)
