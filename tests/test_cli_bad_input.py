@@ -123,6 +123,8 @@ CASES: list[tuple[list[str], str]] = [
     ([*TRAIN, "--split", "train", "--split-seed", "3"], "--split-seed"),
     ([*TRAIN, "--split", "test"], "--split"),
     ([*TRAIN, "--source", "depth"], "--bags"),
+    ([*TRAIN, "--test-bags", MISSING], "no such directory"),
+    ([*TRAIN, "--test-every", "0"], "--test-every"),
     (["eval", "--model", MISSING, "--trials", FILE, "--out", NEW], "no such file"),
     (["eval", "--model", DIR, "--trials", FILE, "--out", NEW], "expected a file"),
     (["eval", "--model", BINARY, "--trials", FILE, "--out", NEW], BINARY),

@@ -87,3 +87,16 @@ def test_the_figure_draws_a_line_per_run_and_panel(tmp_path):
     assert fig.axes[0].get_lines()[0].get_ydata().tolist() == [2.5, 1.75, 1.1]
     path = plot_rmse_epochs(runs, tmp_path / "rmse_epochs.png")
     assert path.is_file() and path.with_suffix(".svg").is_file()
+
+
+def test_af_train_refuses_test_bags_that_hold_training_windows_or_a_learned_kind(tmp_path, capsys):
+    from af_core import cli
+    from helpers import trial_dicts, write_bag
+
+    bag = tmp_path / "bag"
+    write_bag(bag, trial_dicts())
+    train = ["train", "--bags", str(bag), "--split", "train", "--epochs", "2", "--test-bags", str(bag)]
+    assert cli.main([*train, "--frame", "ef", "--out", str(tmp_path / "ef.afm")]) == 2
+    assert "holds training windows" in capsys.readouterr().err
+    assert cli.main([*train, "--frame", "view-adaptive", "--out", str(tmp_path / "va.afm")]) == 2
+    assert "not for view-adaptive" in capsys.readouterr().err
