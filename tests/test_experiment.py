@@ -442,6 +442,13 @@ def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
     assert "depth data: the first and last perceived object positions" in report
     assert (out / "report.html").read_text().startswith("<!DOCTYPE html>")
     assert (out / "figures" / "multi-fixed-trajectories.png").stat().st_size > 10_000
+    # thesis figure 13: the held-out RMSE after the one evaluation of 40 epochs, per seed; figures 28-31
+    for run in results["runs"]:
+        history = run["rmse_epochs"]
+        assert history["epochs"] == [40] and np.shape(history["angle_rmse_deg"]) == (1, 1), history
+    assert "figures/rmse_epochs.png" in report
+    for action in ("push", "bring_left"):
+        assert f"figures/sequences_{action}.png" in report
 
 
 def test_bad_input_is_a_usage_error(tmp_path):

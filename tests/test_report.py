@@ -53,6 +53,8 @@ def synthetic_run(frame: str, source: str = "sim") -> dict:
         "accuracy": cells(lambda o, a: {"mean": acc, "std": [None if x is None else 0.3 for x in acc]}),
         "angle_rmse_deg": cells(lambda o, a: {"mean": error, "std": std}),
         "effect_rmse_cm": cells(lambda o, a: {"mean": error, "std": std}),
+        "rmse_epochs": {"epochs": [1, 2], "windows": 2, "angle_rmse_deg": [[9.0, 8.0], [4.0, 3.0]],
+                        "effect_rmse_cm": [[5.0, 6.0], [2.0, 2.5]]},
     }  # fmt: skip
 
 
@@ -159,12 +161,13 @@ def test_the_report_explains_the_gaps_and_embeds_every_figure(report_dir):
     assert "Gaps in the angle and effect RMSE lines of EF with sim data" in text
     assert "Gaps in the angle and effect RMSE lines of AF" not in text
     assert "sphere push at -150, -120, -60, -30, 30, 60, 120, 150, 180 deg" in text
-    for name in ("multi-fixed-sim-af", "multi-fixed-sim-ef", "multi-fixed-trajectories"):
+    for name in ("multi-fixed-sim-af", "multi-fixed-sim-ef", "multi-fixed-trajectories", "rmse_epochs"):
         for suffix in ("png", "svg", "pdf"):
             assert (report_dir / "figures" / f"{name}.{suffix}").stat().st_size > 5_000, (name, suffix)
         assert f"figures/{name}.png" in text
+    assert "| multi-fixed | ef | sim | 2 | 3.50 ± 0.50 | 2.25 ± 0.25 |" in text  # after the last epoch
     page = (report_dir / "report.html").read_text()
-    assert page.count("<img") == 3 == page.count('src="data:image/svg+xml;base64,')
+    assert page.count("<img") == 4 == page.count('src="data:image/svg+xml;base64,')
     assert 'src="figures/' not in page  # nothing the page needs beside it
     assert rmse_gaps(synthetic_run("af")) == []
 
@@ -276,7 +279,7 @@ def test_report_html_shows_every_figure_in_headless_chromium(report_dir, tmp_pat
     start = result.stdout.index('<pre id="af-check">') + len('<pre id="af-check">')
     check = json.loads(html.unescape(result.stdout[start : result.stdout.index("</pre>", start)]))
     assert check["title"].startswith("AF mirror experiment") and check["brokenAnchors"] == 0
-    assert len(check["images"]) == 3
+    assert len(check["images"]) == 4
     for complete, width, height in check["images"]:
         assert complete and width > 0 and height > 0, check["images"]
     shot = tmp_path / "page.png"
