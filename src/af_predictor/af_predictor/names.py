@@ -7,3 +7,7 @@ EFFECT_TARGETS = ("perception", "simulator")
 FRAME_KINDS = ("af", "ef", "ef-rot", "hand-af", "pca", "view-adaptive")
 """The frame kinds ``af train --frame`` and ``af experiment --frames`` take (``af_predictor.kinds``: what each
 is)."""
+
+HELD_OUT_EVERY = 100
+"""Epochs between two evaluations on the held-out windows (``af train --test-every``'s default; thesis figure
+13's test RMSE over the epochs)."""

@@ -21,12 +21,11 @@ import torch
 from torch import nn
 
 from af_predictor.model import THESIS_HIDDEN, THESIS_SEEDS, Ensemble, MinMaxScaler, reference_network
+from af_predictor.names import HELD_OUT_EVERY
 from af_predictor.schedule import BatchSchedule
 from af_predictor.stack import StackedMLP
 
 EPOCHS = {"single": 4000, "multi": 5000}
-HELD_OUT_EVERY = 100
-"""Epochs between two evaluations on the held-out windows (thesis figure 13's test RMSE over the epochs)."""
 
 
 @dataclass(frozen=True)

@@ -34,14 +34,11 @@ from af_core.arguments import existing_dir, float_in, int_in, int_list, new_outp
 from af_core.cli import UsageError
 from af_core.study import STUDIES
 from af_predictor.commands.data import add_input_arguments, load_dataset
-from af_predictor.names import FRAME_KINDS
+from af_predictor.names import FRAME_KINDS, HELD_OUT_EVERY
 
 if TYPE_CHECKING:
     from af_predictor.dataset import Dataset
     from af_predictor.train import TrainConfig
-
-HELD_OUT_EVERY = 100
-"""--test-every's default (``af_predictor.train.HELD_OUT_EVERY``, which this module must not import: torch)."""
 
 HELP = "train the predictor ensemble from bags or simulated trials into a model file"
 
