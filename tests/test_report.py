@@ -23,7 +23,7 @@ import pytest
 from af_core import topics
 from af_experiment.experiment import PROFILES, Experiment, with_overrides
 from af_experiment.figures import trajectories_figure
-from af_experiment.report import collect_runs, embed_images, rmse_gaps, write_report
+from af_experiment.report import collect_runs, embed_images, epoch_list, rmse_gaps, write_report
 from af_predictor.plots import PNG_DPI, results_figure, save_figure
 
 AF = str(Path(sys.prefix) / "bin" / "af")
@@ -166,6 +166,7 @@ def test_the_report_explains_the_gaps_and_embeds_every_figure(report_dir):
             assert (report_dir / "figures" / f"{name}.{suffix}").stat().st_size > 5_000, (name, suffix)
         assert f"figures/{name}.png" in text
     assert "| multi-fixed | ef | sim | 2 | 3.50 ± 0.50 | 2.25 ± 0.25 |" in text  # after the last epoch
+    assert "after epochs 1, 2 (over every" in text and epoch_list([100, 200, 300, 400]) == "100, 200, ..., 400"
     page = (report_dir / "report.html").read_text()
     assert page.count("<img") == 4 == page.count('src="data:image/svg+xml;base64,')
     assert 'src="figures/' not in page  # nothing the page needs beside it

@@ -595,6 +595,12 @@ def calibration_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
     ]
 
 
+def epoch_list(epochs: list[int]) -> str:
+    """``100, 200, ..., 5000`` (all of them where there are at most three)."""
+    shown = epochs if len(epochs) <= 3 else [*epochs[:2], "...", epochs[-1]]
+    return ", ".join(map(str, shown))
+
+
 RMSE_HEADER = ["study", "frame", "source", "windows", "angle RMSE (deg)", "effect RMSE (cm)"]
 
 
@@ -619,7 +625,7 @@ def rmse_epochs_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
         "## Test RMSE over the training epochs (like thesis figure 13)",
         "",
         "The angle and effect RMSE of each ensemble on the actor's view of the held-out test windows during "
-        f"training, after epochs {', '.join(map(str, epochs[:2]))}, ... {epochs[-1]} (over every held-out window, "
+        f"training, after epochs {epoch_list(epochs)} (over every held-out window, "
         "recognised or not; the table: mean ± std over the seeds after the last epoch).",
         "",
         *_table(rows, RMSE_HEADER, ["---"] * 3 + ["---:"] * 3),
