@@ -165,7 +165,7 @@ def test_the_report_explains_the_gaps_and_embeds_every_figure(report_dir):
         for suffix in ("png", "svg", "pdf"):
             assert (report_dir / "figures" / f"{name}.{suffix}").stat().st_size > 5_000, (name, suffix)
         assert f"figures/{name}.png" in text
-    assert "| multi-fixed | ef | sim | 2 | 3.50 ± 0.50 | 2.25 ± 0.25 |" in text  # after the last epoch
+    assert "| multi-fixed | ef | sim | 2 | 2 | 3.50 ± 0.50 | 2.25 ± 0.25 |" in text  # after the last epoch
     assert "after epochs 1, 2 (over every" in text and epoch_list([100, 200, 300, 400]) == "100, 200, ..., 400"
     page = (report_dir / "report.html").read_text()
     assert page.count("<img") == 4 == page.count('src="data:image/svg+xml;base64,')

@@ -601,7 +601,7 @@ def epoch_list(epochs: list[int]) -> str:
     return ", ".join(map(str, shown))
 
 
-RMSE_HEADER = ["study", "frame", "source", "windows", "angle RMSE (deg)", "effect RMSE (cm)"]
+RMSE_HEADER = ["study", "frame", "source", "windows", "seeds", "angle RMSE (deg)", "effect RMSE (cm)"]
 
 
 def rmse_epochs_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
@@ -618,7 +618,8 @@ def rmse_epochs_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
     for run in recorded:
         history = run[KEY]
         cells = [f"{np.mean(history[key][-1]):.2f} ± {np.std(history[key][-1]):.2f}" for key in METRICS]
-        rows.append([f"{run['study']}-{run['setting']}", run["frame"], run["source"], str(history["windows"]), *cells])
+        counts = [str(history["windows"]), str(len(history[METRICS[0]][-1]))]
+        rows.append([f"{run['study']}-{run['setting']}", run["frame"], run["source"], *counts, *cells])
     figure = plot_rmse_epochs(recorded, out / "figures" / "rmse_epochs.png")
     epochs = recorded[0][KEY]["epochs"]
     return [
@@ -628,7 +629,7 @@ def rmse_epochs_lines(runs: list[dict[str, Any]], out: Path) -> list[str]:
         f"training, after epochs {epoch_list(epochs)} (over every held-out window, "
         "recognised or not; the table: mean ± std over the seeds after the last epoch).",
         "",
-        *_table(rows, RMSE_HEADER, ["---"] * 3 + ["---:"] * 3),
+        *_table(rows, RMSE_HEADER, ["---"] * 3 + ["---:"] * 4),
         "",
         f"![test RMSE over the epochs]({figure.relative_to(out)})",
         "",
