@@ -125,6 +125,7 @@ CASES: list[tuple[list[str], str]] = [
     ([*TRAIN, "--source", "depth"], "--bags"),
     ([*TRAIN, "--test-bags", MISSING], "no such directory"),
     ([*TRAIN, "--test-every", "0"], "--test-every"),
+    ([*TRAIN, "--test-every", "50"], "without --test-bags"),
     (["eval", "--model", MISSING, "--trials", FILE, "--out", NEW], "no such file"),
     (["eval", "--model", DIR, "--trials", FILE, "--out", NEW], "expected a file"),
     (["eval", "--model", BINARY, "--trials", FILE, "--out", NEW], BINARY),

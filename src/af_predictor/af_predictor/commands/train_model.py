@@ -83,7 +83,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--test-every",
         type=int_in(1),
-        default=HELD_OUT_EVERY,
         help=f"epochs between two evaluations on --test-bags (default {HELD_OUT_EVERY})",
     )
     parser.add_argument("--threads", type=int_in(1), default=1, help="torch CPU threads (default 1: fastest here)")
@@ -117,6 +116,8 @@ def _prepare(args: argparse.Namespace) -> _Job:
     from af_predictor.train import EPOCHS, TrainConfig
 
     split_seed = check_split_seed(args)
+    if args.test_every is not None and not args.test_bags:
+        raise UsageError(f"--test-every {args.test_every} without --test-bags: there is nothing to evaluate")
     new_output_file(args.out, "--out")
     data, setting, dropped = load_dataset(args, args.frame, args.source, args.study, split_seed, args.split)
     if dropped:
@@ -220,7 +221,11 @@ def _fit(jobs: Sequence[_Job]) -> None:
         else:
             held_out = [None if job.held_out is None else (job.held_out.X, job.held_out.Y) for job in group]
             results = train_study(
-                [(job.fit.X, job.fit.Y) for job in group], config, on_epoch, held_out, jobs[0].args.test_every
+                [(job.fit.X, job.fit.Y) for job in group],
+                config,
+                on_epoch,
+                held_out,
+                jobs[0].args.test_every or HELD_OUT_EVERY,
             )
         bar.close()
         print(f"trained in {time.perf_counter() - started:.1f} s")
