@@ -16,8 +16,7 @@ file keeps it (extra "rmse_epochs") and 'af eval' copies it into its results. It
 Examples:
   af train --bags out/quick/bags/multi-fixed-train-000 --split train --frame af --source depth --out af.afmodel
   af train --trials single100.jsonl --frame ef --epochs 300 --seeds 7,13 --out ef.afmodel
-  af train --bags bags/multi-fixed-train-000 --split train --frame af --test-bags bags/multi-fixed-test-000 \
-      --out af.afmodel
+  af train --bags bags/multi-fixed-train-000 --split train --frame ef --test-bags bags/multi-fixed-test-000 --out m
 """
 
 from __future__ import annotations
