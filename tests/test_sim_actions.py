@@ -196,3 +196,26 @@ def test_settling_ends_once_the_object_is_at_rest(runner, monkeypatch):
     # What the rest of the second would have moved the pushed cylinder is below a millimetre and a degree.
     assert np.linalg.norm(early.object_final - full.object_final) < 1e-3
     assert abs(early.object_tilt_deg - full.object_tilt_deg) < 1.0
+
+
+@pytest.mark.parametrize("object_type", ["vertical_cylinder", "sphere", "horizontal_cylinder"])
+def test_the_push_is_the_thesis_s_at_its_via_points_and_its_window_ends_at_p1(runner, object_type):
+    # docs/experiment.md, "EF push": P1-P3 at 6.5 cm above the table on the 6 cm circle (thesis 4.2.1.1); the
+    # five window samples from the 20 cm vicinity entry are the descent onto P1 (the hand rests there), so the
+    # window the EF network is given holds none of the push itself.
+    spec = trial.make_trial_spec("push", object_type, study="multi", setting="fixed", angle_deg=-90.0)
+    plan = actions.plan_action(runner.world, "push", object_type, -90.0, spec.object_position)
+    p0, p1, p2, p3 = plan.via_points
+    np.testing.assert_allclose(plan.via_points[1:, 2] - world.TABLE_TOP_Z, 0.065)
+    assert math.isclose(np.linalg.norm(p1[:2] - p2[:2]), actions.APPROACH_RADIUS) and np.allclose(p3, 2 * p2 - p1)
+    path = []
+    for q in plan.joint_samples:
+        runner.world.set_joints(dict(zip(actions.IK_JOINTS, q, strict=True)))
+        path.append(runner.world.link_pose(actions.TOOL_LINK)[0])
+    path = np.array(path)
+    entry = vicinity_entry(path, np.asarray(spec.object_position))
+    p1_knot = actions.ACTIONS["push"].knots[1]
+    assert entry + 4 == p1_knot == 8, entry
+    assert np.linalg.norm(path[p1_knot] - p1) < 0.002
+    steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    assert steps[p1_knot - 1] < 0.2 * steps.max()  # coming to rest on P1 (1.1 cm against 7 at the fastest)
