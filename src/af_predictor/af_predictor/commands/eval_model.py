@@ -9,7 +9,8 @@ training window.
 
 Writes DIR/results.json (the results structure, with "windows": what was evaluated; with the calibration and
 early-recognition figures; with bags, early accuracy against the time before contact from the sim's world
-states), DIR/results.csv (long form), DIR/predictions.csv (per window the ensemble's
+states; with "rmse_epochs", the held-out RMSE over the training epochs, where 'af train --test-bags' recorded
+it), DIR/results.csv (long form), DIR/predictions.csv (per window the ensemble's
 prediction, probability, members' disagreement and out-of-range flag) and DIR/results.png (rows accuracy,
 angle RMSE, effect RMSE; a column per object; mean and std over the ensemble's seeds). DIR may exist; its
 results files are replaced.
@@ -93,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
     from af_predictor.model import configure_torch
     from af_predictor.modelfile import ModelFileError, load_model
     from af_predictor.plots import plot_results
+    from af_predictor.rmse_history import KEY as RMSE_KEY
 
     output_dir(args.out, "--out", create=False)
     configure_torch()
@@ -112,6 +114,8 @@ def run(args: argparse.Namespace) -> int:
     print(selection.summary(), flush=True)
     results = evaluate(model, selection.data, setting, _before_contact(args, model, selection.data))
     results["windows"] = selection.to_json()
+    if RMSE_KEY in model.extra:  # the held-out RMSE over the training epochs, from 'af train --test-bags'
+        results[RMSE_KEY] = model.extra[RMSE_KEY]
     write_atomic(out / "results.json", json.dumps(results, indent=1, allow_nan=False) + "\n")
     write_csv(results, out / "results.csv")
     write_predictions(model, selection.data, out / "predictions.csv")
