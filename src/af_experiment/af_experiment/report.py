@@ -16,6 +16,7 @@ import mimetypes
 import re
 from collections import defaultdict
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -335,63 +336,84 @@ def calibration_table(runs: list[dict[str, Any]]) -> list[str]:
     return _table(rows, header, ["---"] * 3 + ["---:"] * 9)
 
 
-def trials_from_bag(bag: Path) -> list[dict[str, Any]]:
-    """Hand trajectories (world frame) of a bag's trials with their action, object and initial object position."""
-    from af_bag.reader import read_messages
+@dataclass(frozen=True)
+class StudyBags:
+    """A study's test bags, read once in :func:`write_report`: the messages every report section takes from them
+    (world states, trial events and, with the depth source, detections and windows of every bag; the first bag's own
+    world states and trial events for its trajectories and camera frame)."""
 
-    hands: dict[int, list[list[float]]] = defaultdict(list)
-    ends = {}
-    for topic, msg, _ in read_messages(bag, [topics.WORLD_STATE, topics.TRIAL_EVENTS]):
-        if topic == topics.WORLD_STATE and msg.trial_id:
-            p = msg.gripper_pose.position
-            hands[int(msg.trial_id)].append([p.x, p.y, p.z])
-        elif topic == topics.TRIAL_EVENTS and msg.event == END:
-            ends[int(msg.trial_id)] = msg
-    trials = []
-    for trial_id in sorted(set(hands) & set(ends)):
-        end, p = ends[trial_id], ends[trial_id].object_initial_pose.position
-        trials.append(
-            {
-                "action": end.action,
-                "object": end.object_type,
-                "hand": hands[trial_id],
-                "object_initial": [p.x, p.y, p.z],
-            }
-        )
-    return trials
+    states: list[Any]
+    events: list[Any]
+    detections: list[Any]
+    windows: list[Any]
+    first_states: list[Any]
+    first_events: list[Any]
+
+    @classmethod
+    def load(cls, bags: list[Path], depth: bool) -> StudyBags:
+        """Read ``bags`` (the first one first) once; ``depth``: with the detections and windows."""
+        from af_bag.reader import read_messages
+        from af_predictor.sources import WINDOW_TOPICS
+
+        wanted = [topics.WORLD_STATE, topics.TRIAL_EVENTS]
+        if depth:
+            wanted += [f"{topics.NAMESPACE}/observer_*/detections", WINDOW_TOPICS]
+        loaded = cls([], [], [], [], [], [])
+        for index, bag in enumerate(bags):
+            for topic, msg, _ in read_messages(bag, wanted):
+                if topic == topics.WORLD_STATE:
+                    loaded.states.append(msg)
+                    if index == 0:
+                        loaded.first_states.append(msg)
+                elif topic == topics.TRIAL_EVENTS:
+                    loaded.events.append(msg)
+                    if index == 0:
+                        loaded.first_events.append(msg)
+                else:
+                    (loaded.detections if topic.endswith("/detections") else loaded.windows).append(msg)
+        return loaded
+
+    def trials(self) -> list[dict[str, Any]]:
+        """Hand trajectories (world frame) of the first bag's trials with their action, object and initial object
+        position."""
+        hands: dict[int, list[list[float]]] = defaultdict(list)
+        for msg in self.first_states:
+            if msg.trial_id:
+                p = msg.gripper_pose.position
+                hands[int(msg.trial_id)].append([p.x, p.y, p.z])
+        ends = {int(msg.trial_id): msg for msg in self.first_events if msg.event == END}
+        trials = []
+        for trial_id in sorted(set(hands) & set(ends)):
+            end, p = ends[trial_id], ends[trial_id].object_initial_pose.position
+            trials.append(
+                {
+                    "action": end.action,
+                    "object": end.object_type,
+                    "hand": hands[trial_id],
+                    "object_initial": [p.x, p.y, p.z],
+                }
+            )
+        return trials
 
 
-def perception_table(bags: list[Path], study: Study):
+def perception_table(bags: StudyBags, study: Study):
     """The depth-perception error table of the test bags (:func:`af_perception.errors.table_from_messages`)."""
-    from af_bag.reader import read_messages
     from af_perception.errors import table_from_messages
     from af_perception.scene import SimScene
 
-    states, detections, events = [], [], []
-    wanted = [topics.WORLD_STATE, topics.TRIAL_EVENTS, f"{topics.NAMESPACE}/observer_*/detections"]
-    for bag in bags:
-        for topic, msg, _ in read_messages(bag, wanted):
-            {topics.WORLD_STATE: states, topics.TRIAL_EVENTS: events}.get(topic, detections).append(msg)
     with SimScene(study.study, study.node_setting) as scene:  # the graph's observer frames
-        return table_from_messages(states, detections, events, scene.geometry)
+        return table_from_messages(bags.states, bags.detections, bags.events, scene.geometry)
 
 
-def bag_window_deviations(bags: list[Path]) -> dict[tuple[str, str, int], dict]:
-    """:func:`window_deviations` of the windows recorded in ``bags``."""
-    from af_predictor.sources import windows_and_events
-
-    return window_deviations(*windows_and_events(bags))
-
-
-def camera_frames(bag: Path, study: Study, viewpoints: list[int], hand_model: bool, path: Path) -> Path | None:
-    """Render one recorded world state of ``bag`` (its first trial, 40 % of the way through) from every viewpoint
-    with the camera node's renderer and draw the detector's blobs and estimates on it (thesis figure 25)."""
-    from af_bag.reader import read_messages
+def camera_frames(bags: StudyBags, study: Study, viewpoints: list[int], hand_model: bool, path: Path) -> Path | None:
+    """Render one recorded world state of the first test bag (its first trial, 40 % of the way through) from every
+    viewpoint with the camera node's renderer and draw the detector's blobs and estimates on it (thesis figure
+    25)."""
     from af_experiment.figures import plot_camera_frames
     from af_perception.overlay import annotated_views
     from af_perception.scene import SimScene
 
-    states = [m for _, m, _ in read_messages(bag, [topics.WORLD_STATE]) if m.trial_id]
+    states = [m for m in bags.first_states if m.trial_id]
     if not states:
         return None
     first = [s for s in states if s.trial_id == states[0].trial_id]
@@ -575,11 +597,12 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
         if not all((bag / "metadata.yaml").is_file() for bag in bags):
             sections += lines
             continue
+        study_bags = StudyBags.load(bags, "depth" in experiment.sources)
         if "depth" in experiment.sources:
-            table = perception_table(bags, study)
+            table = perception_table(study_bags, study)
             table.write(out / "perception" / study.name)
             perception[study.name] = table.to_dict()
-            deviations[study.name] = bag_window_deviations(bags)
+            deviations[study.name] = window_deviations(study_bags.windows, study_bags.events)
             lines += [
                 "### Depth-perception error (test trials, every observer; like thesis tables 1-6)",
                 "",
@@ -590,12 +613,12 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
                 table.markdown().replace("### ", "#### "),
             ]
             frames = camera_frames(
-                bags[0], study, list(profile.observers), profile.hand_model, figures / f"{study.name}-frames.png"
+                study_bags, study, list(profile.observers), profile.hand_model, figures / f"{study.name}-frames.png"
             )
             if frames is not None:
                 lines += ["### One camera frame per viewpoint (like thesis figure 25)", ""]
                 lines += [f"![camera frames]({frames.relative_to(out)})", ""]
-        trajectories = plot_trajectories(trials_from_bag(bags[0]), figures / f"{study.name}-trajectories.png")
+        trajectories = plot_trajectories(study_bags.trials(), figures / f"{study.name}-trajectories.png")
         lines += ["### Sample trajectories (like thesis figures 9-10)", ""]
         lines += [f"![trajectories]({trajectories.relative_to(out)})", ""]
         sections += lines
@@ -664,8 +687,8 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
         "## Files",
         "",
         "`results.json` (every number above), `eval/<run>/results.{json,csv,png}`, `models/*.afm`, `bags/` "
-        "(rosbag2 + mcap: world states, detections, windows, trial events), `logs/`, `graphs/` (the graphs' "
-        "parameter files), `perception/`, `figures/` (every figure as PNG, SVG and PDF). `af report DIR` "
+        "(rosbag2 + mcap: world states, detections, windows, trial events), `logs/` (each graph's launcher log, "
+        "node logs and parameter files), `perception/`, `figures/` (every figure as PNG, SVG and PDF). `af report DIR` "
         "rebuilds this report from `results.json` and the bags.",
         "",
     ]
