@@ -1,6 +1,6 @@
 """Benchmark (not a test): training-graph stages of af experiment on a local Dask cluster of 1 and of 2 workers.
 
-Each stage is one ``af up`` of the actor's camera with both detectors (the experiment's training graph, lockstep),
+Each stage is one graph of the actor's camera with both detectors (the experiment's training graph, lockstep),
 recording its chunk of trials into a bag, run as the experiment runs it (``af_experiment.tasks.record_graph`` on
 the cluster's workers). The same stages run once per worker count, in this one run; the table shows the wall time
 of the stages (the cluster's start not included: it is shown on its own), trials per second and the speed-up of
@@ -21,7 +21,7 @@ from pathlib import Path
 from af_core import ros_env
 from af_core.arguments import int_in, int_list
 from af_experiment.cluster import open_cluster
-from af_experiment.experiment import PROFILES, plan, run_command, with_overrides
+from af_experiment.experiment import PROFILES, plan, run_graph_in_process, with_overrides
 from af_experiment.stages import share
 from af_experiment.tasks import GraphJob, record_graph
 
@@ -39,7 +39,7 @@ def measure(workers: int, stages: int, trials: int, root: Path) -> dict:
     with open_cluster(workers, None, False) as cluster:
         started = time.monotonic() - began
         storage = share(out)
-        jobs = [GraphJob(profile, stage, storage, run_command) for stage in graphs]
+        jobs = [GraphJob(profile, stage, storage, run_graph_in_process) for stage in graphs]
         began = time.monotonic()
         results = cluster.client.gather(cluster.client.map(record_graph, jobs, pure=False))
         seconds = time.monotonic() - began

@@ -1,10 +1,11 @@
 """Benchmark: the experiment's lockstep test graph against rendering and detecting the same frames without ROS.
 
-The graph is the one ``af experiment`` runs for a chunk of test trials (the parameter file of
-``af_experiment.experiment.graph_config``): the sim node in lockstep with twelve observer cameras, a depth and a
-simulator-source detector per observer, the transformer and the recorder, started by ``af up`` in a ROS domain of
-its own on the loopback profile. Its running rate is taken from the sim node's own log lines (the schedule's
-start and its "schedule done: N trials, T ticks, M missing frames"), so start-up is reported apart.
+The graph is the one ``af experiment`` runs for a chunk of test trials (the description of
+``af_experiment.experiment.graph_description``): the sim node in lockstep with twelve observer cameras, a depth and
+a simulator-source detector per observer, the transformer and the recorder, started by the launcher in this process
+as the experiment's tasks start it, in a ROS domain of its own on the loopback profile. Its running rate is taken
+from the sim node's own log lines (the schedule's start and its "schedule done: N trials, T ticks, M missing
+frames"), so start-up is reported apart.
 
 Then the same recorded world states (the bag's ``/af/world_state``) are rendered and detected from every observer
 in plain processes, as many as this machine has cores (``--processes``): what the cameras and detectors cost
@@ -24,7 +25,6 @@ import json
 import multiprocessing
 import os
 import re
-import subprocess
 import sys
 import tempfile
 import threading
@@ -42,7 +42,8 @@ from af_experiment.experiment import (
     PROFILES,
     SOURCES,
     GraphStage,
-    graph_config,
+    graph_description,
+    run_graph_in_process,
     with_overrides,
 )
 
@@ -50,7 +51,7 @@ AF = str(Path(sys.prefix) / "bin" / "af")
 _SIM_LINE = re.compile(r"\[sim_node\] \[INFO\] \[(?P<stamp>\d+\.\d+)\] \[sim_node\]: (?P<text>.*)")
 _DONE = re.compile(r"schedule done: (?P<trials>\d+) trials, (?P<ticks>\d+) ticks, (?P<missing>\d+) missing frames")
 START_DELAY_S = 2.0
-"""The sim node's wait between its schedule line and the first tick (``start_delay`` in graph_config)."""
+"""The sim node's wait between its schedule line and the first tick (``start_delay`` in graph_description)."""
 
 
 def process_kind(process: psutil.Process) -> str:
@@ -64,16 +65,16 @@ def process_kind(process: psutil.Process) -> str:
     return "sim_detector" if name.startswith("sim_detector") else re.sub(r"_(m?\d+)$", "", name)
 
 
-def cpu_by_kind(launcher: subprocess.Popen) -> tuple[dict[int, tuple[str, float]], threading.Event]:
-    """Sample the CPU seconds (user + system) of ``launcher``'s children every second until the returned event is
-    set; the dictionary maps each child's PID to its kind and last sampled CPU seconds."""
+def cpu_by_kind(launcher: int) -> tuple[dict[int, tuple[str, float]], threading.Event]:
+    """Sample the CPU seconds (user + system) of the children of the process ``launcher`` (a PID) every second until
+    the returned event is set; the dictionary maps each child's PID to its kind and last sampled CPU seconds."""
     seen: dict[int, tuple[str, float]] = {}
     stop = threading.Event()
 
     def sample() -> None:
         while not stop.wait(1.0):
             try:
-                children = psutil.Process(launcher.pid).children()
+                children = psutil.Process(launcher).children()
             except psutil.NoSuchProcess:
                 return
             for child in children:
@@ -89,28 +90,25 @@ def cpu_by_kind(launcher: subprocess.Popen) -> tuple[dict[int, tuple[str, float]
 
 
 def run_graph(stage: GraphStage, profile, out: Path, compose: str) -> dict:
-    """Run ``stage``'s graph with ``af up --record`` (``launcher: compose`` as given); returns its wall, start-up
-    and running seconds, ticks and missing frames, from the sim node's log lines, and its processes' CPU seconds
-    by kind (sampled each second: the last second of each process is missed)."""
-    config = out / "graph.yaml"
-    text = graph_config(profile, stage, out / "logs")
-    section = "launcher:\n  ros__parameters:\n"
-    config.write_text(text.replace(section, f"{section}    compose: {compose}\n", 1))
-    bag, log = out / "bag", out / "af_up.log"
-    with ros_env.reserve_domain() as domain, log.open("w") as sink:
-        env = ros_env.configure(dict(os.environ, ROS_DOMAIN_ID=str(domain)))
+    """Run ``stage``'s graph, recording (``launcher: compose`` as given); returns its wall, start-up and running
+    seconds, ticks and missing frames, from the sim node's log lines, and its processes' CPU seconds by kind (sampled
+    each second: the last second of each process is missed)."""
+    from af_core.launcher import GraphDescription
+
+    bag, log = out / "bag", out / "launcher.log"
+    described = graph_description(profile, stage, out / "logs", bag)
+    description = GraphDescription({**described.settings, "compose": compose}, described.sections)
+    with ros_env.reserve_domain() as domain:
         began = time.time()
-        launcher = subprocess.Popen([AF, "up", str(config), "--record", str(bag)], stdout=sink,
-                                    stderr=subprocess.STDOUT, env=env)  # fmt: skip
-        seen, stop = cpu_by_kind(launcher)
-        code = launcher.wait()
+        seen, stop = cpu_by_kind(os.getpid())
+        code = run_graph_in_process(description, log, domain)
         stop.set()
         wall = time.time() - began
     lines = [m for m in map(_SIM_LINE.search, log.read_text().splitlines()) if m]
     if code != 0 and not any(_DONE.search(m["text"]) for m in lines):
-        raise SystemExit(f"bench_graph: 'af up' failed with exit code {code}; log: {log}")
+        raise SystemExit(f"bench_graph: the graph failed with exit code {code}; log: {log}")
     if code != 0:  # the schedule ran: its figures stand; a node that overran its grace at the stop is said
-        print(f"warning: 'af up' ended with exit code {code} after the schedule (log: {log})")
+        print(f"warning: the graph ended with exit code {code} after the schedule (log: {log})")
     scheduled = next(float(m["stamp"]) for m in lines if "lockstep with cameras" in m["text"])
     finished = next((float(m["stamp"]), _DONE.search(m["text"])) for m in lines if _DONE.search(m["text"]))
     done_at, counts = finished

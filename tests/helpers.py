@@ -305,19 +305,19 @@ class FakeStages(InProcess):
         self.failures: dict[str, int] = {}  # stage: how many of its next runs fail
 
     def _output(self, argv: list[str]) -> Path:
-        return Path(argv[argv.index("--record" if argv[0] == "up" else "--out") + 1])
+        return Path(argv[argv.index("--out") + 1])
 
-    def graph(self, argv: list[str], log: Path, on_line=None) -> int:
-        bag = self._output(argv)
-        self.calls.append(Path(argv[1]).stem)  # the stage's parameter file, graphs/<stage>.yaml
+    def graph(self, description, log: Path, domain: int, on_line=None) -> int:
+        bag = Path(description.settings["record"])
+        self.calls.append(log.parent.name)  # the stage's log directory, logs/<stage>/
         bag.mkdir(parents=True)
         (bag / "metadata.yaml").write_text(f"call: {len(self.calls)}\n")  # what a recorder writes first
         if self.interrupt_next:
             self.interrupt_next = False
-            raise Interrupted("SIGINT during 'af up'")
+            raise Interrupted("SIGINT while a graph ran")
         self.recordings += 1
         (bag / "bag_0.mcap").write_bytes(b"trials %d" % self.recordings)
-        if self.failures.get(self.calls[-1], 0):  # af up's exit code when its recorder failed (a full disk)
+        if self.failures.get(self.calls[-1], 0):  # the launcher's exit code when its recorder failed (a full disk)
             self.failures[self.calls[-1]] -= 1
             return 1
         return 0

@@ -56,7 +56,7 @@ def test_every_hostile_config_of_the_corpus_is_refused_with_a_message(tmp_path, 
     path = tmp_path / name
     path.write_bytes(content)
     with pytest.raises(launcher.ConfigError, match=message):
-        launcher.build_graph(path, {})
+        launcher.build_graph(launcher.GraphDescription.from_file(path, {}))
     assert not (tmp_path / "pwned").exists()
 
 
@@ -94,7 +94,7 @@ def test_the_commands_exit_2_with_one_line(tmp_path, command):
 def _refused_or_loaded(path: Path, content: bytes) -> None:
     path.write_bytes(content)
     try:
-        launcher.build_graph(path, {})
+        launcher.build_graph(launcher.GraphDescription.from_file(path, {}))
     except launcher.ConfigError as error:
         assert str(error)
 

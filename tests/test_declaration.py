@@ -128,7 +128,7 @@ def _given(kind: str, tmp_path) -> dict:
         save_model(toy_model(epochs=5, seeds=(7,))[0], path)
         return {"model_path": str(path)}
     given = {
-        "sim": {"study": "single", "actions": "push", "objects": "vertical_cylinder", "start_delay": 60.0},
+        "sim": {"study": "single", "actions": ["push"], "objects": ["vertical_cylinder"], "start_delay": 60.0},
         "detector": {"source": "sim", "viewpoint_deg": -90},
         "recorder": {"output": str(tmp_path / "bag")},
         "foxglove": {"port": 0},  # any free port: tests run side by side

@@ -32,7 +32,7 @@ from af_experiment.experiment import (
     ExperimentError,
     GraphStage,
     Interrupted,
-    graph_config,
+    graph_description,
     plan,
     with_overrides,
 )
@@ -63,20 +63,63 @@ def test_every_profile_plans_unique_trial_ids_training_from_the_actor_and_tests_
     assert thesis.train_trials + thesis.test_trials == 1000 and len(thesis.seeds) == 10 and thesis.epochs is None
 
 
-def test_a_graph_stage_config_is_one_the_launcher_accepts(tmp_path):
+def test_a_graph_stage_description_is_one_the_launcher_accepts(tmp_path):
     profile = with_overrides(PROFILES["quick"], observers=(0, 90))
     stage = GraphStage(profile.studies[0], "test", 2, (0, 90), 4, 301, SOURCES)
-    path = tmp_path / "graph.yaml"
-    path.write_text(graph_config(profile, stage, tmp_path / "logs"))
-    graph = launcher.build_graph(path, {"record": str(tmp_path / "bag")})
+    description = graph_description(profile, stage, tmp_path / "logs", tmp_path / "bag")
+    graph = launcher.build_graph(description)
     names = [node.name for node in graph.nodes]
     assert names[:2] == ["camera_0", "camera_90"] and "sim_detector_90" in names and "detector_90" in names
     sim = graph.nodes[-1].parameters
     assert sim["first_trial_id"] == 301 and sim["trials_per_combination"] == 4 and sim["lockstep_ack"] == "detections"
-    everyone = yaml.safe_load(path.read_text())["/**"]["ros__parameters"]
+    # The nodes read the description's sections from a standard ROS 2 parameter file.
+    written = yaml.safe_load(description.write(tmp_path / "graph.yaml").read_text())
+    everyone = written["/**"]["ros__parameters"]
     assert everyone["hand_model"] is True and (everyone["study"], everyone["setting"]) == ("multi", "fixed")
     assert graph.nodes[0].parameters["setting"] == "fixed"  # the cameras' pivot (single study: "")
     assert graph.nodes[0].parameters["sensor"] == "ideal"  # the experiment's cameras keep the exact depth
+
+
+def test_af_up_from_a_file_and_the_experiment_s_description_give_the_same_graph(tmp_path):
+    # The parameter file a user writes for the same settings: af up (and af graph) start exactly this graph.
+    profile = with_overrides(PROFILES["quick"], observers=(0, 180), actions=("push", "bring_left"))
+    stage = GraphStage(profile.studies[0], "test", 0, (0, 180), 2, 31, SOURCES)
+    logs, bag = tmp_path / "logs", tmp_path / "bag"
+    path = tmp_path / "graph.yaml"
+    path.write_text(
+        f"""launcher:
+  ros__parameters:
+    observers: [0, 180]
+    source: both
+    lockstep: true
+    on_node_exit: stop
+    random_seed: false
+    trials: 2
+    log_dir: {logs}
+sim_node:
+  ros__parameters:
+    study: multi
+    actions: [push, bring_left]
+    objects: [vertical_cylinder, sphere, horizontal_cylinder]
+    seed: 1
+    first_trial_id: 31
+    realtime_factor: 0.0
+    start_delay: 2.0
+    camera_timeout: 10.0
+/**:
+  ros__parameters:
+    study: multi
+    setting: fixed
+    hand_model: true
+    perception: model
+    sensor: ideal
+"""
+    )
+    from_file = launcher.build_graph(launcher.GraphDescription.from_file(path, {"record": str(bag)}))
+    described = launcher.build_graph(graph_description(profile, stage, logs, bag))
+    assert from_file.description == described.description
+    assert from_file.nodes == described.nodes and from_file.processes == described.processes
+    assert launcher.describe(from_file).splitlines()[1:] == launcher.describe(described).splitlines()[1:]
 
 
 def test_bad_overrides_name_the_problem():
@@ -109,8 +152,8 @@ def test_a_graph_that_did_not_come_up_is_started_once_more(tmp_path, monkeypatch
             super().__init__()
             self.codes, self.calls = codes, []
 
-        def __call__(self, argv: list[str], log: Path, on_line=None) -> int:
-            bag = Path(argv[argv.index("--record") + 1])
+        def __call__(self, description, log: Path, domain: int, on_line=None) -> int:
+            bag = Path(description.settings["record"])
             assert not bag.exists(), "the partial bag of the failed start was kept"
             bag.mkdir(parents=True)  # what a recorder leaves behind
             (bag / "metadata.yaml").write_text("fake\n")
@@ -212,7 +255,7 @@ def test_a_graph_whose_recording_failed_fails_the_run_and_is_recorded_again(fake
     # the next run discards that partial bag and records it again.
     fake_experiment.fakes.failures["multi-fixed-train-000"] = 3
     with pytest.raises(
-        ExperimentError, match="multi-fixed-train-000 failed 3 times.*'af up .*' failed with exit code 1"
+        ExperimentError, match="multi-fixed-train-000 failed 3 times.*the launcher failed with exit code 1"
     ):
         fake_experiment.run()
     calls = fake_experiment.fakes.calls
@@ -233,53 +276,64 @@ def test_a_stage_that_fails_once_is_run_again_and_the_run_completes(fake_experim
     assert (fake_experiment.out / "stages" / "multi-fixed-sim-af.json").is_file()
 
 
-def test_a_sigkilled_experiment_takes_its_command_with_it(processes, tmp_path):
-    # af experiment runs each graph as 'af up' through run_command; here a cheaper command of the same kind, a
-    # recorder: SIGKILL the experiment's process and the command stops itself cleanly (its bag is complete).
-    import psutil
-
-    bag, log = tmp_path / "bag", tmp_path / "record.log"
+def _graph_driver(tmp_path: Path) -> tuple[str, Path]:
+    """A program that runs a small recording graph as af experiment's tasks run theirs (the launcher in its own
+    process, run_graph_in_process), until it is stopped; and the graph's bag."""
+    bag = tmp_path / "bag"
     driver = f"""
+import os, sys
 from pathlib import Path
-from af_experiment.experiment import run_command
-run_command(["record", "-o", {str(bag)!r}], Path({str(log)!r}))
-"""
-    experiment = processes.start("experiment", [sys.executable, "-c", driver])
-    # The recorder made its bag's first file in its constructor; a moment later it spins.
-    assert wait_until(lambda: any(bag.glob("*.mcap")), timeout=90), experiment.log_tail()
-    time.sleep(2.0)
-    (command,) = psutil.Process(experiment.pid).children()
-    experiment.popen.send_signal(signal.SIGKILL)
-    experiment.popen.wait(timeout=10)
-    try:
-        command.wait(timeout=30)  # no longer our grandchild: its exit code is init's
-    finally:
-        if command.is_running():
-            command.kill()
-    assert (bag / "metadata.yaml").is_file(), "the command stopped itself cleanly: its bag is complete"
-
-
-def test_sigterm_of_the_experiment_is_passed_on_to_its_command(processes, tmp_path):
-    # SIGTERM reaches the command as SIGINT; once it has stopped (its bag complete) the run ends with Interrupted,
-    # which af experiment turns into exit code 130, finished stages kept.
-    bag, log = tmp_path / "bag", tmp_path / "record.log"
-    driver = f"""
-import sys
-from pathlib import Path
-from af_experiment.experiment import Interrupted, run_command
+from af_core.launcher import GraphDescription
+from af_experiment.experiment import Interrupted, run_graph_in_process
+description = GraphDescription(
+    {{"observers": [0], "record": {str(bag)!r}, "log_dir": {str(tmp_path / "graph")!r}, "on_node_exit": "stop"}},
+    {{"/**": {{"study": "single"}}, "sim_node": {{"actions": ["push"], "objects": ["vertical_cylinder"]}}}},
+)
 try:
-    run_command(["record", "-o", {str(bag)!r}], Path({str(log)!r}))
+    code = run_graph_in_process(description, Path({str(tmp_path / "launcher.log")!r}), int(os.environ["ROS_DOMAIN_ID"]))
 except Interrupted as stop:
     print("interrupted:", stop, flush=True)
     sys.exit(130)
+print("exit code", code, flush=True)
 """
+    return driver, bag
+
+
+def test_a_sigkilled_experiment_takes_its_graph_with_it(processes, tmp_path):
+    # af experiment's tasks run each graph from their own process: SIGKILL that process and the nodes stop
+    # themselves cleanly (their lifeline): the recorder's bag is complete.
+    import psutil
+
+    driver, bag = _graph_driver(tmp_path)
     experiment = processes.start("experiment", [sys.executable, "-c", driver])
-    assert wait_until(lambda: any(bag.glob("*.mcap")), timeout=90), experiment.log_tail()
+    # The recorder made its bag's first file in its constructor; a moment later it spins.
+    assert wait_until(lambda: any(bag.glob("*.mcap")), timeout=120), experiment.log_tail()
+    time.sleep(2.0)
+    nodes = psutil.Process(experiment.pid).children()
+    assert len(nodes) >= 4, nodes  # the detector, transformer, recorder and (once the graph was ready) the sim
+    experiment.popen.send_signal(signal.SIGKILL)
+    experiment.popen.wait(timeout=10)
+    try:
+        psutil.wait_procs(nodes, timeout=40)  # no longer our grandchildren: their exit codes are init's
+    finally:
+        for node in nodes:
+            if node.is_running():
+                node.kill()
+    assert (bag / "metadata.yaml").is_file(), "the recorder stopped itself cleanly: its bag is complete"
+
+
+def test_sigterm_of_the_experiment_stops_its_graph_and_ends_the_run_interrupted(processes, tmp_path):
+    # In the main thread the launcher takes SIGTERM: it stops the graph (the bag complete), then the run ends with
+    # Interrupted, which af experiment turns into exit code 130, finished stages kept.
+    driver, bag = _graph_driver(tmp_path)
+    experiment = processes.start("experiment", [sys.executable, "-c", driver])
+    assert wait_until(lambda: any(bag.glob("*.mcap")), timeout=120), experiment.log_tail()
     time.sleep(2.0)
     experiment.popen.send_signal(signal.SIGTERM)
-    assert experiment.popen.wait(timeout=60) == 130, experiment.log_tail()
-    assert "interrupted: SIGTERM during 'af record'" in experiment.log_tail()
-    assert (bag / "metadata.yaml").is_file(), "the command was stopped cleanly: its bag is complete"
+    assert experiment.popen.wait(timeout=90) == 130, experiment.log_tail()
+    assert "interrupted: SIGTERM while a graph ran" in experiment.log_tail()
+    assert (bag / "metadata.yaml").is_file(), "the graph was stopped cleanly: its bag is complete"
+    assert "[launcher] SIGTERM: stopping the graph" in (tmp_path / "launcher.log").read_text()
 
 
 def test_a_torn_marker_is_no_marker(fake_experiment):

@@ -95,10 +95,11 @@ def test_two_workers_give_the_one_worker_results_and_listen_on_loopback_only(ref
 
 
 def _graph_worker(experiment: int) -> psutil.Process | None:
-    """A worker process of ``experiment``'s local cluster that runs an ``af up`` now."""
+    """A worker process of ``experiment``'s local cluster that runs a graph now: the parent of its recorder node
+    (the launcher runs in the worker's task thread)."""
     for child in psutil.Process(experiment).children(recursive=True):
         try:
-            if child.cmdline()[1:3] == [AF, "up"]:  # python .venv/bin/af up CONFIG --record BAG
+            if any(part.endswith("/af_bag/recorder_node") for part in child.cmdline()):
                 return child.parent()
         except (psutil.NoSuchProcess, psutil.AccessDenied):
             continue
@@ -110,7 +111,7 @@ def test_a_worker_killed_in_the_middle_of_a_graph_has_its_stage_run_again(refere
     out = tmp_path / "exp"
     run = subprocess.Popen(_experiment(out, "--workers", "2"), stdout=subprocess.PIPE, text=True)
     try:
-        # In the middle of a graph: its worker runs af up, which has begun its partial bag.
+        # In the middle of a graph: its worker runs the launcher, whose recorder has begun its partial bag.
         assert wait_until(lambda: any((out / "bags").glob(".*.partial/*.mcap")), timeout=300)
         worker = _graph_worker(run.pid)
         assert worker is not None and "multiprocessing" in " ".join(worker.cmdline())

@@ -52,8 +52,8 @@ def write_config(path: Path) -> Path:
 sim_node:
   ros__parameters:
     study: single
-    actions: push
-    objects: vertical_cylinder
+    actions: [push]
+    objects: [vertical_cylinder]
     trials_per_combination: 50
     start_delay: 1.0
 /**:

@@ -14,7 +14,7 @@ import psutil
 import pytest
 
 from af_core import topics
-from af_core.launcher import build_graph, describe
+from af_core.launcher import GraphDescription, build_graph, describe
 from af_core.launcher.config import ConfigError
 from af_core.processes import wait_until
 from af_core.sockets import non_loopback_sockets
@@ -38,8 +38,8 @@ def write_config(path: Path, compose: str, trials: int = 1, **launcher) -> Path:
 {extra}sim_node:
   ros__parameters:
     study: single
-    actions: push,poke
-    objects: vertical_cylinder
+    actions: [push, poke]
+    objects: [vertical_cylinder]
     seed: 11
     realtime_factor: 0.0
     start_delay: 1.0
@@ -52,8 +52,8 @@ def write_config(path: Path, compose: str, trials: int = 1, **launcher) -> Path:
 
 
 def test_compose_observer_puts_each_observers_camera_and_detectors_in_one_process(tmp_path):
-    graph = build_graph(write_config(tmp_path / "graph.yaml", "observer"), {})
-    plain = build_graph(write_config(tmp_path / "plain.yaml", "none"), {})
+    graph = build_graph(GraphDescription.from_file(write_config(tmp_path / "graph.yaml", "observer"), {}))
+    plain = build_graph(GraphDescription.from_file(write_config(tmp_path / "plain.yaml", "none"), {}))
     assert [n.name for n in graph.nodes] == [n.name for n in plain.nodes], "the same nodes, parameters and topics"
     assert [(p.name, [n.name for n in p.nodes]) for p in graph.processes] == [
         ("observer_0", ["camera_0", "sim_detector_0", "detector_0"]),
@@ -70,8 +70,8 @@ def test_compose_observer_puts_each_observers_camera_and_detectors_in_one_proces
     text = describe(graph)
     assert "process observer_0 (python -m af_core.container): camera_0, sim_detector_0, detector_0" in text, text
     assert "detector_0  (detector: " in text and ", in process observer_0)" in text
-    with pytest.raises(ConfigError, match="'compose' must be one of none, observer, got 'all'"):
-        build_graph(write_config(tmp_path / "bad.yaml", "all"), {})
+    with pytest.raises(ConfigError, match="bad parameter 'compose': must be one of none, observer, got 'all'"):
+        build_graph(GraphDescription.from_file(write_config(tmp_path / "bad.yaml", "all"), {}))
 
 
 def test_a_container_refuses_a_member_it_cannot_make():

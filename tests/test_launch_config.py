@@ -11,9 +11,14 @@ import pytest
 
 from af_core import launcher
 from af_core.declaration import Topic
-from af_core.launcher import supervision
+from af_core.launcher import config, supervision
 
 AF = str(Path(sys.prefix) / "bin" / "af")
+
+
+def _graph(config: Path | None, options: dict) -> launcher.Graph:
+    """The graph 'af up CONFIG' starts with these options."""
+    return launcher.build_graph(launcher.GraphDescription.from_file(config, options))
 
 
 def _af(*args: str) -> subprocess.CompletedProcess:
@@ -36,9 +41,11 @@ def _af(*args: str) -> subprocess.CompletedProcess:
         ("sim_node:\n  ros__parameters:\n    realtime_factor: 1\n", "bad parameter 'realtime_factor'"),
         (
             "launcher:\n  ros__parameters:\n    heartbeat_timeout_s: -1.0\n",
-            "'heartbeat_timeout_s' must be a number >= 0",
+            "bad parameter 'heartbeat_timeout_s': must be a number >= 0",
         ),
-        ("launcher:\n  ros__parameters:\n    foxglove: true\n", "'foxglove' must be a port 1..65535"),
+        ("launcher:\n  ros__parameters:\n    foxglove: true\n", "bad parameter 'foxglove': expected an integer"),
+        ("launcher:\n  ros__parameters:\n    foxglove: 70000\n", "'foxglove': must be a port 1..65535"),
+        ("launcher:\n  ros__parameters:\n    grace_s: fast\n", "launcher: bad parameter 'grace_s': expected a float"),
         ("af_foxglove_bridge:\n  ros__parameters:\n    port: 70000\n", "bad parameter 'port': must be a port"),
     ],
 )
@@ -49,6 +56,37 @@ def test_bad_config_is_refused_before_anything_starts(tmp_path, yaml_text, messa
     assert result.returncode == 2, (result.stdout, result.stderr)
     assert message in result.stderr and "Traceback" not in result.stderr, result.stderr
     assert not (tmp_path / "run").exists(), "nothing may start (no logs, no parameter files)"
+
+
+@pytest.mark.parametrize(
+    ("settings", "sections", "message"),
+    [
+        ({"observer": [0]}, {}, "unknown parameter 'observer' of 'launcher': expected some of observers, source"),
+        ({"trials": "2"}, {}, "launcher: bad parameter 'trials': expected an integer, got '2'"),
+        ({"source": "camera"}, {}, "launcher: bad parameter 'source': must be one of sim, depth, both"),
+        ({"model": ["a.afm", "b.afm", "c.afm"]}, {}, "'model': must be at most 2 model files"),
+        ({"observers": [0, 45]}, {}, "unknown observer in 'observers'"),
+        ({}, {"sim": {"seed": 1}}, "unknown node 'sim'"),
+        ({}, {"sim_node": {"sed": 1}}, "unknown parameter 'sed' of node 'sim_node'"),
+        ({}, {"sim_node": {"seed": 1.5}}, "config key 'sim_node': bad parameter 'seed': expected an integer"),
+        ({}, {"/**": {"study": "mult"}}, "config key '/**': bad parameter 'study': must be one of"),
+    ],
+)
+def test_a_graph_description_refuses_a_bad_key_or_type_naming_it(settings, sections, message):
+    with pytest.raises(launcher.ConfigError) as error:
+        launcher.GraphDescription(settings, sections)
+    assert message in str(error.value), str(error.value)
+
+
+def test_a_graph_description_holds_every_setting_in_its_table_s_type():
+    import pickle
+
+    description = launcher.GraphDescription({"grace_s": 5, "observers": "0,-180", "model": "af.afm,ef.afm"})
+    settings = description.settings
+    assert settings["grace_s"] == 5.0 and type(settings["grace_s"]) is float  # a file's whole seconds
+    assert settings["observers"] == [0, 180] and settings["model"] == ["af.afm", "ef.afm"]
+    assert set(settings) == set(config.LAUNCHER) and settings["compose"] == "observer"  # the defaults filled in
+    assert pickle.loads(pickle.dumps(description)) == description  # a task or a child process can receive it
 
 
 def test_bad_observer_option_is_refused_by_up_and_graph(tmp_path):
@@ -76,7 +114,7 @@ def test_af_graph_prints_nodes_parameters_topics_and_types():
 
 
 def test_source_both_runs_a_sim_and_a_depth_detector_per_observer_on_one_topic(tmp_path):
-    graph = launcher.build_graph(None, {"observers": "0,90", "source": "both", "lockstep": True})
+    graph = _graph(None, {"observers": "0,90", "source": "both", "lockstep": True})
     detectors = {n.name: n.parameters for n in graph.nodes if n.kind == "detector"}
     assert set(detectors) == {"detector_0", "sim_detector_0", "detector_90", "sim_detector_90"}
     assert detectors["sim_detector_90"]["source"] == "sim" and detectors["detector_90"]["source"] == "depth"
@@ -86,27 +124,27 @@ def test_source_both_runs_a_sim_and_a_depth_detector_per_observer_on_one_topic(t
     assert publishers == ["sim_detector_90", "detector_90"]
     model = tmp_path / "m.afm"
     model.write_bytes(b"x")
-    graph = launcher.build_graph(None, {"observers": "0", "source": "both", "model": str(model)})
+    graph = _graph(None, {"observers": "0", "source": "both", "model": str(model)})
     predictor = next(n for n in graph.nodes if n.kind == "predictor")
     assert predictor.parameters["window_source"] == "model"  # it predicts the windows of its model's source
     with pytest.raises(launcher.ConfigError, match="source depth or both"):
-        launcher.build_graph(None, {"observers": "0", "source": "sim", "lockstep": True})
+        _graph(None, {"observers": "0", "source": "sim", "lockstep": True})
 
 
 def test_the_default_config_is_valid_and_the_sim_node_starts_last(tmp_path):
-    graph = launcher.build_graph(None, {"model": None})
+    graph = _graph(None, {"model": None})
     names = [n.name for n in graph.nodes]
     assert names[-1] == "sim_node" and len([n for n in names if n.startswith("detector_")]) == 12
     sim = graph.nodes[-1].parameters
     assert sim["study"] == "multi" and sim["realtime_factor"] == 1.0 and sim["seed"] > 0
     model = tmp_path / "m.afm"
     model.write_bytes(b"x")
-    graph = launcher.build_graph(None, {"model": str(model), "record": str(tmp_path / "bag"), "observers": "0"})
+    graph = _graph(None, {"model": str(model), "record": str(tmp_path / "bag"), "observers": "0"})
     assert [n.name for n in graph.nodes] == ["detector_0", "af_transformer", "af_predictor", "af_recorder", "sim_node"]
 
 
 def test_each_node_is_supervised_by_its_own_policy(tmp_path):
-    graph = launcher.build_graph(None, {"observers": "0", "record": str(tmp_path / "bag"), "trials": 1})
+    graph = _graph(None, {"observers": "0", "record": str(tmp_path / "bag"), "trials": 1})
     policies = {node.name: supervision.node_policy(node, graph.settings) for node in graph.nodes}
     assert {name: p.respawn for name, p in policies.items()} == {
         "detector_0": 3,
@@ -116,7 +154,7 @@ def test_each_node_is_supervised_by_its_own_policy(tmp_path):
     }
     assert {name for name, p in policies.items() if p.done_on_success} == {"sim_node"}
     assert {(p.heartbeat_timeout_s, p.first_heartbeat_s) for p in policies.values()} == {(30.0, 120.0)}
-    stop = launcher.build_graph(None, {"observers": "0", "on_node_exit": "stop"})
+    stop = _graph(None, {"observers": "0", "on_node_exit": "stop"})
     assert {supervision.node_policy(node, stop.settings).respawn for node in stop.nodes} == {0}
 
 
@@ -136,7 +174,7 @@ def test_readiness_counts_the_subscriptions_each_node_declares_for_its_parameter
         config = tmp_path / "graph.yaml"
         config.write_text(config_text)
         record = tmp_path / f"bag{len(list(tmp_path.iterdir()))}"
-        graph = launcher.build_graph(config, {"observers": "0,90", "source": "depth", "record": str(record)})
+        graph = _graph(config, {"observers": "0,90", "source": "depth", "record": str(record)})
         need = readiness(graph.nodes[:-1], own_subscriptions(graph.settings, graph.viewpoints))
         sim = graph.sim.parameters
         return need["/af/world_state"], dict(zip(sim["wait_for_topics"], sim["wait_for_counts"], strict=True))
@@ -158,8 +196,8 @@ def test_the_foxglove_bridge_starts_before_the_sim_and_is_awaited_like_the_recor
         waits = dict(zip(sim.get("wait_for_topics", []), sim.get("wait_for_counts", []), strict=True))
         return readiness(graph.nodes[:-1], own_subscriptions(graph.settings, graph.viewpoints)), waits
 
-    plain = launcher.build_graph(None, {"observers": "0"})
-    graph = launcher.build_graph(None, {"observers": "0", "foxglove": 9000, "foxglove_host": "127.0.0.2"})
+    plain = _graph(None, {"observers": "0"})
+    graph = _graph(None, {"observers": "0", "foxglove": 9000, "foxglove_host": "127.0.0.2"})
     assert [n.name for n in graph.nodes] == ["detector_0", "af_transformer", "af_foxglove_bridge", "sim_node"]
     assert graph.nodes[2].parameters == {"host": "127.0.0.2", "port": 9000, "use_sim_time": True}
     (need, waits), (plain_need, plain_waits) = needs(graph), needs(plain)
@@ -176,7 +214,7 @@ def test_the_clocked_node_kinds_run_on_the_sim_clock_and_the_detectors_do_not(tm
     model = tmp_path / "m.afm"
     model.write_bytes(b"x")
     options = {"observers": "0", "source": "both", "model": str(model), "record": str(tmp_path / "bag")}
-    graph = launcher.build_graph(None, {**options, "foxglove": 9000})
+    graph = _graph(None, {**options, "foxglove": 9000})
     assert {n.name: n.parameters.get("use_sim_time", False) for n in graph.nodes} == {
         "camera_0": True,
         "sim_detector_0": False,  # stamps with its input's stamps: a /clock subscription would only cost

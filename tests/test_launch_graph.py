@@ -70,8 +70,8 @@ def write_config(path: Path, observers, on_node_exit: str, realtime: float = 1.0
 {extra}sim_node:
   ros__parameters:
     study: single
-    actions: push,poke
-    objects: vertical_cylinder
+    actions: [push, poke]
+    objects: [vertical_cylinder]
     trials_per_combination: 50
     realtime_factor: {realtime}
     start_delay: 1.0

@@ -83,14 +83,16 @@ def test_model_option_takes_two_files_twice_or_as_a_pair(tmp_path):
     af.write_bytes(b"x")
     ef.write_bytes(b"x")
     for value in ([str(af), str(ef)], f"{af},{ef}"):
-        graph = launcher.build_graph(None, {"observers": "0", "model": value})
+        graph = launcher.build_graph(launcher.GraphDescription.from_file(None, {"observers": "0", "model": value}))
         predictors = [n for n in graph.nodes if n.kind == "predictor"]
         assert [n.name for n in predictors] == ["af_predictor", "af_predictor_2"]
         assert [n.parameters["model_path"] for n in predictors] == [str(af.resolve()), str(ef.resolve())]
     with pytest.raises(launcher.ConfigError, match="at most 2 model files"):
-        launcher.build_graph(None, {"model": [str(af), str(ef), str(af)]})
+        launcher.build_graph(launcher.GraphDescription.from_file(None, {"model": [str(af), str(ef), str(af)]}))
     with pytest.raises(launcher.ConfigError, match="does not exist"):
-        launcher.build_graph(None, {"model": [str(af), str(tmp_path / "none.afm")]})
+        launcher.build_graph(
+            launcher.GraphDescription.from_file(None, {"model": [str(af), str(tmp_path / "none.afm")]})
+        )
 
 
 def test_a_console_that_is_gone_does_not_stop_the_launcher():

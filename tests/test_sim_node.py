@@ -20,8 +20,8 @@ def start_sim(processes, **params):
     args = []
     for name, value in {
         "study": "single",
-        "actions": "push",
-        "objects": "vertical_cylinder",
+        "actions": "[push]",
+        "objects": "[vertical_cylinder]",
         "start_delay": 3.0,
         # The probe subscribes after the sim starts: without this the first ticks could go out before it matched
         # (and a volatile subscription drops what was published before its own side of the match: start_delay).
@@ -122,7 +122,7 @@ def test_lockstep_without_cameras_times_out_instead_of_hanging(processes, rclpy_
 
 
 def test_bad_parameter_exits_2_with_a_message(processes):
-    sim = start_sim(processes, actions="poke,wave")
+    sim = start_sim(processes, actions="[poke, wave]")
     assert sim.popen.wait(timeout=60) == 2
     assert "wave" in sim.log_tail() and "push, poke, move_away, bring_to_mouth" in sim.log_tail()
 

@@ -81,8 +81,8 @@ def recorded(tmp_path_factory):
         assert wait_until(lambda: all(w in recorder.log_tail(200) for w in wanted), 60), recorder.log_tail(200)
         sim = group.start(
             "sim_node",
-            [PYTHON, "-m", "af_sim.sim_node", "--ros-args", "-p", f"study:={STUDY}", "-p", "actions:=push",
-             "-p", "objects:=vertical_cylinder", "-p", "realtime_factor:=1.0", "-p", "on_done:=exit",
+            [PYTHON, "-m", "af_sim.sim_node", "--ros-args", "-p", f"study:={STUDY}", "-p", "actions:=[push]",
+             "-p", "objects:=[vertical_cylinder]", "-p", "realtime_factor:=1.0", "-p", "on_done:=exit",
              "-p", "wait_for_topics:=[/af/world_state, /af/gripper_pose, /tf]", "-p", "wait_for_counts:=[3, 1, 1]",
              "-p", "start_delay:=2.0", *SIM_TIME],
         )  # fmt: skip

@@ -52,6 +52,14 @@ def above(low: float) -> Check:
     return Check(lambda value: math.isfinite(value) and value > low, f"a finite number > {low}")
 
 
+def distinct_names(accepted: tuple[str, ...]) -> Check:
+    """At least one name, none twice, each one of ``accepted``."""
+    return Check(
+        lambda names: bool(names) and len(set(names)) == len(names) and set(names) <= set(accepted),
+        f"distinct names from {', '.join(accepted)}",
+    )
+
+
 def viewpoint_list(empty: bool = False) -> Check:
     """Distinct viewpoints in degrees (``[0, 30, -90]``); ``empty``: none is allowed too."""
     return Check(
@@ -103,6 +111,18 @@ class Parameter:
         if self.check is not None and not self.check.test(given):
             raise ParameterError(f"bad parameter {self.name!r}: must be {self.check.expected}, got {given!r}")
         return given
+
+
+def resolve(parameters: tuple[Parameter, ...], given: Values) -> dict[str, Any]:
+    """Every parameter's value: the given one (checked) or the default; raises ParameterError naming the first
+    bad one. Names ``given`` holds beyond ``parameters`` are the caller's to refuse."""
+    values: dict[str, Any] = {}
+    for parameter in parameters:
+        if parameter.name in given:
+            values[parameter.name] = parameter.value(given[parameter.name])
+        else:
+            values[parameter.name] = parameter.default_for(values)
+    return values
 
 
 def _is(value: Any, kind: type) -> bool:
@@ -159,13 +179,7 @@ class NodeKind:
     def resolve(self, given: Values) -> dict[str, Any]:
         """Every parameter's value: the given one (checked) or the default; raises ParameterError naming the
         first bad one."""
-        values: dict[str, Any] = {}
-        for parameter in self.parameters:
-            if parameter.name in given:
-                values[parameter.name] = parameter.value(given[parameter.name])
-            else:
-                values[parameter.name] = parameter.default_for(values)
-        return values
+        return resolve(self.parameters, given)
 
     def topics(self, given: Values) -> Topics:
         return self.topics_of(self.resolve(given))

@@ -14,3 +14,5 @@ STUDY_ACTIONS: dict[str, tuple[str, ...]] = {
     "multi": ("push", "move_away", "bring_to_mouth", "bring_left", "bring_right"),
 }
 STUDY_OBJECTS: dict[str, tuple[str, ...]] = {"single": ("vertical_cylinder",), "multi": OBJECT_TYPES}
+SAMPLE_INTERVALS = 20
+"""Spline samples per action (thesis 4.3): 21 commanded configurations, P0 included, so every trial is 21 ticks."""

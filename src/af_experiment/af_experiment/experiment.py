@@ -22,31 +22,26 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import io
 import json
 import math
-import os
 import shutil
-import signal
-import subprocess
 import sys
-import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from af_core import topics
+from af_core import launcher, topics
 from af_core.files import write_atomic
-from af_core.lifeline import Lifeline
-from af_core.study import STUDY_ACTIONS, STUDY_OBJECTS
+from af_core.launcher import GraphDescription
+from af_core.study import SAMPLE_INTERVALS, STUDY_ACTIONS, STUDY_OBJECTS
 
 ACTOR = topics.ACTOR_VIEWPOINT
 FRAMES = ("af", "ef")
 """The frame kinds an experiment trains by default (``af experiment --frames`` adds the baselines of
 ``af_predictor.kinds``)."""
 SOURCES = ("sim", "depth")
-TICKS_PER_TRIAL = 21
-"""Recorded samples of every trial: 20 equal intervals of the spline (thesis 4.3)."""
 HAND_MODEL_S = 0.009
 """Graph time per tick and depth camera that the gripper model fit adds (measured with the quick profile)."""
 
@@ -274,7 +269,7 @@ def estimate_seconds(profile: Profile, sources: Sequence[str] = SOURCES, frames:
     depth = "depth" in sources
     graph_s = 0.0
     for stage in plan(profile, sources).graphs:
-        ticks = stage.per_combination * profile.combinations(stage.study) * TICKS_PER_TRIAL
+        ticks = stage.per_combination * profile.combinations(stage.study) * (SAMPLE_INTERVALS + 1)
         cameras = len(stage.observers) if depth else 0
         # Measured with the quick profile: 0.031 s per tick with one camera, 0.26 s with twelve.
         per_tick = 0.010 + 0.0115 * cameras + (HAND_MODEL_S * cameras if profile.hand_model else 0.0)
@@ -310,97 +305,81 @@ def perception_of(source: str) -> tuple[str, str]:
     return (DEPTH_PERCEPTION, DEPTH_SENSOR) if source == "depth" else ("simulator", "none")
 
 
-def graph_config(profile: Profile, stage: GraphStage, log_dir: Path) -> str:
-    """The ROS 2 parameter file of one graph run (docs/launch.md): reproducible, as fast as the cameras allow."""
+def graph_description(profile: Profile, stage: GraphStage, log_dir: Path, record: Path) -> GraphDescription:
+    """The graph of one graph run (docs/launch.md), recording into ``record``: reproducible, as fast as the cameras
+    allow; raises ConfigError naming a setting or parameter the launcher refuses."""
     depth = "depth" in stage.sources
     source = "both" if depth and "sim" in stage.sources else ("depth" if depth else "sim")
-    observers = ", ".join(str(v) for v in stage.observers)
-    lines = [
-        f"# af experiment {profile.name}: {stage.name}",
-        "launcher:",
-        "  ros__parameters:",
-        f"    observers: [{observers}]",
-        f"    source: {source}",
-        f"    lockstep: {'true' if depth else 'false'}",
-        "    on_node_exit: stop",
-        "    random_seed: false",
-        f"    trials: {stage.per_combination}",
-        f"    log_dir: {log_dir}",
-        "sim_node:",
-        "  ros__parameters:",
-        f"    study: {stage.study.study}",
-        f"    actions: '{','.join(profile.study_actions(stage.study))}'",
-        f"    objects: '{','.join(profile.study_objects(stage.study))}'",
-        f"    seed: {profile.seed}",
-        f"    first_trial_id: {stage.first_trial_id}",
-        "    realtime_factor: 0.0",
-        "    start_delay: 2.0",
-        "    camera_timeout: 10.0",
-        "/**:",
-        "  ros__parameters:",
-        f"    study: {stage.study.study}",
-        f"    setting: '{stage.study.node_setting}'",
-    ]
+    everyone: dict[str, Any] = {"study": stage.study.study, "setting": stage.study.node_setting}
     if depth:
-        lines.append(f"    hand_model: {'true' if profile.hand_model else 'false'}")
-        lines.append(f"    perception: {DEPTH_PERCEPTION}")
-        lines.append(f"    sensor: {DEPTH_SENSOR}")
-    return "\n".join(lines) + "\n"
+        everyone.update(hand_model=profile.hand_model, perception=DEPTH_PERCEPTION, sensor=DEPTH_SENSOR)
+    settings = {
+        "observers": list(stage.observers),
+        "source": source,
+        "lockstep": depth,
+        "on_node_exit": "stop",
+        "random_seed": False,
+        "trials": stage.per_combination,
+        "log_dir": str(log_dir),
+        "record": str(record),
+    }
+    sim = {
+        "study": stage.study.study,
+        "actions": list(profile.study_actions(stage.study)),
+        "objects": list(profile.study_objects(stage.study)),
+        "seed": profile.seed,
+        "first_trial_id": stage.first_trial_id,
+        "realtime_factor": 0.0,
+        "start_delay": 2.0,
+        "camera_timeout": 10.0,
+    }
+    return GraphDescription(settings, {"sim_node": sim, "/**": everyone})
 
 
-Runner = Callable[..., int]
-"""Runs an ``af`` command: ``runner(argv, log)`` (graph stages also pass ``on_line=``), returns its exit code."""
-COMMAND_GRACE_S = 30.0
-"""Seconds a command whose experiment is gone has for each step of stopping itself (SIGINT, SIGTERM, SIGKILL):
-``af up`` stops a whole graph in that time."""
+GraphRunner = Callable[[GraphDescription, Path, int, Callable[[str], None] | None], int]
+"""Runs one graph: ``runner(description, log, domain, on_line)``, returns the launcher's exit code."""
+Runner = Callable[[list[str], Path], int]
+"""Runs an ``af`` command: ``runner(argv, log)``, returns its exit code."""
 
 
-def run_command(argv: list[str], log: Path, on_line: Callable[[str], None] | None = None) -> int:
-    """Run an ``af`` command, its output written to ``log`` (not to the console: graphs run side by side), each
-    line also given to ``on_line``. In the main thread SIGINT and SIGTERM are passed on and end the run with
-    :class:`Interrupted` once the command has stopped (a Dask worker's task thread gets no signals: the worker's
-    end stops the command). The command holds a lifeline to this process (``af_core.lifeline``): killed, even
-    with SIGKILL, the process takes its graph with it."""
+class _Lines(io.TextIOBase):
+    """The launcher's console written to a log file, each line also given to ``on_line``."""
+
+    def __init__(self, sink: io.TextIOBase, on_line: Callable[[str], None] | None) -> None:
+        super().__init__()
+        self.sink, self.on_line = sink, on_line
+
+    def write(self, text: str) -> int:
+        self.sink.write(text)
+        if self.on_line is not None:
+            for line in text.splitlines():
+                self.on_line(line)
+        return len(text)
+
+    def flush(self) -> None:
+        self.sink.flush()
+
+
+def run_graph_in_process(
+    description: GraphDescription, log: Path, domain: int, on_line: Callable[[str], None] | None = None
+) -> int:
+    """Run the graph of ``description`` from this process in ROS domain ``domain``: the launcher here, its nodes
+    as child processes; the launcher's lines (``af up``'s) written to ``log``, each also given to ``on_line``.
+    Returns the launcher's exit code (2: a model file or record directory it refused). In the main thread SIGINT
+    and SIGTERM stop the graph and end the run with :class:`Interrupted` once it has stopped; a Dask worker's
+    task thread gets no signals: the nodes hold a lifeline to this process and stop themselves when it ends."""
     log.parent.mkdir(parents=True, exist_ok=True)
-    lifeline = Lifeline(grace_s=COMMAND_GRACE_S)
-    received: list[int] = []
-    started: list[subprocess.Popen] = []
-
-    def forward(signum, _frame):
-        received.append(signum)
-        for process in started:
-            process.send_signal(signal.SIGINT)
-
-    # Installed before the start, so that no signal finds the command running without us passing it on.
-    main = threading.current_thread() is threading.main_thread()
-    previous = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)} if main else {}
+    stop = launcher.Stop()
     with log.open("a") as sink:
+        console = launcher.Console(_Lines(sink, on_line))
         try:
-            process = subprocess.Popen(
-                [str(Path(sys.prefix) / "bin" / "af"), *argv],
-                stdout=subprocess.PIPE,
-                stderr=subprocess.STDOUT,
-                text=True,
-                bufsize=1,
-                start_new_session=True,  # signals reach it from us only, once
-                env={**os.environ, **lifeline.env},
-                pass_fds=lifeline.pass_fds,
-            )
-            lifeline.started()
-            started.append(process)
-            if received:
-                process.send_signal(signal.SIGINT)
-            for line in process.stdout:
-                sink.write(line)
-                if on_line is not None:
-                    on_line(line)
-            code = process.wait()
-        finally:
-            lifeline.close()
-            for s, handler in previous.items():
-                signal.signal(s, handler)
-    if received:
-        raise Interrupted(f"{signal.Signals(received[0]).name} during 'af {argv[0]}'")
+            graph = launcher.build_graph(description)
+        except launcher.ConfigError as error:
+            console.say(f"[launcher] error: {error}")
+            return 2
+        code = launcher.run_graph(graph, console, stop, domain)
+    if stop.reason:
+        raise Interrupted(f"{stop.reason} while a graph ran (logs in {log.parent})")
     return code
 
 
@@ -472,7 +451,7 @@ class Experiment:
         out: Path,
         sources: Sequence[str] = SOURCES,
         frames: Sequence[str] = FRAMES,
-        runner: Runner = run_command,
+        runner: GraphRunner = run_graph_in_process,
         early: bool = False,
         model_runner: Runner = run_in_process,
         study_trainer: StudyTrainer | None = None,

@@ -256,7 +256,7 @@ class StageRun:
         if len(task.failed_on) > self.retries:
             detail = str(error) if isinstance(error, ExperimentError) else f"{type(error).__name__}: {error}"
             if not isinstance(error, ExperimentError) and isinstance(task.job, GraphJob):
-                detail += f"; log: {self.experiment.out / 'logs' / task.name / 'af_up.log'}"
+                detail += f"; log: {self.experiment.out / 'logs' / task.name / 'launcher.log'}"
             raise ExperimentError(f"{task.name} failed {len(task.failed_on)} times; the last time: {detail}")
         self.say(
             f"{task.name}: failed on {worker} ({what}); running it again ({len(task.failed_on)} of {self.retries})"

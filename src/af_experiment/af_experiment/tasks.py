@@ -11,7 +11,6 @@ returns. The client moves them into place and writes the stage's marker (:mod:`a
 from __future__ import annotations
 
 import contextlib
-import os
 import re
 import shutil
 import tempfile
@@ -27,13 +26,14 @@ from af_experiment.experiment import (
     FRAMES,
     Experiment,
     ExperimentError,
+    GraphRunner,
     GraphStage,
     ModelStage,
     Profile,
     Runner,
     StudyTrainer,
     check_trials,
-    graph_config,
+    graph_description,
 )
 
 TOKEN_FILE = ".af-experiment-token"
@@ -115,7 +115,7 @@ class GraphJob:
     profile: Profile
     stage: GraphStage
     storage: Storage
-    runner: Runner
+    runner: GraphRunner
 
 
 @dataclass
@@ -137,22 +137,22 @@ def partial_bag(out: Path, name: str) -> Path:
 
 
 @contextlib.contextmanager
-def _graph_place(job: GraphJob) -> Iterator[tuple[Path, Path, Path, bool]]:
-    """(bag, log directory, config file, shared) for the job: under the experiment directory where this worker
-    shares it, otherwise in a temporary directory removed afterwards."""
+def _graph_place(job: GraphJob) -> Iterator[tuple[Path, Path, bool]]:
+    """(bag, log directory, shared) for the job: under the experiment directory where this worker shares it,
+    otherwise in a temporary directory removed afterwards."""
     name = job.stage.name
     if job.storage.shared():
         out = Path(job.storage.out)
-        yield partial_bag(out, name), out / "logs" / name, out / "graphs" / f"{name}.yaml", True
+        yield partial_bag(out, name), out / "logs" / name, True
         return
     with tempfile.TemporaryDirectory(prefix=f"af-{name}-") as tmp:
-        yield Path(tmp) / "bag", Path(tmp) / "logs", Path(tmp) / "graph.yaml", False
+        yield Path(tmp) / "bag", Path(tmp) / "logs", False
 
 
 def record_graph(job: GraphJob) -> GraphResult:
-    """Run one graph stage (``af up`` with its generated parameter file, recording one bag) on this worker, in a
-    ROS domain reserved on this host; start it once more when it did not come up. Raises :class:`StageFailed`
-    naming the log when the graph failed or its bag lacks a trial."""
+    """Run one graph stage (the launcher on the stage's graph description, recording one bag) in this worker's
+    process, in a ROS domain reserved on this host; start it once more when it did not come up. Raises
+    :class:`StageFailed` naming the log when the graph was refused or failed, or its bag lacks a trial."""
     stage, worker, began = job.stage, worker_address(), time.monotonic()
     trials = stage.per_combination * job.profile.combinations(stage.study)
     per_trial = len(stage.sources) * len(FRAMES)  # windows of the actor per trial: one per source and frame
@@ -163,26 +163,27 @@ def record_graph(job: GraphJob) -> GraphResult:
         if found and found[1] == actor:
             _report({"stage": stage.name, "trials": min(trials, int(found[2]) // per_trial)})
 
-    with _graph_place(job) as (bag, logs, config, shared):
-        config.parent.mkdir(parents=True, exist_ok=True)
-        config.write_text(graph_config(job.profile, stage, logs))
-        bag.parent.mkdir(parents=True, exist_ok=True)
-        argv, log = ["up", str(config), "--record", str(bag)], logs / "af_up.log"
-        notes: list[str] = []
+    with _graph_place(job) as (bag, logs, shared):
+        log = logs / "launcher.log"
         where = log if shared else f"{log} on {worker} (removed; its last lines follow)"
+        try:
+            description = graph_description(job.profile, stage, logs, bag)
+        except launcher.ConfigError as error:
+            raise StageFailed(f"graph {stage.name}: {error}", worker) from None
+        bag.parent.mkdir(parents=True, exist_ok=True)
+        notes: list[str] = []
         for attempt in (1, 2):
             # A domain of its own per graph, reserved on this host: graphs sharing a host never see each other, and
-            # the last graph's participants may linger in discovery for a while. One task per worker thread.
+            # the last graph's participants may linger in discovery for a while.
             with ros_env.reserve_domain() as domain:
-                os.environ["ROS_DOMAIN_ID"] = str(domain)
-                code = job.runner(argv, log, on_line=on_line)
+                code = job.runner(description, log, domain, on_line)
             if code != launcher.EXIT_STARTUP or attempt == 2:
                 break
             notes.append(f"the graph did not come up (a node hung at start-up, see {where}): started it again")
             shutil.rmtree(bag, ignore_errors=True)
         if code != 0:
             why = " (the graph did not come up, twice)" if code == launcher.EXIT_STARTUP else ""
-            message = f"graph {stage.name}: 'af {' '.join(argv)}' failed with exit code {code}{why}; log: {where}"
+            message = f"graph {stage.name}: the launcher failed with exit code {code}{why}; log: {where}"
             raise StageFailed(message if shared else f"{message}\n{_tail(log)}", worker)
         try:
             check_trials(job.profile, stage, bag, logs)

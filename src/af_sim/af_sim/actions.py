@@ -50,6 +50,7 @@ import numpy as np
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 from scipy.spatial.transform import Rotation
 
+from af_core.study import SAMPLE_INTERVALS
 from af_sim import robot
 from af_sim.bullet import pybullet
 from af_sim.robot import START_JOINTS
@@ -60,8 +61,6 @@ APPROACH_RADIUS = 0.06
 CONTACT_HEIGHT = {"push": 0.065, "poke": 0.115}
 """Height of P1, P2 and P3 above the table top for push and poke, m (thesis 4.2: 6.5 cm and 11.5 cm, whatever the
 object: half way up the 13 cm cylinder and near its top)."""
-SAMPLE_INTERVALS = 20
-"""Spline samples per action (21 commanded configurations, P0 included)."""
 CARRY_HEIGHT = 0.10
 """Object centre above the table top at the goals of move-away, bring-left and bring-right, m."""
 

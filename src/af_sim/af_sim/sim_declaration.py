@@ -12,10 +12,11 @@ from af_core.declaration import (
     Values,
     above,
     at_least,
+    distinct_names,
     one_of,
     viewpoint_list,
 )
-from af_core.study import SETTINGS, STUDY_ACTIONS
+from af_core.study import ACTIONS, OBJECT_TYPES, SETTINGS, STUDY_ACTIONS, STUDY_OBJECTS
 
 GRIPPER_POSE = f"{topics.NAMESPACE}/gripper_pose"
 OBJECT_POSE = f"{topics.NAMESPACE}/object_pose"
@@ -56,8 +57,20 @@ SIM = NodeKind(
             "fixed or variable; empty: the study's default for each action",
             one_of("", *SETTINGS),
         ),
-        Parameter("actions", str, "", "comma-separated actions; empty: all of the study's"),
-        Parameter("objects", str, "", "comma-separated objects; empty: all of the study's"),
+        Parameter(
+            "actions",
+            list[str],
+            lambda values: list(STUDY_ACTIONS[values["study"]]),
+            "the actions to run, like [push, poke]; by default all of the study's",
+            distinct_names(ACTIONS),
+        ),
+        Parameter(
+            "objects",
+            list[str],
+            lambda values: list(STUDY_OBJECTS[values["study"]]),
+            "the objects to use, like [sphere]; by default all of the study's",
+            distinct_names(OBJECT_TYPES),
+        ),
         Parameter("trials_per_combination", int, 1, "trials of every (action, object) pair", at_least(1)),
         Parameter("seed", int, 0, "trial k draws its angle and position from seed + k", at_least(0)),
         Parameter(

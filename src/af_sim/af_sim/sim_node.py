@@ -81,12 +81,11 @@ def pose(position, orientation) -> Pose:
     return msg
 
 
-def parse_list(text: str, accepted: tuple[str, ...], what: str) -> list[str]:
-    """Comma-separated names, empty meaning all of ``accepted``; raises ``ValueError`` naming the bad ones."""
-    names = [part.strip() for part in text.split(",") if part.strip()] or list(accepted)
+def study_subset(names: list[str], accepted: tuple[str, ...], what: str) -> list[str]:
+    """``names``, each one of the study's (``accepted``); raises ``ValueError`` naming the others."""
     bad = [name for name in names if name not in accepted]
     if bad:
-        raise ValueError(f"bad {what} {', '.join(bad)}: expected a comma-separated subset of {', '.join(accepted)}")
+        raise ValueError(f"bad {what} {', '.join(bad)}: the study has {', '.join(accepted)}")
     return names
 
 
@@ -145,8 +144,8 @@ class SimNode(Node):
             self.schedule = schedule(
                 study,
                 setting,
-                parse_list(values["actions"], trials.STUDY_ACTIONS[study], "actions"),
-                parse_list(values["objects"], trials.STUDY_OBJECTS[study], "objects"),
+                study_subset(values["actions"], trials.STUDY_ACTIONS[study], "actions"),
+                study_subset(values["objects"], trials.STUDY_OBJECTS[study], "objects"),
                 values["trials_per_combination"],
                 seed + self.first_trial_id - 1,
                 values["shuffle"],

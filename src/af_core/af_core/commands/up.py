@@ -93,7 +93,7 @@ def graph_from(args: argparse.Namespace):
     from af_core import launcher
 
     try:
-        return launcher.build_graph(args.config, options(args))
+        return launcher.build_graph(launcher.GraphDescription.from_file(args.config, options(args)))
     except launcher.ConfigError as error:
         raise UsageError(str(error)) from None
 

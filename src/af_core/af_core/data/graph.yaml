@@ -22,8 +22,7 @@ launcher:  # the launcher's own settings (no node has this name; ROS ignores it)
 sim_node:
   ros__parameters:
     study: multi            # all five actions of the multi-object study, with each of its three objects
-    actions: ""             # empty: all of the study's
-    objects: ""
+    # actions: [push, bring_left]   # a subset of the study's actions (default: all of them); objects likewise
     trials_per_combination: 1000
     shuffle: true           # a random sequence of actions and objects, not 1000 pushes first
     realtime_factor: 1.0    # free run at real time

@@ -10,12 +10,25 @@ from __future__ import annotations
 
 import fnmatch
 import re
+from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from af_core import topics
-from af_core.declaration import COMMON_PARAMETERS, NodeKind, ParameterError, node_kinds
+from af_core.declaration import (
+    COMMON_PARAMETERS,
+    Check,
+    NodeKind,
+    Parameter,
+    ParameterError,
+    above,
+    at_least,
+    node_kinds,
+    one_of,
+    resolve,
+    viewpoint_list,
+)
 
 LAUNCHER_KEY = "launcher"
 MAX_CONFIG_BYTES = 1 << 20
@@ -33,26 +46,63 @@ COMPOSE = ("none", "observer")
 PER_OBSERVER = {"camera": "camera", "detector": "detector", "sim_detector": "detector"}
 """Name prefix of the per-observer nodes and their kind."""
 
-LAUNCHER_DEFAULTS: dict[str, Any] = {
-    "observers": "all",
-    "source": "sim",
-    "model": "",
-    "record": "",
-    "lockstep": False,
-    "trials": 0,
-    "on_node_exit": "restart",
-    "max_restarts": 3,
-    "grace_s": 5.0,
-    "ready_timeout_s": 120.0,
-    "heartbeat_timeout_s": 30.0,
-    "random_seed": True,
-    "log_dir": "out/up",
-    "view_period_s": 1.0,
-    "foxglove": 0,
-    "foxglove_host": topics.FOXGLOVE_HOST,
-    "compose": "observer",
-}
-"""The launcher's settings (``launcher: {ros__parameters: ...}``); the ``af up`` options override them."""
+MAX_MODELS = 2
+
+LAUNCHER_PARAMETERS: tuple[Parameter, ...] = (
+    Parameter(
+        "observers",
+        list[int],
+        list(topics.VIEWPOINTS_DEG),
+        "viewpoints in degrees: 'all' or a list like [0, 90, 180] in a file, 0,30,-90 on the command line",
+        viewpoint_list(),
+    ),
+    Parameter("source", str, "sim", "detector input: sim ground truth, depth cameras or both", one_of(*SOURCES)),
+    Parameter(
+        "model",
+        list[str],
+        [],
+        "model files (an AF and an EF model at most); a file may also give one path or a pair 'af.afm,ef.afm'",
+        Check(lambda paths: len(paths) <= MAX_MODELS, f"at most {MAX_MODELS} model files (an AF and an EF model)"),
+        read_only=False,
+    ),
+    Parameter("record", str, "", "record the graph into this new bag directory; empty: no recorder"),
+    Parameter("lockstep", bool, False, "the sim waits for every depth detector at each tick"),
+    Parameter("trials", int, 0, "trials per action and object, then stop; 0: until stopped", at_least(0)),
+    Parameter("on_node_exit", str, "restart", "what a dying node does to the graph", one_of("restart", "stop")),
+    Parameter("max_restarts", int, 3, "restarts of a node before the graph stops", at_least(0)),
+    Parameter("grace_s", float, 5.0, "seconds of each step of stopping a node (SIGINT, SIGTERM, SIGKILL)", above(0)),
+    Parameter("ready_timeout_s", float, 120.0, "seconds without a further subscription before giving up", above(0)),
+    Parameter(
+        "heartbeat_timeout_s",
+        float,
+        30.0,
+        "seconds a node may be silent before it counts as hung; 0: off",
+        Check(lambda value: 0 <= value < float("inf"), "a number >= 0 (0: off)"),
+    ),
+    Parameter("random_seed", bool, True, "draw the sim's seed at start-up"),
+    Parameter("log_dir", str, "out/up", "directory of logs/ and params/"),
+    Parameter("view_period_s", float, 1.0, "seconds between redraws of the live view", above(0)),
+    Parameter(
+        "foxglove",
+        int,
+        0,
+        "serve the graph to the Foxglove app on this WebSocket port; 0: no Foxglove bridge",
+        Check(lambda port: 0 <= port <= 65535, "a port 1..65535 (0: no Foxglove bridge)"),
+    ),
+    Parameter(
+        "foxglove_host",
+        str,
+        topics.FOXGLOVE_HOST,
+        "the address the Foxglove bridge binds",
+        Check(lambda host: bool(host.strip()), "an address like 127.0.0.1"),
+    ),
+    Parameter(
+        "compose", str, "observer", "processes: one per observer's camera and detectors, or per node", one_of(*COMPOSE)
+    ),
+)
+"""The launcher's settings (``launcher: {ros__parameters: ...}`` of a parameter file, the ``af up`` options), checked
+as the nodes' parameters are (:mod:`af_core.declaration`)."""
+LAUNCHER = {parameter.name: parameter for parameter in LAUNCHER_PARAMETERS}
 
 
 class ConfigError(ValueError):
@@ -165,17 +215,10 @@ def _section_kinds(key: str) -> list[NodeKind]:
     return [node_kinds()[name] for name in sorted(names)]
 
 
-def validate_sections(sections: dict[str, dict[str, Any]]) -> None:
-    """Refuse unknown nodes, unknown observers, parameters no matching node declares and values of the wrong type
-    or outside their check."""
+def validate_sections(sections: Mapping[str, Mapping[str, Any]]) -> None:
+    """Refuse, in the node sections (the launcher's settings apart), unknown nodes, unknown observers, parameters no
+    matching node declares and values of the wrong type or outside their check."""
     for key, params in sections.items():
-        if key.strip("/") == LAUNCHER_KEY:
-            bad = sorted(set(params) - set(LAUNCHER_DEFAULTS))
-            if bad:
-                raise ConfigError(
-                    f"unknown parameter {bad[0]!r} of {LAUNCHER_KEY!r}: expected some of {', '.join(LAUNCHER_DEFAULTS)}"
-                )
-            continue
         kinds = _section_kinds(key)
         declared = set(COMMON_PARAMETERS).union(*(kind.names() for kind in kinds))
         for name, value in params.items():
@@ -193,38 +236,34 @@ def validate_sections(sections: dict[str, dict[str, Any]]) -> None:
                     raise ConfigError(f"config key {key!r}: {error}") from None
 
 
-def settings(sections: dict[str, dict[str, Any]], cli: dict[str, Any]) -> dict[str, Any]:
-    """The launcher's settings: its defaults, the file's ``launcher`` section, then the command line (not None);
-    raises ConfigError naming a bad one."""
-    chosen = dict(LAUNCHER_DEFAULTS)
-    for key, params in sections.items():
-        if key.strip("/") == LAUNCHER_KEY:
-            chosen.update(params)
-    chosen.update({k: v for k, v in cli.items() if v is not None})
-    if chosen["on_node_exit"] not in ("restart", "stop"):
-        raise ConfigError(f"launcher parameter 'on_node_exit' must be restart or stop, got {chosen['on_node_exit']!r}")
-    if chosen["compose"] not in COMPOSE:
-        choices = ", ".join(COMPOSE)
-        raise ConfigError(f"launcher parameter 'compose' must be one of {choices}, got {chosen['compose']!r}")
-    if chosen["source"] not in SOURCES:
-        raise ConfigError(f"launcher parameter 'source' must be one of {', '.join(SOURCES)}, got {chosen['source']!r}")
-    for name in ("trials", "max_restarts"):
-        if not isinstance(chosen[name], int) or chosen[name] < 0:
-            raise ConfigError(f"launcher parameter {name!r} must be an integer >= 0, got {chosen[name]!r}")
-    for name in ("grace_s", "ready_timeout_s", "view_period_s"):
-        if not isinstance(chosen[name], (int, float)) or chosen[name] <= 0:
-            raise ConfigError(f"launcher parameter {name!r} must be a number > 0, got {chosen[name]!r}")
-    beat = chosen["heartbeat_timeout_s"]
-    if isinstance(beat, bool) or not isinstance(beat, (int, float)) or not 0 <= beat < float("inf"):
-        raise ConfigError(f"launcher parameter 'heartbeat_timeout_s' must be a number >= 0 (0: off), got {beat!r}")
-    port, host = chosen["foxglove"], chosen["foxglove_host"]
-    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+def _as_given(name: str, value: Any) -> Any:
+    """A launcher setting in the shape its table takes, from the shapes a file and the command line write:
+    ``observers`` as ``all`` or ``0,30,-90``, ``model`` as one path or a comma-separated pair, a whole number of
+    seconds (``grace_s: 5``)."""
+    if name == "observers":
+        return viewpoints(value)
+    if name == "model":
+        items = value if isinstance(value, (list, tuple)) else [value]
+        return [part.strip() for item in items for part in str(item or "").split(",") if part.strip()]
+    if LAUNCHER[name].type is float and type(value) is int:
+        return float(value)
+    return value
+
+
+def launcher_settings(given: Mapping[str, Any]) -> dict[str, Any]:
+    """Every launcher setting: the given one (checked) or its default; raises ConfigError naming a bad one."""
+    unknown = sorted(set(given) - set(LAUNCHER))
+    if unknown:
         raise ConfigError(
-            f"launcher parameter 'foxglove' must be a port 1..65535 (0: no Foxglove bridge), got {port!r}"
+            f"unknown parameter {unknown[0]!r} of {LAUNCHER_KEY!r}: expected some of {', '.join(LAUNCHER)}"
         )
-    if not isinstance(host, str) or not host.strip():
-        raise ConfigError(f"launcher parameter 'foxglove_host' must be an address like 127.0.0.1, got {host!r}")
-    return chosen
+    try:
+        settings = resolve(LAUNCHER_PARAMETERS, {name: _as_given(name, value) for name, value in given.items()})
+    except ParameterError as error:
+        raise ConfigError(f"{LAUNCHER_KEY}: {error}") from None
+    if settings["lockstep"] and settings["source"] not in ("depth", "both"):
+        raise ConfigError("launcher parameter 'lockstep' needs source depth or both (cameras render each tick)")
+    return settings
 
 
 def viewpoints(value: Any) -> list[int]:

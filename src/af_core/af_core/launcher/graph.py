@@ -1,9 +1,10 @@
-"""The graph ``af up`` starts, built from a checked configuration: its nodes, their parameters and topics, and
-the subscriptions the graph needs before the sim may start.
+"""The graph the launcher starts, built from a :class:`~af_core.launcher.description.GraphDescription`: its nodes,
+their parameters and topics, and the subscriptions the graph needs before the sim may start.
 
-Every node gets the configuration file with ``--ros-args --params-file FILE``, followed by a generated file of its
-own that holds what the command line decides (the viewpoint of a detector, the model of the predictor, ...): ROS
-applies the later file last, so the same configuration works with ``ros2 run`` in a standard ROS 2 installation.
+Every node gets the description's parameter sections as a ROS 2 parameter file (``--ros-args --params-file FILE``),
+followed by a generated file of its own that holds what the launcher decides (the viewpoint of a detector, the
+model of the predictor, ...): ROS applies the later file last, so the same files work with ``ros2 run`` in a
+standard ROS 2 installation.
 Nothing here imports rclpy: ``af graph`` and the validation run without ROS.
 """
 
@@ -12,6 +13,7 @@ from __future__ import annotations
 import random
 import sys
 from collections import defaultdict
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,8 +22,8 @@ from af_core import topics
 from af_core.declaration import NodeKind, ParameterError, Topics, node_kinds
 from af_core.launcher import config
 from af_core.launcher.config import ConfigError
+from af_core.launcher.description import GraphDescription
 
-MAX_MODELS = 2
 CLOCKED_KINDS = frozenset({"sim", "camera", "transformer", "predictor", "recorder", "foxglove"})
 """The node kinds whose own clock reaches what they publish (diagnostics, static frames, log times): they run on
 the sim's clock (``use_sim_time``; the sim publishes ``/clock``). A detector stamps its detections with its input's
@@ -87,14 +89,20 @@ class ProcessSpec:
 
 @dataclass(frozen=True)
 class Graph:
-    """A validated configuration: the launcher's settings, the nodes in start order (the sim last) and the
-    processes that run them (``launcher: compose``)."""
+    """A graph ready to start: its description, the nodes in start order (the sim last) and the processes that run
+    them (``launcher: compose``)."""
 
-    config_path: Path
-    settings: dict[str, Any]
-    viewpoints: list[int]
+    description: GraphDescription
     nodes: list[NodeSpec]
     processes: list[ProcessSpec] = field(default_factory=list)
+
+    @property
+    def settings(self) -> Mapping[str, Any]:
+        return self.description.settings
+
+    @property
+    def viewpoints(self) -> list[int]:
+        return list(self.settings["observers"])
 
     @property
     def sim(self) -> NodeSpec:
@@ -112,7 +120,7 @@ def processes(nodes: list[NodeSpec], compose: str) -> list[ProcessSpec]:
     return [ProcessSpec(key if len(group) > 1 else group[0].name, tuple(group)) for key, group in groups.items()]
 
 
-def own_subscriptions(settings: dict[str, Any], viewpoints: list[int]) -> dict[str, int]:
+def own_subscriptions(settings: Mapping[str, Any], viewpoints: list[int]) -> dict[str, int]:
     """The launcher's own subscriptions (its live view): windows, predictions with a model, trial events."""
     own = {topics.observer_topic(k, "window"): 1 for k in viewpoints}
     if settings["model"]:
@@ -140,19 +148,7 @@ def readiness(nodes: list[NodeSpec], own: dict[str, int]) -> dict[str, int]:
     return dict(need)
 
 
-def models(value: Any) -> list[Path]:
-    """The model files of the launcher's ``model`` setting: a path, a comma-separated pair (``af.afm,ef.afm``)
-    or a list; at most :data:`MAX_MODELS` (an AF and an EF model, shown side by side); raises ConfigError."""
-    items = value if isinstance(value, (list, tuple)) else [value]
-    paths = [Path(part.strip()) for item in items for part in str(item or "").split(",") if part.strip()]
-    if len(paths) > MAX_MODELS:
-        raise ConfigError(
-            f"launcher parameter 'model': at most {MAX_MODELS} model files (an AF and an EF model), got {len(paths)}"
-        )
-    return paths
-
-
-def _overrides(settings: dict[str, Any], viewpoints: list[int]) -> list[tuple[str, str, int | None, dict]]:
+def _overrides(settings: Mapping[str, Any], viewpoints: list[int]) -> list[tuple[str, str, int | None, dict]]:
     """``(name, kind, viewpoint, overrides)`` of every node but the sim, in start order."""
     names = config.fixed_names()
     suffix = config.observer_suffix
@@ -172,7 +168,7 @@ def _overrides(settings: dict[str, Any], viewpoints: list[int]) -> list[tuple[st
         else:
             nodes.append((name, "detector", k, {"viewpoint_deg": k, "source": "sim"}))
     nodes.append((names["transformer"], "transformer", None, {"viewpoints": viewpoints}))
-    for name, model in zip((names["predictor"], config.SECOND_PREDICTOR), models(settings["model"]), strict=False):
+    for name, model in zip((names["predictor"], config.SECOND_PREDICTOR), map(Path, settings["model"]), strict=False):
         if not model.is_file():
             raise ConfigError(f"model {model} does not exist (write one with 'af train')")
         overrides = {"model_path": str(model.resolve()), "viewpoints": viewpoints}
@@ -192,11 +188,9 @@ def _overrides(settings: dict[str, Any], viewpoints: list[int]) -> list[tuple[st
     return nodes
 
 
-def _sim_overrides(settings: dict[str, Any], viewpoints: list[int]) -> dict[str, Any]:
+def _sim_overrides(settings: Mapping[str, Any], viewpoints: list[int]) -> dict[str, Any]:
     sim: dict[str, Any] = {}
     if settings["lockstep"]:
-        if settings["source"] not in ("depth", "both"):
-            raise ConfigError("launcher parameter 'lockstep' needs source depth or both (cameras render each tick)")
         # The depth detectors, last in the perception pipeline, acknowledge each tick: nothing waits in a queue.
         sim["lockstep_cameras"] = list(viewpoints)
         sim["lockstep_ack"] = "detections"
@@ -205,7 +199,9 @@ def _sim_overrides(settings: dict[str, Any], viewpoints: list[int]) -> dict[str,
     return sim
 
 
-def _spec(sections: dict[str, dict[str, Any]], name: str, kind: str, viewpoint: int | None, overrides) -> NodeSpec:
+def _spec(
+    sections: Mapping[str, Mapping[str, Any]], name: str, kind: str, viewpoint: int | None, overrides
+) -> NodeSpec:
     merged: dict[str, Any] = {}
     for key, params in sections.items():  # wildcards first, then the node's own section (as ROS does)
         if "*" in key and config.key_matches(key, name):
@@ -225,13 +221,11 @@ def _spec(sections: dict[str, dict[str, Any]], name: str, kind: str, viewpoint: 
     return spec
 
 
-def build_graph(config_path: Path | None, cli: dict[str, Any]) -> Graph:
-    """Read and validate the configuration, apply the command-line options; nothing starts."""
-    config_path = Path(config_path) if config_path else config.default_config_path()
-    sections = config.load_config(config_path)
-    config.validate_sections(sections)
-    settings = config.settings(sections, cli)
-    viewpoints = config.viewpoints(settings["observers"])
+def build_graph(description: GraphDescription) -> Graph:
+    """The nodes and processes of ``description``; raises ConfigError naming a model file that does not exist or a
+    record directory that does. Nothing starts."""
+    sections, settings = description.sections, description.settings
+    viewpoints = list(settings["observers"])
     nodes = [_spec(sections, *node) for node in _overrides(settings, viewpoints)]
     sim = _sim_overrides(settings, viewpoints)
     if settings["random_seed"]:
@@ -245,12 +239,13 @@ def build_graph(config_path: Path | None, cli: dict[str, Any]) -> Graph:
     if awaited:
         sim.update(wait_for_topics=[t for t, _ in awaited], wait_for_counts=[n for _, n in awaited])
     nodes.append(_spec(sections, draft.name, "sim", None, sim))
-    return Graph(config_path.resolve(), settings, viewpoints, nodes, processes(nodes, settings["compose"]))
+    return Graph(description, nodes, processes(nodes, settings["compose"]))
 
 
 def describe(graph: Graph) -> str:
     """``af graph``: every node with its executable, parameters and topics."""
-    lines = [f"config: {graph.config_path}", f"observers: {graph.viewpoints}; source: {graph.settings['source']}"]
+    source = graph.description.source or "(made in code)"
+    lines = [f"config: {source}", f"observers: {graph.viewpoints}; source: {graph.settings['source']}"]
     lines.append(
         f"launcher: on_node_exit={graph.settings['on_node_exit']}, grace_s={graph.settings['grace_s']}, "
         f"compose={graph.settings['compose']}"

@@ -93,7 +93,7 @@ class LiveState:
 class LiveWatch:
     """An rclpy node in the launcher: readiness (subscriber counts) and the :class:`LiveState` of the graph."""
 
-    def __init__(self, viewpoints: list[int], predictions: bool):
+    def __init__(self, viewpoints: list[int], predictions: bool, domain: int):
         import rclpy
         import rclpy.executors
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -102,7 +102,7 @@ class LiveWatch:
         from af_msgs.msg import FrameWindow, Prediction, TrialEvent
 
         self.context = rclpy.Context()
-        rclpy.init(args=[], context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(args=[], context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("af_launcher_watch", context=self.context)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)

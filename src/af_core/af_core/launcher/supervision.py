@@ -4,13 +4,19 @@
 runs in its own process, or with the other nodes of its observer in a container (``launcher: compose``;
 :class:`af_core.processes.ProcessGroup`), restarted or the graph stopped as its :func:`process_policy` says;
 the sim starts last, once every other node's subscriptions have matched.
+
+The launcher runs in ``af up``'s process or in another program's (``af experiment``'s tasks, in a worker thread):
+in the main thread SIGINT and SIGTERM stop the graph; in any thread :meth:`Stop.request` does. Its nodes hold a
+lifeline to the process that started them (:mod:`af_core.lifeline`): they stop themselves when it is gone.
 """
 
 from __future__ import annotations
 
 import os
 import signal
+import threading
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -25,6 +31,17 @@ EXIT_STARTUP = 3
 a node hung or died at start-up. Starting the same graph again is safe (``af experiment`` does, once)."""
 DRAIN_S = 2.5
 """Seconds the launcher keeps listening after the sim's schedule is done, before it stops the graph."""
+
+
+@dataclass
+class Stop:
+    """A request to stop a running graph, from a signal (in the main thread) or from another thread."""
+
+    reason: str | None = None
+    """Why, once requested: the signal's name (``SIGINT``) or the caller's words."""
+
+    def request(self, reason: str) -> None:
+        self.reason = self.reason or reason
 
 
 @dataclass
@@ -46,7 +63,7 @@ class StartupProgress:
         return now - self.since >= self.timeout_s
 
 
-def node_policy(node: NodeSpec, settings: dict[str, Any]) -> Policy:
+def node_policy(node: NodeSpec, settings: Mapping[str, Any]) -> Policy:
     """How the launcher supervises ``node``: restarted up to ``max_restarts`` times with ``on_node_exit: restart``
     (never the recorder: its bag cannot be continued, so a recording that ended early fails the graph), killed as
     hung after ``heartbeat_timeout_s`` without a heartbeat (the first one due within ``ready_timeout_s`` of its
@@ -60,7 +77,7 @@ def node_policy(node: NodeSpec, settings: dict[str, Any]) -> Policy:
     )
 
 
-def process_policy(spec: ProcessSpec, settings: dict[str, Any]) -> Policy:
+def process_policy(spec: ProcessSpec, settings: Mapping[str, Any]) -> Policy:
     """How the launcher supervises the process ``spec``: its node's :func:`node_policy`; a container's nodes share
     one (restarted together, as often as the strictest of them allows)."""
     policies = [node_policy(node, settings) for node in spec.nodes]
@@ -99,8 +116,9 @@ class GraphRun:
     group: ProcessGroup
     watch: LiveWatch
     began: float
-    stop_signal: str | None = None
-    """SIGINT or SIGTERM received: the graph is being stopped."""
+    parameters: Path
+    """The description's node sections as a ROS 2 parameter file, every node's first."""
+    stop: Stop = field(default_factory=Stop)
     failed: list[str] = field(default_factory=list)
     """Nodes that died or hung while the graph ran (restarted or not)."""
     startup_failed: bool = False
@@ -111,7 +129,7 @@ class GraphRun:
 
     def start(self, spec: ProcessSpec) -> None:
         overrides = [write_overrides(node, self.out / "params") for node in spec.nodes]
-        argv = spec.argv(self.graph.config_path, overrides)
+        argv = spec.argv(self.parameters, overrides)
         policy = process_policy(spec, self.graph.settings)
         process = self.group.start(spec.name, argv, echo=self.console.node_line, policy=policy)
         members = f" ({', '.join(node.name for node in spec.nodes)})" if spec.container else ""
@@ -132,13 +150,13 @@ def start_until_ready(run: GraphRun) -> bool:
     the sim; False when a stop was requested or the graph did not come up."""
     graph = run.graph
     for spec in graph.processes[:-1]:
-        if run.stop_signal:
+        if run.stop.reason:
             return False
         run.start(spec)
     need = readiness(graph.nodes[:-1], own_subscriptions(graph.settings, graph.viewpoints))
     names = frozenset(node.name for node in graph.nodes)
     startup = StartupProgress(graph.settings["ready_timeout_s"])
-    while not run.stop_signal:
+    while not run.stop.reason:
         run.watch.spin(0.1)
         matched = sum(min(run.watch.subscribers(t, names), n) for t, n in need.items())
         if matched == sum(need.values()):
@@ -147,7 +165,7 @@ def start_until_ready(run: GraphRun) -> bool:
             return True
         if startup.stalled(matched, time.monotonic()) or any(not p.running() for p in run.group.processes):
             break
-    if run.stop_signal:
+    if run.stop.reason:
         return False
     missing = [t for t, n in need.items() if run.watch.subscribers(t, names) < n]
     dead = [f"{p.name} ({exit_reason(p.popen.returncode)})" for p in run.group.processes if not p.running()]
@@ -162,7 +180,7 @@ def supervise(run: GraphRun) -> None:
     by_name = {spec.name: spec for spec in run.graph.processes}
     last_view = 0.0
     warned: set[str] = set()
-    while not run.stop_signal:
+    while not run.stop.reason:
         run.watch.spin(0.1)
         if time.monotonic() - last_view >= run.graph.settings["view_period_s"]:
             run.console.show(run.watch.state.table(), run.watch.state.plain())
@@ -204,29 +222,37 @@ def shut_down(run: GraphRun) -> dict[str, int]:
     return codes
 
 
-def run_graph(graph: Graph, console: Console) -> int:
-    """Start the graph, show it live, stop it on SIGINT/SIGTERM (or when the sim's schedule is done); the exit
-    code: 0 clean, 1 a node failed, :data:`EXIT_STARTUP` the graph did not come up."""
+def run_graph(graph: Graph, console: Console, stop: Stop | None = None, domain: int | None = None) -> int:
+    """Start the graph, show it live, stop it on ``stop``'s request, on SIGINT/SIGTERM in the main thread, or when
+    the sim's schedule is done; ``domain``: its ``ROS_DOMAIN_ID`` (None: the environment's). The exit code: 0 clean,
+    1 a node failed, :data:`EXIT_STARTUP` the graph did not come up."""
     from af_core import ros_env
 
     env = ros_env.configure(dict(os.environ))
-    os.environ.update(env)
+    if domain is not None:
+        env["ROS_DOMAIN_ID"] = str(domain)
+    # The launcher's own rclpy node reads the DDS profile from this process's environment (the same for every
+    # graph); its domain it is given, so that graphs in other threads keep theirs.
+    os.environ.update({k: v for k, v in env.items() if k != "ROS_DOMAIN_ID"})
     out = Path(graph.settings["log_dir"])
     group = ProcessGroup(out / "logs", env=env, grace=float(graph.settings["grace_s"]))
-    run = GraphRun(graph, console, group, LiveWatch(graph.viewpoints, bool(graph.settings["model"])), time.monotonic())
+    watch = LiveWatch(graph.viewpoints, bool(graph.settings["model"]), int(env.get("ROS_DOMAIN_ID", "0")))
+    parameters = graph.description.write(out / "params" / "graph.yaml")
+    run = GraphRun(graph, console, group, watch, time.monotonic(), parameters, stop or Stop())
 
     def on_signal(signum, _frame):
-        run.stop_signal = run.stop_signal or signal.Signals(signum).name
+        run.stop.request(signal.Signals(signum).name)
 
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    main = threading.current_thread() is threading.main_thread()
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)} if main else {}
     try:
         console.say(f"[launcher] domain {env.get('ROS_DOMAIN_ID', '0')}, logs in {out / 'logs'}, pid {os.getpid()}")
         if console.tty:
             console.say(f"[launcher] the nodes' [INFO] lines go to {out / 'logs'} only, while the table is shown")
         if start_until_ready(run):
             supervise(run)
-        if run.stop_signal:
-            console.say(f"[launcher] {run.stop_signal}: stopping the graph")
+        if run.stop.reason:
+            console.say(f"[launcher] {run.stop.reason}: stopping the graph")
         console.show(run.watch.state.table(), run.watch.state.plain())
         if run.watch.first_prediction is not None:
             console.say(f"[launcher] first prediction {run.watch.first_prediction - run.began:.1f} s after start")
