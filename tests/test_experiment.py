@@ -299,6 +299,12 @@ print("exit code", code, flush=True)
     return driver, bag
 
 
+def _sim_started(tmp_path: Path) -> bool:
+    """Whether the driver's graph came up and its launcher started the sim (its last node)."""
+    log = tmp_path / "launcher.log"
+    return log.is_file() and "starting the sim" in log.read_text()
+
+
 def test_a_sigkilled_experiment_takes_its_graph_with_it(processes, tmp_path):
     # af experiment's tasks run each graph from their own process: SIGKILL that process and the nodes stop
     # themselves cleanly (their lifeline): the recorder's bag is complete.
@@ -306,11 +312,10 @@ def test_a_sigkilled_experiment_takes_its_graph_with_it(processes, tmp_path):
 
     driver, bag = _graph_driver(tmp_path)
     experiment = processes.start("experiment", [sys.executable, "-c", driver])
-    # The recorder made its bag's first file in its constructor; a moment later it spins.
-    assert wait_until(lambda: any(bag.glob("*.mcap")), timeout=120), experiment.log_tail()
+    assert wait_until(lambda: _sim_started(tmp_path), timeout=180), experiment.log_tail()
     time.sleep(2.0)
     nodes = psutil.Process(experiment.pid).children()
-    assert len(nodes) >= 4, nodes  # the detector, transformer, recorder and (once the graph was ready) the sim
+    assert len(nodes) == 4, nodes  # the detector, the transformer, the recorder and the sim
     experiment.popen.send_signal(signal.SIGKILL)
     experiment.popen.wait(timeout=10)
     try:
@@ -327,7 +332,7 @@ def test_sigterm_of_the_experiment_stops_its_graph_and_ends_the_run_interrupted(
     # Interrupted, which af experiment turns into exit code 130, finished stages kept.
     driver, bag = _graph_driver(tmp_path)
     experiment = processes.start("experiment", [sys.executable, "-c", driver])
-    assert wait_until(lambda: any(bag.glob("*.mcap")), timeout=120), experiment.log_tail()
+    assert wait_until(lambda: _sim_started(tmp_path), timeout=180), experiment.log_tail()
     time.sleep(2.0)
     experiment.popen.send_signal(signal.SIGTERM)
     assert experiment.popen.wait(timeout=90) == 130, experiment.log_tail()
