@@ -47,7 +47,6 @@ from af_experiment.experiment import (
     with_overrides,
 )
 
-AF = str(Path(sys.prefix) / "bin" / "af")
 _SIM_LINE = re.compile(r"\[sim_node\] \[INFO\] \[(?P<stamp>\d+\.\d+)\] \[sim_node\]: (?P<text>.*)")
 _DONE = re.compile(r"schedule done: (?P<trials>\d+) trials, (?P<ticks>\d+) ticks, (?P<missing>\d+) missing frames")
 START_DELAY_S = 2.0

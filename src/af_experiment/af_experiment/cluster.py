@@ -1,8 +1,8 @@
 """The Dask cluster an experiment runs on: a local one started and stopped with the command, or an existing one.
 
 The local cluster listens on 127.0.0.1 only (scheduler, nannies, workers), with no dashboard unless asked for
-(then on 127.0.0.1 too). Its workers are processes with one thread each: a graph task sets ``ROS_DOMAIN_ID`` in
-its worker's environment for the ``af up`` it starts, and one graph per worker keeps that free of races.
+(then on 127.0.0.1 too). Its workers are processes with one thread each: a graph task runs its graph's launcher in
+the worker's process, and one graph per worker keeps a worker's CPU for that graph's nodes.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """The thesis's experiment through the live graph: profiles, the stages of a run, and resuming a run.
 
 A profile names studies (a study and its object setting), trial counts, seeds and epochs. For each study the
-node graph (``af up``: sim in lockstep, one camera and two detectors per observer, one on simulator positions and
-one on depth images, the transformer and the recorder) records
+node graph (``af up``'s launcher: sim in lockstep, one camera and two detectors per observer, one on simulator
+positions and one on depth images, the transformer and the recorder) records
 
 - training bags from the actor's viewpoint only: self-observation, what the predictor learns from;
 - test bags from all twelve viewpoints, of other trials (ids after the training trials', draws of their own);
@@ -201,7 +201,7 @@ PROFILES: dict[str, Profile] = {
 # -- the plan -------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class GraphStage:
-    """One ``af up`` run that records one bag: a chunk of a study's training or test trials."""
+    """One graph run that records one bag: a chunk of a study's training or test trials."""
 
     study: Study
     split: str
