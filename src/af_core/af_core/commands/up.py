@@ -1,9 +1,10 @@
 """Start the whole graph from one ROS 2 parameter file, show it live, stop it with Ctrl-C.
 
-Starts each node as its own process through its executable, with '--ros-args --params-file CONFIG' and a
-generated parameter file of its own: the sim, the cameras (source depth), one detector per observer, the
-transformer, the predictor (with --model), the recorder (with --record) and the Foxglove bridge (with
---foxglove: the graph's /af/ topics, TF and the robot model over Foxglove's WebSocket protocol). The sim
+Starts each node as its own process through its executable, with '--ros-args --params-file' the node sections of
+CONFIG (LOG_DIR/params/graph.yaml) and a generated parameter file of its own: the sim, the cameras (source
+depth), one detector per observer, the transformer, the predictor (with --model), the recorder (with --record)
+and the Foxglove bridge (with --foxglove: the graph's /af/ topics, TF and the robot model over Foxglove's
+WebSocket protocol). The sim
 starts last, when every node's subscriptions are up. Node output goes to out/up/logs/<node>.log and to the
 console as "[node] line"; the terminal shows a live table per observer (predictions with --model, AF beside EF
 with two models; windows otherwise), and the nodes' [INFO] lines go to their log files only while it does.
