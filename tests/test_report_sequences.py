@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from af_core import topics
-from af_experiment.report import sequence_lines, sequences
+from af_experiment.report import StudyBags, sequence_lines, sequences
 
 TRIALS = [(1, "push", "sphere"), (2, "push", "vertical_cylinder"), (3, "bring_left", "sphere")]
 TICKS = 12
@@ -70,7 +70,7 @@ def bag(tmp_path_factory) -> Path:
 
 
 def test_one_trial_per_action_the_vertical_cylinder_first_as_0_and_90_degrees_saw_it(bag):
-    found = {s["action"]: s for s in sequences([bag])}
+    found = {s["action"]: s for s in sequences(StudyBags.load([bag]))}
     assert sorted(found) == ["bring_left", "push"]
     push = found["push"]
     assert (push["trial_id"], push["object"]) == (2, "vertical_cylinder")  # the thesis's object, not the first
@@ -84,7 +84,7 @@ def test_one_trial_per_action_the_vertical_cylinder_first_as_0_and_90_degrees_sa
 
 
 def test_the_figures_are_written_under_plain_names_and_named_in_the_report(bag, tmp_path):
-    lines = sequence_lines([bag], tmp_path)
+    lines = sequence_lines(StudyBags.load([bag]), tmp_path)
     for action in ("push", "bring_left"):
         png = tmp_path / "figures" / f"sequences_{action}.png"
         assert png.is_file() and png.with_suffix(".svg").is_file() and png.with_suffix(".pdf").is_file()
@@ -96,4 +96,5 @@ def test_bags_without_those_viewpoints_give_no_section(tmp_path):
 
     with BagWriter(tmp_path / "empty") as writer:
         writer.add_topic(topics.TRIAL_EVENTS, "af_msgs/msg/TrialEvent")
-    assert sequences([tmp_path / "empty"]) == [] and sequence_lines([tmp_path / "empty"], tmp_path) == []
+    empty = StudyBags.load([tmp_path / "empty"])
+    assert sequences(empty) == [] and sequence_lines(empty, tmp_path) == []

@@ -16,6 +16,7 @@ import mimetypes
 import re
 from collections import defaultdict
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -346,30 +347,63 @@ def calibration_table(runs: list[dict[str, Any]]) -> list[str]:
     return _table(rows, header, ["---"] * 3 + ["---:"] * 9)
 
 
-def trials_from_bag(bag: Path) -> list[dict[str, Any]]:
-    """Hand trajectories (world frame) of a bag's trials with their action, object and initial object position."""
-    from af_bag.reader import read_messages
+@dataclass(frozen=True)
+class StudyBags:
+    """A study's test bags, read once in :func:`write_report`: the messages every report section takes from them
+    (world states, trial events, detections and windows of every bag; the first bag's own world states and trial
+    events for its trajectories and camera frame). A perception mode with bags of its own (``--perception both``)
+    has a second one."""
 
-    hands: dict[int, list[list[float]]] = defaultdict(list)
-    ends = {}
-    for topic, msg, _ in read_messages(bag, [topics.WORLD_STATE, topics.TRIAL_EVENTS]):
-        if topic == topics.WORLD_STATE and msg.trial_id:
-            p = msg.gripper_pose.position
-            hands[int(msg.trial_id)].append([p.x, p.y, p.z])
-        elif topic == topics.TRIAL_EVENTS and msg.event == END:
-            ends[int(msg.trial_id)] = msg
-    trials = []
-    for trial_id in sorted(set(hands) & set(ends)):
-        end, p = ends[trial_id], ends[trial_id].object_initial_pose.position
-        trials.append(
-            {
-                "action": end.action,
-                "object": end.object_type,
-                "hand": hands[trial_id],
-                "object_initial": [p.x, p.y, p.z],
-            }
-        )
-    return trials
+    states: list[Any]
+    events: list[Any]
+    detections: list[Any]
+    windows: list[Any]
+    first_states: list[Any]
+    first_events: list[Any]
+
+    @classmethod
+    def load(cls, bags: list[Path]) -> StudyBags:
+        """Read ``bags`` (the first one first) once."""
+        from af_bag.reader import read_messages
+        from af_predictor.sources import WINDOW_TOPICS
+
+        wanted = [topics.WORLD_STATE, topics.TRIAL_EVENTS, f"{topics.NAMESPACE}/observer_*/detections", WINDOW_TOPICS]
+        loaded = cls([], [], [], [], [], [])
+        for index, bag in enumerate(bags):
+            for topic, msg, _ in read_messages(bag, wanted):
+                if topic == topics.WORLD_STATE:
+                    loaded.states.append(msg)
+                    if index == 0:
+                        loaded.first_states.append(msg)
+                elif topic == topics.TRIAL_EVENTS:
+                    loaded.events.append(msg)
+                    if index == 0:
+                        loaded.first_events.append(msg)
+                else:
+                    (loaded.detections if topic.endswith("/detections") else loaded.windows).append(msg)
+        return loaded
+
+    def trials(self) -> list[dict[str, Any]]:
+        """Hand trajectories (world frame) of the first bag's trials with their action, object and initial object
+        position."""
+        hands: dict[int, list[list[float]]] = defaultdict(list)
+        for msg in self.first_states:
+            if msg.trial_id:
+                p = msg.gripper_pose.position
+                hands[int(msg.trial_id)].append([p.x, p.y, p.z])
+        ends = {int(msg.trial_id): msg for msg in self.first_events if msg.event == END}
+        trials = []
+        for trial_id in sorted(set(hands) & set(ends)):
+            end, p = ends[trial_id], ends[trial_id].object_initial_pose.position
+            trials.append(
+                {
+                    "action": end.action,
+                    "object": end.object_type,
+                    "hand": hands[trial_id],
+                    "object_initial": [p.x, p.y, p.z],
+                }
+            )
+        return trials
 
 
 SEQUENCE_VIEWPOINTS = (0, 90)
@@ -379,35 +413,27 @@ SEQUENCE_OBJECT = "vertical_cylinder"
 
 
 def sequences(
-    bags: list[Path], viewpoints: tuple[int, ...] = SEQUENCE_VIEWPOINTS, source: str = "sim"
+    bags: StudyBags, viewpoints: tuple[int, ...] = SEQUENCE_VIEWPOINTS, source: str = "sim"
 ) -> list[dict[str, Any]]:
     """One sample trial per action (the first of :data:`SEQUENCE_OBJECT`, else the first) as the observers at
     ``viewpoints`` saw it, for :func:`af_experiment.figures.sequence_figure`: the gripper and object positions
     of every tick the ``source`` detections of each observer hold, in its egocentric frame, and its EF window
     in the same frame (None where it made none). Viewpoints the bags lack are left out."""
-    from af_bag.reader import read_messages
-
     ticks: dict[tuple[int, int], list[tuple[int, list[float], list[float]]]] = defaultdict(list)
     windows: dict[tuple[int, int], np.ndarray] = {}
-    ends = {}
-    names = {topics.observer_topic(v, "detections"): v for v in viewpoints}
-    names |= {topics.observer_topic(v, "window"): v for v in viewpoints}
-    for bag in bags:
-        for topic, msg, _ in read_messages(bag, [*names, topics.TRIAL_EVENTS]):
-            if topic == topics.TRIAL_EVENTS:
-                if msg.event == END:
-                    ends[int(msg.trial_id)] = (msg.action, msg.object_type)
-            elif msg.source != source or not msg.trial_id:
-                continue
-            elif topic.endswith("/window"):
-                if msg.frame_kind == "ef":
-                    axes = np.array([[a.x, a.y, a.z] for a in (msg.x_axis, msg.y_axis, msg.z_axis)])
-                    hand = np.array([[h.x, h.y, h.z] for h in msg.hand])
-                    origin = np.array([msg.origin.x, msg.origin.y, msg.origin.z])
-                    windows[(int(msg.trial_id), names[topic])] = origin + hand @ axes
-            elif msg.hand_visible and msg.object_visible:
-                hand, obj = [msg.hand.x, msg.hand.y, msg.hand.z], [msg.object.x, msg.object.y, msg.object.z]
-                ticks[(int(msg.trial_id), names[topic])].append((int(msg.tick), hand, obj))
+    ends = {int(msg.trial_id): (msg.action, msg.object_type) for msg in bags.events if msg.event == END}
+    for msg in bags.windows:
+        if msg.source == source and msg.trial_id and msg.frame_kind == "ef" and msg.viewpoint_deg in viewpoints:
+            axes = np.array([[a.x, a.y, a.z] for a in (msg.x_axis, msg.y_axis, msg.z_axis)])
+            hand = np.array([[h.x, h.y, h.z] for h in msg.hand])
+            origin = np.array([msg.origin.x, msg.origin.y, msg.origin.z])
+            windows[(int(msg.trial_id), int(msg.viewpoint_deg))] = origin + hand @ axes
+    for msg in bags.detections:
+        if msg.source != source or not msg.trial_id or msg.viewpoint_deg not in viewpoints:
+            continue
+        if msg.hand_visible and msg.object_visible:
+            hand, obj = [msg.hand.x, msg.hand.y, msg.hand.z], [msg.object.x, msg.object.y, msg.object.z]
+            ticks[(int(msg.trial_id), int(msg.viewpoint_deg))].append((int(msg.tick), hand, obj))
     chosen: dict[str, int] = {}
     for trial_id in sorted(ends, key=lambda t: (ends[t][1] != SEQUENCE_OBJECT, t)):
         if any((trial_id, v) in ticks for v in viewpoints):
@@ -427,7 +453,7 @@ def sequences(
     return found
 
 
-def sequence_lines(bags: list[Path], out: Path, prefix: str = "sequences") -> list[str]:
+def sequence_lines(bags: StudyBags, out: Path, prefix: str = "sequences") -> list[str]:
     """The report's sample action sequences (thesis figures 28-31) of the test ``bags``, one figure per action
     written as ``figures/<prefix>_<action>.png`` under ``out``; empty where the bags hold no detections of
     :data:`SEQUENCE_VIEWPOINTS`."""
@@ -450,37 +476,24 @@ def sequence_lines(bags: list[Path], out: Path, prefix: str = "sequences") -> li
     return lines
 
 
-def perception_table(bags: list[Path], study: Study):
+def perception_table(bags: StudyBags, study: Study):
     """The depth-perception error table of the test bags (:func:`af_perception.errors.table_from_messages`)."""
-    from af_bag.reader import read_messages
     from af_perception.errors import table_from_messages
     from af_perception.scene import SimScene
 
-    states, detections, events = [], [], []
-    wanted = [topics.WORLD_STATE, topics.TRIAL_EVENTS, f"{topics.NAMESPACE}/observer_*/detections"]
-    for bag in bags:
-        for topic, msg, _ in read_messages(bag, wanted):
-            {topics.WORLD_STATE: states, topics.TRIAL_EVENTS: events}.get(topic, detections).append(msg)
     with SimScene(study.study, study.node_setting) as scene:  # the graph's observer frames
-        return table_from_messages(states, detections, events, scene.geometry)
+        return table_from_messages(bags.states, bags.detections, bags.events, scene.geometry)
 
 
-def bag_window_deviations(bags: list[Path]) -> dict[tuple[str, str, int], dict]:
-    """:func:`window_deviations` of the windows recorded in ``bags``."""
-    from af_predictor.sources import windows_and_events
-
-    return window_deviations(*windows_and_events(bags))
-
-
-def camera_frames(bag: Path, study: Study, viewpoints: list[int], hand_model: bool, path: Path) -> Path | None:
-    """Render one recorded world state of ``bag`` (its first trial, 40 % of the way through) from every viewpoint
-    with the camera node's renderer and draw the detector's blobs and estimates on it (thesis figure 25)."""
-    from af_bag.reader import read_messages
+def camera_frames(bags: StudyBags, study: Study, viewpoints: list[int], hand_model: bool, path: Path) -> Path | None:
+    """Render one recorded world state of the first test bag (its first trial, 40 % of the way through) from every
+    viewpoint with the camera node's renderer and draw the detector's blobs and estimates on it (thesis figure
+    25)."""
     from af_experiment.figures import plot_camera_frames
     from af_perception.overlay import annotated_views
     from af_perception.scene import SimScene
 
-    states = [m for _, m, _ in read_messages(bag, [topics.WORLD_STATE]) if m.trial_id]
+    states = [m for m in bags.first_states if m.trial_id]
     if not states:
         return None
     first = [s for s in states if s.trial_id == states[0].trial_id]
@@ -811,15 +824,17 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
         if not all((bag / "metadata.yaml").is_file() for bag in bags):
             sections += lines
             continue
+        study_bags = StudyBags.load(bags)
         depth_sources = [source for source in experiment.sources if window_source(source) == "depth"]
         for source in depth_sources:
             mode_bags, key = _test_bags(experiment, study, source), perception_key(study.name, source)
             if not all((bag / "metadata.yaml").is_file() for bag in mode_bags):
                 continue
-            table = perception_table(mode_bags, study)
+            loaded = study_bags if mode_bags == bags else StudyBags.load(mode_bags)
+            table = perception_table(loaded, study)
             table.write(out / "perception" / key)
             perception[key] = table.to_dict()
-            deviations[key] = bag_window_deviations(mode_bags)
+            deviations[key] = window_deviations(loaded.windows, loaded.events)
             mode, sensor = perception_of(source, profile.sensor)
             lines += [
                 f"### Depth-perception error, {mode} detector, {sensor} sensor ({source} runs; test trials, every "
@@ -833,16 +848,16 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
             ]
         if depth_sources:
             frames = camera_frames(
-                bags[0], study, list(profile.observers), profile.hand_model, figures / f"{study.name}-frames.png"
+                study_bags, study, list(profile.observers), profile.hand_model, figures / f"{study.name}-frames.png"
             )
             if frames is not None:
                 lines += ["### One camera frame per viewpoint (like thesis figure 25)", ""]
                 lines += [f"![camera frames]({frames.relative_to(out)})", ""]
-        trajectories = plot_trajectories(trials_from_bag(bags[0]), figures / f"{study.name}-trajectories.png")
+        trajectories = plot_trajectories(study_bags.trials(), figures / f"{study.name}-trajectories.png")
         lines += ["### Sample trajectories (like thesis figures 9-10)", ""]
         lines += [f"![trajectories]({trajectories.relative_to(out)})", ""]
         first = study == profile.studies[0]  # the plain names; a second study's carry its name
-        lines += sequence_lines(bags, out, "sequences" if first else f"sequences_{study.name}")
+        lines += sequence_lines(study_bags, out, "sequences" if first else f"sequences_{study.name}")
         sections += lines
     results = {
         "profile": profile.name,
@@ -913,8 +928,8 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
         "## Files",
         "",
         "`results.json` (every number above), `eval/<run>/results.{json,csv,png}`, `models/*.afm`, `bags/` "
-        "(rosbag2 + mcap: world states, detections, windows, trial events), `logs/`, `graphs/` (the graphs' "
-        "parameter files), `perception/`, `figures/` (every figure as PNG, SVG and PDF). `af report DIR` "
+        "(rosbag2 + mcap: world states, detections, windows, trial events), `logs/` (each graph's launcher log, "
+        "node logs and parameter files), `perception/`, `figures/` (every figure as PNG, SVG and PDF). `af report DIR` "
         "rebuilds this report from `results.json` and the bags.",
         "",
     ]

@@ -103,9 +103,9 @@ class LiveState:
 class LiveWatch:
     """An rclpy node in the launcher: readiness (subscriber counts) and the :class:`LiveState` of the graph."""
 
-    def __init__(self, viewpoints: list[int], predictions: bool, ros_arguments: list[str] | None = None):
-        """``ros_arguments``: the graph's namespace and remapping rules (``-r ...``), so that the watch's
-        relative topic names land where the graph's nodes publish."""
+    def __init__(self, viewpoints: list[int], predictions: bool, domain: int, ros_arguments: list[str] | None = None):
+        """``domain``: the graph's ROS domain; ``ros_arguments``: its namespace and remapping rules (``-r ...``),
+        so that the watch's relative topic names land where the graph's nodes publish."""
         import rclpy
         import rclpy.executors
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -115,7 +115,7 @@ class LiveWatch:
 
         self.context = rclpy.Context()
         args = ["af_launcher", "--ros-args", *ros_arguments] if ros_arguments else []
-        rclpy.init(args=args, context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(args=args, context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(WATCH_NODE, context=self.context)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
