@@ -175,7 +175,7 @@ sim_node:
     setting: fixed
     hand_model: true
     perception: model
-    sensor: ideal
+    sensor: kinect
 """
     )
     from_file = launcher.build_graph(launcher.GraphDescription.from_file(path, {"record": str(bag)}))

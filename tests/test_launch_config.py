@@ -298,7 +298,7 @@ def test_a_container_gets_the_namespace_once_and_the_rules_of_its_members():
         ({"remap": ["/af/world_state"]}, "launcher parameter 'remap': bad remapping rule '/af/world_state'"),
         ({"remap": ["__ns:=/x"]}, "__ns and __node are the launcher's"),
         ({"remap": ["detector_90:/a:=/b"]}, "names node 'detector_90', which the graph does not have"),
-        ({"remap": [3]}, "parameter 'remap' must be a list of strings"),
+        ({"remap": [3]}, "bad parameter 'remap': expected a list of strings, got [3]"),
     ],
 )
 def test_bad_namespaces_and_rules_are_refused_naming_them(options, message):
