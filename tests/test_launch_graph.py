@@ -155,6 +155,19 @@ class Counter:
         self.node.destroy_node()
 
 
+def spin_until_it_ends(launcher, executor, node) -> None:
+    """Spin the probe ``node`` while ``launcher`` runs and a moment after (what is still in flight), then shut the
+    probe down (also when spinning fails)."""
+    try:
+        while launcher.running():
+            executor.spin_once(timeout_sec=0.05)
+        for _ in range(40):
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+
+
 def test_full_graph_restarts_a_killed_detector_and_stops_cleanly_on_sigint(tmp_path, processes, rclpy_context, model):
     config = write_config(tmp_path / "graph.yaml", VIEWS, "restart")
     counter = Counter(rclpy_context)
@@ -315,14 +328,7 @@ def test_depth_and_sim_detectors_in_lockstep_flow_end_to_end_to_predictions(tmp_
         node.create_subscription(Prediction, topics.observer_topic(k, "prediction"), seen["predictions"].append, qos)
     argv = [AF, "up", str(config), "--source", "both", "--lockstep", "--trials", "1", "--model", str(model)]
     launcher = processes.start("launcher", [*argv, "--log-dir", str(tmp_path)])
-    try:
-        while launcher.running():
-            executor.spin_once(timeout_sec=0.05)
-        for _ in range(40):  # what is still in flight
-            executor.spin_once(timeout_sec=0.05)
-    finally:
-        executor.shutdown()
-        node.destroy_node()
+    spin_until_it_ends(launcher, executor, node)
     text = output(launcher)
     assert launcher.popen.returncode == 0, text[-3000:]
     assert "schedule done: 2 trials, 42 ticks, 0 missing frames" in text, text[-3000:]
@@ -439,14 +445,7 @@ def test_the_predictor_publishes_a_refined_prediction_at_every_sample_past_the_v
         node.create_subscription(Prediction, topics.observer_topic(k, "prediction"), seen["predictions"].append, qos)
     argv = [AF, "up", str(config), "--source", "sim", "--trials", "1", "--model", str(early_model)]
     launcher = processes.start("launcher", [*argv, "--log-dir", str(tmp_path)])
-    try:
-        while launcher.running():
-            executor.spin_once(timeout_sec=0.05)
-        for _ in range(40):  # what is still in flight
-            executor.spin_once(timeout_sec=0.05)
-    finally:
-        executor.shutdown()
-        node.destroy_node()
+    spin_until_it_ends(launcher, executor, node)
     text = output(launcher)
     assert launcher.popen.returncode == 0, text[-3000:]
     # Per trial and observer, in the order they arrived: a prediction after 1, 2, 3, 4 samples and the full window's.
