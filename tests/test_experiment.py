@@ -581,7 +581,7 @@ def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
     assert "graph multi-fixed-train-000: done before, kept" in second.stdout
     assert {p.name: p.read_bytes() for p in finished.iterdir()} == before, "a finished bag was rewritten"
     assert "| multi-fixed | AF | sim |" in second.stdout and "report:" in second.stdout
-    log = (out / "logs" / "multi-fixed-test-000" / "af_up.log").read_text()  # the defaults reached the nodes
+    log = (out / "logs" / "multi-fixed-test-000" / "launcher.log").read_text()  # the defaults reached the nodes
     assert log.count("kinect sensor, listening") == 2 and log.count("(model detector)") == 2
 
     results = json.loads((out / "results.json").read_text())
@@ -652,7 +652,7 @@ def test_perception_both_through_the_graph_records_and_reports_both_modes(tmp_pa
     result = subprocess.run([AF, "experiment", "--out", str(out), *tiny], capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     for stage, mode in (("multi-fixed-test-000", "model"), ("multi-fixed-test-000-thesis", "thesis")):
-        log = (out / "logs" / stage / "af_up.log").read_text()
+        log = (out / "logs" / stage / "launcher.log").read_text()
         assert log.count(f"({mode} detector)") == 2 and "detector)" not in log.replace(f"({mode} detector)", "")
         assert log.count("ideal sensor, listening") == 2 and "kinect sensor" not in log  # the two cameras
     windows = {
