@@ -582,6 +582,7 @@ def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
     assert {p.name: p.read_bytes() for p in finished.iterdir()} == before, "a finished bag was rewritten"
     assert "| multi-fixed | AF | sim |" in second.stdout and "report:" in second.stdout
     log = (out / "logs" / "multi-fixed-test-000" / "launcher.log").read_text()  # the defaults reached the nodes
+    log = log.split("[launcher] domain ")[-1]  # the rerun's graph (the log keeps the interrupted run's before it)
     assert log.count("kinect sensor, listening") == 2 and log.count("(model detector)") == 2
 
     results = json.loads((out / "results.json").read_text())
