@@ -52,12 +52,23 @@ def af(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
     return subprocess.run([AF, *args], capture_output=True, text=True, timeout=timeout)
 
 
+def topic_list(*options: str, attempts: int = 3):
+    """``af topic list OPTIONS``, asked again (up to ``attempts`` times) while the talker's topic is missing: on the
+    2-core machine under load, discovery can take longer than the spin time (CI once listed only the command's own
+    topics)."""
+    for _ in range(attempts):
+        result = af("topic", "list", *options, "--spin-time", "3")
+        if result.returncode != 0 or TOPIC in result.stdout:
+            break
+    return result
+
+
 def test_topic_list_shows_the_graphs_topics_sorted_with_types(talker):
-    plain = af("topic", "list", "--spin-time", "3")
+    plain = topic_list()
     assert plain.returncode == 0, plain.stderr
     names = plain.stdout.split()
     assert TOPIC in names and "/robot_description" in names and names == sorted(names)
-    typed = af("topic", "list", "-t", "--spin-time", "3")
+    typed = topic_list("-t")
     assert f"{TOPIC} [std_msgs/msg/String]" in typed.stdout.splitlines()
 
 
