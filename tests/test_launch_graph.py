@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import psutil
 import pytest
 
@@ -432,14 +433,13 @@ def test_the_predictor_publishes_a_refined_prediction_at_every_sample_past_the_v
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from af_core.stamps import to_ns
-    from af_msgs.msg import FrameWindow, Prediction, WorldState
+    from af_msgs.msg import FrameWindow, Prediction
 
     config = write_config(tmp_path / "graph.yaml", VIEWS, "stop", realtime=0.0)
     config.write_text(config.read_text() + "af_transformer:\n  ros__parameters:\n    prefix_windows: true\n")
     node, executor = probe_node(rclpy_context, "launch_early_probe")
-    seen: dict[str, list] = {"states": [], "windows": [], "predictions": []}
+    seen: dict[str, list] = {"windows": [], "predictions": []}
     qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
-    node.create_subscription(WorldState, topics.WORLD_STATE, seen["states"].append, qos)
     for k in VIEWS:
         node.create_subscription(FrameWindow, topics.observer_topic(k, "window"), seen["windows"].append, qos)
         node.create_subscription(Prediction, topics.observer_topic(k, "prediction"), seen["predictions"].append, qos)
@@ -449,13 +449,16 @@ def test_the_predictor_publishes_a_refined_prediction_at_every_sample_past_the_v
     text = output(launcher)
     assert launcher.popen.returncode == 0, text[-3000:]
     # Per trial and observer, in the order they arrived: a prediction after 1, 2, 3, 4 samples and the full window's.
-    tick_of = {(s.trial_id, to_ns(s.header.stamp)): s.tick for s in seen["states"]}
     full = {(w.trial_id, w.viewpoint_deg): w for w in seen["windows"] if w.frame_kind == "af" and len(w.hand) == 5}
     assert len(full) == 2 * len(VIEWS), full.keys()
     for (trial_id, viewpoint), window in full.items():
         got = [p for p in seen["predictions"] if (p.trial_id, p.viewpoint_deg) == (trial_id, viewpoint)]
         assert [p.samples_seen for p in got] == [1, 2, 3, 4, 5], [p.samples_seen for p in got]
-        # each rests on the samples up to the k-th past the entry: its stamp is that sample's tick
-        ticks = [tick_of[(trial_id, to_ns(p.header.stamp))] for p in got]
-        first = min(t for (tid, _), t in tick_of.items() if tid == trial_id)
-        assert ticks == [first + window.entry_index + k - 1 for k in range(1, 6)], (ticks, window.entry_index)
+        # Each rests on the samples up to the k-th past the entry: its stamp is that sample's, one sample period
+        # apart, the last the full window's. (Stamps, not the probe's world states: the sim does not wait for a
+        # foreign subscriber, and under load the probe missed a trial's first states.)
+        stamps = [to_ns(p.header.stamp) for p in got]
+        period = round(window.sample_period * 1e9)
+        assert stamps[-1] == to_ns(window.header.stamp), (stamps, to_ns(window.header.stamp))
+        steps = np.diff(stamps)
+        assert np.all(np.abs(steps - period) <= 1000), (stamps, period)  # within 1 us: the stamps' rounding
