@@ -111,18 +111,28 @@ def plot_reliability(runs: list[dict[str, Any]], path: Path) -> Path:
     return save_figure(reliability_figure(runs), path)
 
 
-def early_figure(runs: list[dict[str, Any]]) -> Figure:
-    """Accuracy over the test windows against the samples seen past the vicinity entry (``af eval``'s
-    ``early``), a panel per source, a line per frame kind. ``runs``: results with an ``early`` entry."""
+def _accuracy_by_source(runs: list[dict[str, Any]], xlabel: str, curve) -> tuple[Figure, list]:
+    """A panel per source, in each a line per frame kind of ``curve(run)`` (its x and accuracy values): the early
+    figures' common layout; returns the figure and the panels' axes."""
     sources = list(dict.fromkeys(run["source"] for run in runs))
     fig, axes = plt.subplots(1, len(sources), figsize=(4.5 * len(sources), 3.6), squeeze=False, layout="constrained")
     for ax, source in zip(axes[0], sources, strict=True):
         for run in (r for r in runs if r["source"] == source):
-            ax.plot(run["early"]["samples"], run["early"]["accuracy"], marker="o", markersize=3, label=run["frame"])
-        ax.set(ylim=(0, 1.02), title=f"{source} data", xlabel="samples seen past the vicinity entry")
-        ax.set_xticks(runs[0]["early"]["samples"])
+            ax.plot(*curve(run), marker="o", markersize=3, label=run["frame"])
+        ax.set(ylim=(0, 1.02), title=f"{source} data", xlabel=xlabel)
         ax.set_ylabel("accuracy (all viewpoints)")
         ax.legend(fontsize=7)
+    return fig, list(axes[0])
+
+
+def early_figure(runs: list[dict[str, Any]]) -> Figure:
+    """Accuracy over the test windows against the samples seen past the vicinity entry (``af eval``'s
+    ``early``), a panel per source, a line per frame kind. ``runs``: results with an ``early`` entry."""
+    fig, axes = _accuracy_by_source(
+        runs, "samples seen past the vicinity entry", lambda run: (run["early"]["samples"], run["early"]["accuracy"])
+    )
+    for ax in axes:
+        ax.set_xticks(runs[0]["early"]["samples"])
     return fig
 
 
@@ -135,18 +145,15 @@ def early_contact_figure(runs: list[dict[str, Any]]) -> Figure:
     """Accuracy of the early predictions against the time before contact (``af eval``'s
     ``early.before_contact``, bins of ``bin_s``: a point at each bin's centre), a panel per source, a line per
     frame kind; time runs left to right towards the contact at 0. ``runs``: results with that entry."""
-    sources = list(dict.fromkeys(run["source"] for run in runs))
-    fig, axes = plt.subplots(1, len(sources), figsize=(4.5 * len(sources), 3.6), squeeze=False, layout="constrained")
-    for ax, source in zip(axes[0], sources, strict=True):
-        for run in (r for r in runs if r["source"] == source):
-            contact = run["early"]["before_contact"]
-            centres = [lower + contact["bin_s"] / 2 for lower in contact["lower_s"]]
-            ax.plot(centres, contact["accuracy"], marker="o", markersize=3, label=run["frame"])
+
+    def curve(run: dict[str, Any]) -> tuple[list[float], list[float]]:
+        contact = run["early"]["before_contact"]
+        return [lower + contact["bin_s"] / 2 for lower in contact["lower_s"]], contact["accuracy"]
+
+    fig, axes = _accuracy_by_source(runs, "time before contact (s)", curve)
+    for ax in axes:
         ax.axvline(0.0, color="grey", linewidth=0.8, linestyle="--")
         ax.invert_xaxis()
-        ax.set(ylim=(0, 1.02), title=f"{source} data", xlabel="time before contact (s)")
-        ax.set_ylabel("accuracy (all viewpoints)")
-        ax.legend(fontsize=7)
     return fig
 
 
