@@ -634,6 +634,7 @@ def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
     assert "Effect targets: sim data: the simulator's" in report
     assert "depth data: the first and last perceived object positions" in report
     assert (out / "report.html").read_text().startswith("<!DOCTYPE html>")
+    assert sorted(p.name for p in finished.iterdir()) == ["metadata.yaml", "multi-fixed-train-000_0.mcap"]
     assert (out / "figures" / "multi-fixed-trajectories.png").stat().st_size > 10_000
     # thesis figure 13: the held-out RMSE after the one evaluation of 40 epochs, per seed; figures 28-31
     for run in results["runs"]:
@@ -642,6 +643,46 @@ def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
     assert "figures/rmse_epochs.png" in report
     for action in ("push", "bring_left"):
         assert f"figures/sequences_{action}.png" in report
+    _interrupted_during_the_model_stage(out, tmp_path / "long")
+
+
+def _interrupted_during_the_model_stage(finished: Path, out: Path) -> None:
+    """SIGTERM, then SIGINT, of ``af experiment`` while it trains (in a worker process): exit 130, the graph
+    stages kept byte for byte, no model file or marker written, and none of its processes left. ``out`` starts
+    as a copy of the ``finished`` miniature without its models, trained for far more epochs."""
+    import psutil
+
+    shutil.copytree(finished, out, ignore=shutil.ignore_patterns("models", "eval", "profile.json", "*-af*", "*-ef*"))
+    graphs = {p.name: p.read_bytes() for p in (out / "stages").iterdir()}
+    assert set(graphs) == {f"multi-fixed-{chunk}.json" for chunk in ("train-000", "train-001", "test-000")}
+    assert not (out / "models").exists()
+    longer = list(MINI)
+    longer[longer.index("--epochs") + 1] = "200000"
+    argv = [AF, "experiment", "--out", str(out), *longer]
+    for stop in (signal.SIGTERM, signal.SIGINT):
+        log = out.parent / f"{stop.name}.log"
+        with log.open("w") as console:
+            experiment = subprocess.Popen(argv, stdout=console, stderr=subprocess.STDOUT, text=True)
+        try:
+            assert wait_until(lambda: "train 4 model(s) of multi-fixed" in log.read_text(), timeout=180), log.read_text()
+            time.sleep(5.0)  # the worker is importing torch or training
+            tree = psutil.Process(experiment.pid).children(recursive=True)
+            assert tree, "the local cluster's processes"
+            experiment.send_signal(stop)
+            assert experiment.wait(timeout=60) == 130, log.read_text()[-3000:]
+        finally:
+            if experiment.poll() is None:
+                experiment.kill()
+                experiment.wait()
+        text = log.read_text()
+        assert "graph multi-fixed-train-000: done before, kept" in text
+        assert "finished stages are kept" in text and "Traceback" not in text, text[-3000:]
+        gone, alive = psutil.wait_procs(tree, timeout=30)
+        for process in alive:
+            process.kill()
+        assert not alive, f"left running after {stop.name}: {alive}"
+        assert {p.name: p.read_bytes() for p in (out / "stages").iterdir()} == graphs, "only the graph markers"
+        assert not (out / "models").exists() or not any((out / "models").iterdir()), "no model file of a cut run"
 
 
 def test_perception_both_through_the_graph_records_and_reports_both_modes(tmp_path):

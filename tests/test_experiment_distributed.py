@@ -112,7 +112,7 @@ def test_a_worker_killed_in_the_middle_of_a_graph_has_its_stage_run_again(refere
     run = subprocess.Popen(_experiment(out, "--workers", "2"), stdout=subprocess.PIPE, text=True)
     try:
         # In the middle of a graph: its worker runs the launcher, whose recorder has begun its partial bag.
-        assert wait_until(lambda: any((out / "bags").glob(".*.partial/*.mcap")), timeout=300)
+        assert wait_until(lambda: any((out / "bags").glob(".*.partial/*/*.mcap")), timeout=300)
         worker = _graph_worker(run.pid)
         assert worker is not None and "multiprocessing" in " ".join(worker.cmdline())
         worker.send_signal(signal.SIGKILL)

@@ -108,6 +108,9 @@ def open_cluster(workers: int | None, scheduler: str | None, dashboard: bool) ->
             processes=True,
             host="127.0.0.1",
             dashboard_address="127.0.0.1:0" if dashboard else None,
+            # Without the dashboard the scheduler still serves its health routes over HTTP, by default on port
+            # 8787: a random loopback port instead, so that a second run on this host neither warns nor moves.
+            scheduler_kwargs=None if dashboard else {"dashboard_address": "127.0.0.1:0"},
             memory_limit=0,  # the graphs' node processes are not the worker's: Dask would misjudge a worker's share
             silence_logs=logging.CRITICAL,  # a failed task is reported by the run itself
         )

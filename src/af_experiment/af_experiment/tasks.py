@@ -3,8 +3,8 @@
 The functions here are the tasks themselves: module-level, so that a worker process started with the spawn
 method (``dask worker``, ``LocalCluster``) can import them, and given everything they need in one picklable job.
 A worker never writes a finished output under the experiment directory: a graph task records into a partial
-directory (``DIR/bags/.<stage>.<token>.partial`` where the worker shares ``DIR``, a temporary directory of its own
-where it does not, returning the bag's files as bytes), a model task into a temporary directory whose files it
+directory (``DIR/bags/.<stage>.<token>.partial/<stage>`` where the worker shares ``DIR``, a temporary directory of
+its own where it does not, returning the bag's files as bytes), a model task into a temporary directory whose files it
 returns. The client moves them into place and writes the stage's marker (:mod:`af_experiment.stages`).
 """
 
@@ -132,8 +132,10 @@ class GraphResult:
 
 
 def partial_bag(out: Path, name: str) -> Path:
-    """A fresh partial directory for stage ``name``'s bag: hidden, so that no reader takes it for a bag."""
-    return out / "bags" / f".{name}.{uuid.uuid4().hex[:12]}.partial"
+    """A fresh place for stage ``name``'s bag, in a hidden partial directory so that no reader takes it for a
+    bag. The bag directory itself is named after the stage wherever it is recorded: the recorder names its files
+    after it (``<stage>_0.mcap``), so a bag's files do not depend on where it was recorded."""
+    return out / "bags" / f".{name}.{uuid.uuid4().hex[:12]}.partial" / name
 
 
 @contextlib.contextmanager
@@ -146,7 +148,7 @@ def _graph_place(job: GraphJob) -> Iterator[tuple[Path, Path, bool]]:
         yield partial_bag(out, name), out / "logs" / name, True
         return
     with tempfile.TemporaryDirectory(prefix=f"af-{name}-") as tmp:
-        yield Path(tmp) / "bag", Path(tmp) / "logs", False
+        yield Path(tmp) / name, Path(tmp) / "logs", False
 
 
 def record_graph(job: GraphJob) -> GraphResult:
