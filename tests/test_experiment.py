@@ -664,7 +664,8 @@ def _interrupted_during_the_model_stage(finished: Path, out: Path) -> None:
         with log.open("w") as console:
             experiment = subprocess.Popen(argv, stdout=console, stderr=subprocess.STDOUT, text=True)
         try:
-            assert wait_until(lambda: "train 4 model(s) of multi-fixed" in log.read_text(), timeout=180), log.read_text()
+            training = lambda log=log: "train 4 model(s) of multi-fixed" in log.read_text()  # noqa: E731
+            assert wait_until(training, timeout=180), log.read_text()
             time.sleep(5.0)  # the worker is importing torch or training
             tree = psutil.Process(experiment.pid).children(recursive=True)
             assert tree, "the local cluster's processes"

@@ -107,7 +107,8 @@ def _graph_worker(experiment: int) -> psutil.Process | None:
 
 
 @pytest.mark.timeout(RUN_TIMEOUT_S)
-def test_a_worker_killed_in_the_middle_of_a_graph_has_its_stage_run_again(reference, tmp_path):
+@pytest.mark.parametrize("stop", [signal.SIGKILL, signal.SIGTERM], ids=["SIGKILL", "SIGTERM"])
+def test_a_worker_killed_in_the_middle_of_a_graph_has_its_stage_run_again(reference, tmp_path, stop):
     out = tmp_path / "exp"
     run = subprocess.Popen(_experiment(out, "--workers", "2"), stdout=subprocess.PIPE, text=True)
     try:
@@ -115,10 +116,17 @@ def test_a_worker_killed_in_the_middle_of_a_graph_has_its_stage_run_again(refere
         assert wait_until(lambda: any((out / "bags").glob(".*.partial/*/*.mcap")), timeout=300)
         worker = _graph_worker(run.pid)
         assert worker is not None and "multiprocessing" in " ".join(worker.cmdline())
-        worker.send_signal(signal.SIGKILL)
+        nodes = worker.children()
+        worker.send_signal(stop)
+        # The graph's nodes stop themselves through their lifeline to the worker (SIGTERM: the worker closes).
+        _, alive = psutil.wait_procs(nodes, timeout=60)
+        for node in alive:
+            node.kill()
+        assert not alive, f"nodes outlived their {stop.name}ed worker: {alive}"
     finally:
         text = _finish(run)
     assert "failed on tcp://127.0.0.1:" in text and "running it again (1 of 2)" in text, text[-3000:]
+    assert "its worker died while running it" in text and "https://" not in text, text[-3000:]
     assert not list((out / "bags").glob(".*")), "no partial bag is left"
     _same_results(out, reference)
 

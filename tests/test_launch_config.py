@@ -143,6 +143,31 @@ def test_the_default_config_is_valid_and_the_sim_node_starts_last(tmp_path):
     assert [n.name for n in graph.nodes] == ["detector_0", "af_transformer", "af_predictor", "af_recorder", "sim_node"]
 
 
+def test_a_model_that_recognises_early_turns_on_the_transformer_s_prefix_windows_unless_configured(tmp_path):
+    from af_predictor.modelfile import save_model
+    from af_predictor.modelheader import prefix_lengths
+    from helpers import toy_model
+
+    model = toy_model(epochs=5, seeds=(7,))[0]
+    plain = save_model(model, tmp_path / "plain.afm")
+    model.prefixes = {k: toy_model(epochs=5, seeds=(7,))[0] for k in (1, 2)}
+    early = save_model(model, tmp_path / "early.afm")
+    assert prefix_lengths(plain) == [] and prefix_lengths(early) == [1, 2]
+
+    def transformer(models: str, config: Path | None = None) -> dict:
+        graph = _graph(config, {"model": models, "observers": "0"})
+        return next(n for n in graph.nodes if n.kind == "transformer").parameters
+
+    assert "prefix_windows" not in transformer(str(plain))
+    assert transformer(str(early))["prefix_windows"] is True
+    assert transformer(f"{plain},{early}")["prefix_windows"] is True  # either model asks for them
+    off = tmp_path / "off.yaml"
+    off.write_text("af_transformer:\n  ros__parameters:\n    prefix_windows: false\n")
+    assert transformer(str(early), off)["prefix_windows"] is False  # the user's word wins
+    shown = _af("graph", "--observers", "0", "--model", str(early)).stdout
+    assert "param prefix_windows = True" in shown
+
+
 def test_each_node_is_supervised_by_its_own_policy(tmp_path):
     graph = _graph(None, {"observers": "0", "record": str(tmp_path / "bag"), "trials": 1})
     policies = {node.name: supervision.node_policy(node, graph.settings) for node in graph.nodes}

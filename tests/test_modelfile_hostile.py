@@ -20,7 +20,6 @@ from hypothesis import strategies as st
 from af_predictor.layout import study_layout
 from af_predictor.model import Ensemble, MinMaxScaler
 from af_predictor.modelfile import (
-    LEGACY_MAGIC,
     MAX_FILE_BYTES,
     ModelFileError,
     PredictorModel,
@@ -28,6 +27,7 @@ from af_predictor.modelfile import (
     load_model,
     save_model,
 )
+from af_predictor.modelheader import LEGACY_MAGIC
 from af_predictor.train import TrainConfig
 
 torch.set_num_threads(1)

@@ -167,6 +167,10 @@ class NodeKind:
     node_class: str = ""
     """``module:Class`` of the rclpy node, made with its node name as the only argument, for a node kind that
     runs in a container with others (:mod:`af_core.container`); empty: only in its own executable."""
+    implies: Callable[[Values], Mapping[str, Values]] | None = field(default=None, repr=False)
+    """What a node of this kind, with these full parameter values, needs of the graph's nodes of other kinds: by
+    kind, parameters the launcher gives them where the configuration leaves them unset (a predictor whose model
+    recognises early asks the transformer for prefix windows); None: nothing."""
 
     def path(self) -> Path:
         """Where ``./dev setup`` installs the executable (``ros2 run`` looks there too)."""

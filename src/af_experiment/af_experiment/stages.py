@@ -253,7 +253,10 @@ class StageRun:
             raise error
         worker = _worker_of(error) or "an unknown worker"
         task.failed_on.append(worker)
-        what = str(error).splitlines()[0] if str(error) else type(error).__name__
+        if type(error).__name__ == "KilledWorker":  # Dask's own words are a paragraph with a link
+            what = "its worker died while running it"
+        else:
+            what = str(error).splitlines()[0] if str(error) else type(error).__name__
         if len(task.failed_on) > self.retries:
             detail = str(error) if isinstance(error, ExperimentError) else f"{type(error).__name__}: {error}"
             if not isinstance(error, ExperimentError) and isinstance(task.job, GraphJob):

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import struct
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
@@ -33,17 +32,18 @@ from af_core.untrusted import read_regular_file
 from af_predictor.kinds import FRAME_KINDS, VIEW_ADAPTIVE
 from af_predictor.layout import Layout
 from af_predictor.model import Ensemble, MinMaxScaler
+from af_predictor.modelheader import (
+    FORMAT,
+    FORMAT_VERSION,
+    ModelFileError,
+    decode_metadata,
+    parse_header,
+)
 from af_predictor.train import TrainConfig, Trained
 from af_predictor.view_adaptive import ViewAdaptiveEnsemble, view_array_shapes
 
-FORMAT = "af_predictor model"
-FORMAT_VERSION = "2"
-LEGACY_MAGIC = b"AFMODEL\0"
-"""How files of format version 1 (JSON header and raw arrays of the project's own) began."""
-
 MAX_FILE_BYTES = 16 << 20
 """A model of the thesis is about 40 kB; anything larger than this is not one of ours."""
-MAX_HEADER_BYTES = 1 << 20
 MAX_SEEDS = 256
 MAX_LAYERS = 16
 MAX_WIDTH = 4096
@@ -51,14 +51,7 @@ MAX_WINDOW = 1000
 MAX_NAMES = 1000
 """Most actions or objects a layout may name."""
 
-_TEXT_KEYS = ("format", "version", "frame", "source", "study", "setting", "created", "data_sha256", "arrays_sha256")
-_JSON_KEYS = ("layout", "actions", "objects", "seeds", "train_config", "extra")
 _SCALERS = ("x_lo", "x_hi", "y_lo", "y_hi")
-_DTYPES = ("F32", "F64")
-
-
-class ModelFileError(ValueError):
-    """A model file that cannot be read or does not match what the caller expects (the message says which)."""
 
 
 @dataclass
@@ -157,55 +150,6 @@ def save_model(model: PredictorModel, path: str | Path) -> Path:
     return write_atomic(path, save(arrays, metadata=_metadata(model, arrays)))
 
 
-def _header(path: Path, raw: bytes) -> dict[str, Any]:
-    """The safetensors header of ``raw``, checked to be JSON of the size the file can hold."""
-    if raw.startswith(LEGACY_MAGIC):
-        raise ModelFileError(
-            f"model file {path} has the old format (version 1, before safetensors), which this version does not "
-            "read: train it again with 'af train' (af experiment redoes its model stages by itself)"
-        )
-    if len(raw) < 8:
-        raise ModelFileError(f"{path} is not an af_predictor model file ({len(raw)} bytes: truncated, no header)")
-    (length,) = struct.unpack_from("<Q", raw)
-    if length > MAX_HEADER_BYTES:
-        raise ModelFileError(
-            f"{path} is not an af_predictor model file (it declares a header of {length} bytes, at most "
-            f"{MAX_HEADER_BYTES} expected)"
-        )
-    if 8 + length > len(raw):
-        raise ModelFileError(f"model file {path} is truncated (a header of {length} bytes in a file of {len(raw)})")
-    try:
-        header = json.loads(raw[8 : 8 + length].decode("utf-8"))
-    except (UnicodeDecodeError, ValueError, RecursionError) as error:
-        raise ModelFileError(f"{path} is not an af_predictor model file (its header is not JSON: {error})") from None
-    meta = header.get("__metadata__") if isinstance(header, dict) else None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise ModelFileError(f"{path} is not an af_predictor model file (its header has no format {FORMAT!r})")
-    if meta.get("version") != FORMAT_VERSION:
-        found = str(meta.get("version"))[:20]
-        raise ModelFileError(f"model file {path} has format version {found!r}, this reader reads {FORMAT_VERSION}")
-    for name, entry in header.items():
-        # Only the dtypes this format writes: numpy has no type for some of safetensors' (BF16, F8_*).
-        if name != "__metadata__" and (not isinstance(entry, dict) or entry.get("dtype") not in _DTYPES):
-            dtype = entry.get("dtype") if isinstance(entry, dict) else None
-            found = str(dtype)[:20]
-            raise ModelFileError(f"model file {path}: tensor {name[:40]!r} has dtype {found!r}, not F32 or F64")
-    return header
-
-
-def _decode_metadata(path: Path, meta: dict[str, Any]) -> dict[str, Any]:
-    missing = [key for key in (*_TEXT_KEYS, *_JSON_KEYS) if not isinstance(meta.get(key), str)]
-    if missing:
-        raise ModelFileError(f"model file {path}: metadata {missing[0]!r} is missing or not a string")
-    decoded: dict[str, Any] = {key: meta[key] for key in _TEXT_KEYS}
-    for key in _JSON_KEYS:
-        try:
-            decoded[key] = json.loads(meta[key])
-        except (ValueError, RecursionError) as error:
-            raise ModelFileError(f"model file {path}: metadata {key!r} is not JSON ({error})") from None
-    return decoded
-
-
 def read_model_file(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """The header (``format``, ``version``, decoded ``metadata``, ``arrays``: dtype and shape by name) and the
     arrays of a model file, checked for integrity; raises :class:`ModelFileError`."""
@@ -219,8 +163,8 @@ def read_model_file(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndar
         raise ModelFileError(f"cannot read model file {path}: {error.strerror or error}") from None
     except ValueError as error:
         raise ModelFileError(f"model file {path} {error}") from None
-    header = _header(path, raw)
-    meta = _decode_metadata(path, header["__metadata__"])
+    header = parse_header(path, raw)
+    meta = decode_metadata(path, header["__metadata__"])
     try:
         # safetensors checks every byte range against shape and dtype and that they tile the data section.
         arrays = load(raw)

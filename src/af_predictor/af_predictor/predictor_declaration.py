@@ -32,6 +32,18 @@ def _topics(values: Values) -> Topics:
     return Topics(tuple(publishes), subscribes)
 
 
+def _implies(values: Values) -> dict[str, Values]:
+    """A model with early-recognition ensembles predicts from the windows of fewer samples too: the transformer
+    must publish them. A file that cannot be read implies nothing here: the predictor refuses it at start-up."""
+    from af_predictor.modelheader import ModelFileError, prefix_lengths
+
+    try:
+        early = bool(values["model_path"]) and bool(prefix_lengths(values["model_path"]))
+    except ModelFileError:
+        return {}
+    return {"transformer": {"prefix_windows": True}} if early else {}
+
+
 PREDICTOR = NodeKind(
     name="predictor",
     package="af_predictor",
@@ -67,4 +79,5 @@ PREDICTOR = NodeKind(
         Parameter("summary_period_s", float, 10.0, "Period of the count log line and /diagnostics, s.", above(0.0)),
     ),
     topics_of=_topics,
+    implies=_implies,
 )

@@ -238,16 +238,23 @@ def _sim_overrides(settings: Mapping[str, Any], viewpoints: list[int]) -> dict[s
     return sim
 
 
-def _spec(
-    sections: Mapping[str, Mapping[str, Any]], name: str, kind: str, viewpoint: int | None, overrides
-) -> NodeSpec:
+def _configured(sections: Mapping[str, Mapping[str, Any]], name: str) -> dict[str, Any]:
+    """What the configuration's parameter sections give node ``name``: wildcards first, then its own section (as
+    ROS applies them)."""
     merged: dict[str, Any] = {}
-    for key, params in sections.items():  # wildcards first, then the node's own section (as ROS does)
+    for key, params in sections.items():
         if "*" in key and config.key_matches(key, name):
             merged.update(params)
     for key, params in sections.items():
         if "*" not in key and key.strip("/") == name:
             merged.update(params)
+    return merged
+
+
+def _spec(
+    sections: Mapping[str, Mapping[str, Any]], name: str, kind: str, viewpoint: int | None, overrides
+) -> NodeSpec:
+    merged = _configured(sections, name)
     if kind in CLOCKED_KINDS:
         overrides = {**overrides, "use_sim_time": True}
     declared = node_kinds()[kind].names()
@@ -263,6 +270,27 @@ def _spec(
 PATTERN_PARAMETERS = {"recorder": ("topics", "exclude"), "foxglove": ("topics",)}
 """Topic patterns of the nodes that subscribe to whatever appears: in a namespace the launcher gives them their
 relative patterns resolved, so that ``af graph`` shows and the readiness counts what they will choose."""
+
+
+def _implied(sections: Mapping[str, Mapping[str, Any]], nodes: list[tuple[str, str, int | None, dict]]):
+    """``nodes`` (as :func:`_overrides` gives them) with what their kinds imply for the others
+    (:attr:`NodeKind.implies`) added to the overrides of the nodes it names, where the configuration leaves those
+    parameters unset: the user's word wins."""
+    kinds = node_kinds()
+    implied: dict[str, dict[str, Any]] = defaultdict(dict)
+    for name, kind, _, overrides in nodes:
+        if kinds[kind].implies is not None:
+            try:
+                values = kinds[kind].resolve({**_configured(sections, name), **overrides})
+            except ParameterError:
+                continue  # refused with its name when the node's spec is made
+            for other, parameters in kinds[kind].implies(values).items():
+                implied[other].update(parameters)
+    return [
+        (name, kind, viewpoint, {**{k: v for k, v in implied[kind].items() if k not in _configured(sections, name)},
+                                 **overrides})
+        for name, kind, viewpoint, overrides in nodes
+    ]  # fmt: skip
 
 
 def _placed(spec: NodeSpec, settings: Mapping[str, Any]) -> NodeSpec:
@@ -296,7 +324,7 @@ def build_graph(description: GraphDescription) -> Graph:
     record directory that does. Nothing starts."""
     sections, settings = description.sections, description.settings
     viewpoints = list(settings["observers"])
-    nodes = [_placed(_spec(sections, *node), settings) for node in _overrides(settings, viewpoints)]
+    nodes = [_placed(_spec(sections, *node), settings) for node in _implied(sections, _overrides(settings, viewpoints))]
     sim = _sim_overrides(settings, viewpoints)
     if settings["random_seed"]:
         sim["seed"] = random.SystemRandom().randrange(1, 2**31 - 1)
