@@ -222,8 +222,33 @@ def test_split_on_trial_starts_a_file_per_trial(processes, tmp_path):
     assert "trial     2  bring_left" in result.stdout and "START+END" in result.stdout
 
 
-# Publishes three trials (a latched TrialEvent START, five world states, END) once the recorder listens.
+def test_image_trials_records_the_images_of_the_first_trials_only(processes, tmp_path):
+    bag = tmp_path / "images"
+    script = tmp_path / "trials.py"
+    script.write_text(TRIAL_PUBLISHER)
+    recorder = start_recorder(processes, bag, "recorder", "images:=true", "image_trials:=2")
+    publisher = processes.start("trials", [PYTHON, str(script), "images"])
+    assert publisher.popen.wait(timeout=90) == 0, publisher.log_tail()
+    recorder.popen.send_signal(signal.SIGINT)
+    assert recorder.popen.wait(timeout=30) == 0, recorder.log_tail()
+    assert "recorded the images of the first 2 trial(s): no more images (1 topics)" in recorder.log_tail()
+
+    with AnyReader([bag]) as bag_reader:
+        seen: dict[str, list] = {}
+        for connection, _, data in bag_reader.messages():
+            message = bag_reader.deserialize(data, connection.msgtype)
+            key = message.header.frame_id if connection.topic == IMAGE_TOPIC else connection.topic
+            seen.setdefault(key, []).append(message)
+    assert len(seen["/af/world_state"]) == 15 and len(seen["/af/trial_events"]) == 6  # every trial
+    assert {key: len(found) for key, found in seen.items() if key.startswith("trial_")} == {"trial_0": 5, "trial_1": 5}
+    assert seen["trial_0"][0].data.tobytes() == bytes(range(12))
+
+
+IMAGE_TOPIC = "/af/observer_0/color/image_raw"
+# Publishes three trials (a latched TrialEvent START, five world states, END) once the recorder listens; with the
+# argument "images", also an image per world state, its frame_id naming the trial.
 TRIAL_PUBLISHER = """
+import sys
 import time
 from af_core import ros_env
 ros_env.configure()
@@ -231,14 +256,19 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from af_msgs.msg import TrialEvent, WorldState
+from sensor_msgs.msg import Image
 
 rclpy.init()
 node = rclpy.create_node("trials")
 latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 events = node.create_publisher(TrialEvent, "/af/trial_events", latched)
 states = node.create_publisher(WorldState, "/af/world_state", 100)
+publishers = [events, states]
+if sys.argv[1:] == ["images"]:
+    images = node.create_publisher(Image, "/af/observer_0/color/image_raw", 100)
+    publishers.append(images)
 deadline = time.monotonic() + 60
-while events.get_subscription_count() == 0 or states.get_subscription_count() == 0:
+while any(publisher.get_subscription_count() == 0 for publisher in publishers):
     assert time.monotonic() < deadline, "no recorder"
     time.sleep(0.05)
 for trial in range(3):
@@ -246,9 +276,14 @@ for trial in range(3):
     time.sleep(0.05)
     for tick in range(5):
         states.publish(WorldState(tick=tick, trial_id=trial))
+        if len(publishers) == 3:
+            image = Image(height=2, width=2, encoding="rgb8", step=6, data=bytes(range(12)))
+            image.header.frame_id = f"trial_{trial}"
+            images.publish(image)
         time.sleep(0.01)
     events.publish(TrialEvent(event=TrialEvent.END, trial_id=trial, action="bring_left", object_type="sphere"))
     time.sleep(0.05)
 for publisher in (events, states):
     assert publisher.wait_for_all_acked(Duration(seconds=10))
+time.sleep(0.5)  # the recorder takes what is in flight
 """

@@ -26,6 +26,7 @@ from af_core.processes import wait_until
 from af_core.topics import REPORT_AXIS_DEG, VIEWPOINTS_DEG, canonical_viewpoint
 from af_core.trial_events import END
 from af_experiment.experiment import (
+    IMAGE_TRIALS,
     PROFILES,
     SOURCES,
     Experiment,
@@ -61,6 +62,10 @@ def test_every_profile_plans_unique_trial_ids_training_from_the_actor_and_tests_
                 per_split[g.split] += g.per_combination
             assert per_split == {"train": profile.train_trials, "test": profile.test_trials}
         assert len(stages.models) == len(profile.studies) * len(SOURCES) * 2
+        # The first test bag of every study keeps the camera images of its first trials; no other bag has any.
+        with_images = {(g.study.name, g.split, g.chunk) for g in stages.graphs if g.image_trials == IMAGE_TRIALS}
+        assert with_images == {(study.name, "test", 0) for study in profile.studies}
+        assert all(g.image_trials in (0, IMAGE_TRIALS) for g in stages.graphs)
     thesis = PROFILES["thesis"]
     assert thesis.train_trials + thesis.test_trials == 1000 and len(thesis.seeds) == 10 and thesis.epochs is None
 
@@ -81,6 +86,14 @@ def test_a_graph_stage_description_is_one_the_launcher_accepts(tmp_path):
     assert graph.nodes[0].parameters["setting"] == "fixed"  # the cameras' pivot (single study: "")
     assert graph.nodes[0].parameters["sensor"] == "kinect"  # the experiment's cameras model a Kinect by default
     assert next(n for n in graph.nodes if n.name == "detector_90").parameters["perception"] == "model"
+    recorder = next(n for n in graph.nodes if n.kind == "recorder").parameters
+    assert "images" not in recorder and "image_trials" not in recorder
+    imaged = GraphStage(profile.studies[0], "test", 0, (0, 90), 4, 1, SOURCES, image_trials=2)
+    graph = launcher.build_graph(graph_description(profile, imaged, tmp_path / "logs", tmp_path / "imaged"))
+    recorder = next(n for n in graph.nodes if n.kind == "recorder")
+    assert (recorder.parameters["images"], recorder.parameters["image_trials"]) == (True, 2)
+    # The launcher waits for the recorder's image subscriptions too: the first trial's images are in the bag.
+    assert recorder.topics().records("/af/observer_90/color/image_raw", "sensor_msgs/msg/Image")
 
     thesis = GraphStage(profile.studies[0], "test", 2, (0, 90), 4, 301, ("depth",), "thesis", "ideal")
     graph = launcher.build_graph(graph_description(profile, thesis, tmp_path / "logs", tmp_path / "bag"))
@@ -636,6 +649,19 @@ def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
     assert (out / "report.html").read_text().startswith("<!DOCTYPE html>")
     assert sorted(p.name for p in finished.iterdir()) == ["metadata.yaml", "multi-fixed-train-000_0.mcap"]
     assert (out / "figures" / "multi-fixed-trajectories.png").stat().st_size > 10_000
+    # The test bag keeps every observer's camera images of its first trials (here both); training bags none.
+    from rosbags.highlevel import AnyReader
+
+    for bag, expected_images in (("multi-fixed-test-000", True), ("multi-fixed-train-000", False)):
+        with AnyReader([out / "bags" / bag]) as bag_reader:
+            images = {c.topic: c.msgcount for c in bag_reader.connections if c.msgtype == "sensor_msgs/msg/Image"}
+        if expected_images:
+            kinds = ("color", "depth")
+            assert set(images) == {f"/af/observer_{k}/{kind}/image_raw" for k in (0, 180) for kind in kinds}
+            assert set(images.values()) == {2 * 21}, images  # two trials of 21 ticks
+        else:
+            assert images == {}, bag
+    assert "`bags/multi-fixed-test-000` also holds every observer's colour and depth images" in report
     # thesis figure 13: the held-out RMSE after the one evaluation of 40 epochs, per seed; figures 28-31
     for run in results["runs"]:
         history = run["rmse_epochs"]

@@ -50,6 +50,13 @@ RECORDER = NodeKind(
         ),
         Parameter("exclude", str, "", "comma-separated topic patterns never recorded"),
         Parameter("images", bool, False, "also record sensor_msgs Image topics that match"),
+        Parameter(
+            "image_trials",
+            int,
+            0,
+            "with images: record them during the first N trials only, then unsubscribe (0: every trial)",
+            at_least(0),
+        ),
         Parameter("discovery_period", float, 0.5, "seconds between looks for new topics", above(0.0)),
         Parameter("depth", int, 1000, "subscription history depth per topic", at_least(1)),
         Parameter("max_bag_size_mb", float, 0.0, "start a new file past this size, MB (0: never)", at_least(0.0)),

@@ -22,7 +22,7 @@ from rclpy.parameter import Parameter
 
 from af_bag import qos
 from af_bag.errors import BagError
-from af_bag.recorder_declaration import RECORDER, chooser
+from af_bag.recorder_declaration import IMAGE_TYPES, RECORDER, chooser
 from af_bag.recording import Recording, RecordingSummary
 from af_bag.schema import message_class
 from af_bag.writer import BagWriter
@@ -54,6 +54,7 @@ class RecorderNode(Node):
         values = declare_parameters(self, RECORDER)
         self.output, self.include, self.exclude = values["output"], values["topics"], values["exclude"]
         self.images, self.depth, self.take_batch = values["images"], values["depth"], values["take_batch"]
+        self.image_trials = values["image_trials"] if self.images else 0
         max_bag_mb, chunk_kb, queue_mb = values["max_bag_size_mb"], values["chunk_size_kb"], values["max_queue_mb"]
         flush_period, split_on_trial = values["flush_period"], values["split_on_trial"]
         period, duration = values["discovery_period"], values["duration"]
@@ -77,6 +78,9 @@ class RecorderNode(Node):
         )
         self.wanted = chooser(values, self.get_namespace())
         self._recorded: dict[str, Any] = {}
+        self._image_topics: set[str] = set()
+        self._trial_starts = 0
+        self._is_trial_start = trial_start_detector(self.trial_topic)
         self._publisher_counts: dict[str, int] = {}
         self._skipped: set[str] = set()
         self._reported_drops = 0
@@ -109,6 +113,8 @@ class RecorderNode(Node):
             except BagError as error:
                 self._skip(name, str(error))
                 continue
+            if types[0] in IMAGE_TYPES:
+                self._image_topics.add(name)
             self._recorded[name] = self.create_subscription(
                 msg_type,
                 name,
@@ -126,7 +132,11 @@ class RecorderNode(Node):
         clock = self.get_clock()
         sim_time = self.get_parameter("use_sim_time").value
 
+        counts_trials = topic == self.trial_topic and self.image_trials > 0
+
         def record(data: bytes, info: dict) -> None:
+            if counts_trials:
+                self._count_trial(data)
             sequence = info["publication_sequence_number"]
             # A reliable reader whose history overflows loses samples without any middleware event; with one
             # publisher, the gap in its sequence numbers is the count (several publishers interleave theirs).
@@ -139,6 +149,8 @@ class RecorderNode(Node):
             submit(topic, data, received, info["source_timestamp"], sequence)
 
         def callback(data: bytes, info: dict) -> None:
+            if topic not in self._recorded:  # an image taken after its subscription ended (image_trials)
+                return
             record(data, info)
             # Take what else is already waiting on this topic: one executor round per message (wait set, task)
             # costs about ten times what recording it does, and bounds the rate the recorder takes.
@@ -153,6 +165,24 @@ class RecorderNode(Node):
                     record(*taken)
 
         return callback
+
+    def _count_trial(self, data: bytes) -> None:
+        """Count a trial START; at the one past ``image_trials`` stop recording images (a malformed event is the
+        writer's to count, not this one's)."""
+        try:
+            if not self._is_trial_start(self.trial_topic, data):
+                return
+        except Exception:  # bad CDR: the writer thread counts it as malformed
+            return
+        self._trial_starts += 1
+        if self._trial_starts == self.image_trials + 1 and self._image_topics:
+            for name in sorted(self._image_topics):
+                self.destroy_subscription(self._recorded.pop(name))
+                self._skipped.add(name)
+            self.get_logger().info(
+                f"recorded the images of the first {self.image_trials} trial(s): no more images "
+                f"({len(self._image_topics)} topics)"
+            )
 
     def _events_for(self, topic: str):
         from rclpy.event_handler import SubscriptionEventCallbacks

@@ -66,10 +66,11 @@ TRAIN_MEMBER_STEP_S = 2.6e-5
 """Training time per optimiser step of a study's stack: a fixed part and a part per member (seed and model),
 from bench/bench_predictor.py's CPU times (docs/predictor.md: 1.13 ms a step for 40 members, 0.34 ms for 10)."""
 TRAIN_LOAD_S = 3.0
-VIEW_ADAPTIVE_STEP_S = 2.5e-2
-"""Training time per autograd step of one view-adaptive model of three seeds: 27.6 ms of CPU measured while the
-machine was shared (docs/experiment.md)."""
 """Reading a model's training bags and writing its model file (in process)."""
+VIEW_ADAPTIVE_STEP_S = 5.5e-3
+"""Training time per autograd step of one view-adaptive model of three seeds: the quick profile's eight baseline
+models trained in 283.5 s, about 265 s of it the two view-adaptive models' 48,000 steps, while the machine was
+shared (docs/experiment.md, 18 December 2026)."""
 
 
 class ExperimentError(RuntimeError):
@@ -216,6 +217,11 @@ PROFILES: dict[str, Profile] = {
 
 
 # -- the plan -------------------------------------------------------------------------------------------------
+IMAGE_TRIALS = 2
+"""The first test bag of each study keeps the camera images of its first trials (every observer's colour and depth
+images, about 35 MB a trial with twelve observers), so that the bag shows what the detectors saw (Foxglove)."""
+
+
 @dataclass(frozen=True)
 class GraphStage:
     """One graph run that records one bag: a chunk of a study's training or test trials."""
@@ -230,6 +236,8 @@ class GraphStage:
     """What the graph's detectors detect from: ``sim`` and/or ``depth`` (in the mode ``perception``)."""
     perception: str = DEFAULT_PERCEPTION
     sensor: str = DEFAULT_SENSOR
+    image_trials: int = 0
+    """The recorder also keeps the camera images of this many first trials (0: none): a bag to look at."""
 
     @property
     def name(self) -> str:
@@ -308,7 +316,10 @@ def plan(profile: Profile, sources: Sequence[str] = SOURCES, frames: Sequence[st
                 ("test", profile.test_trials, profile.observers),
             ):
                 for chunk, size in enumerate(_chunks(total, profile.chunk_trials)):
-                    stage = GraphStage(study, split, chunk, observers, size, next_id, detects, mode, profile.sensor)
+                    images = IMAGE_TRIALS if (split, chunk) == ("test", 0) and "depth" in detects else 0
+                    stage = GraphStage(
+                        study, split, chunk, observers, size, next_id, detects, mode, profile.sensor, images
+                    )
                     result.graphs.append(stage)
                     bags.setdefault((mode, split), []).append(stage.name)
                     next_id += size * profile.combinations(study)
@@ -383,7 +394,10 @@ def graph_description(profile: Profile, stage: GraphStage, log_dir: Path, record
         "start_delay": 2.0,
         "camera_timeout": 10.0,
     }
-    return GraphDescription(settings, {"sim_node": sim, "/**": everyone})
+    sections = {"sim_node": sim, "/**": everyone}
+    if stage.image_trials:
+        sections["af_recorder"] = {"images": True, "image_trials": stage.image_trials}
+    return GraphDescription(settings, sections)
 
 
 GraphRunner = Callable[[GraphDescription, Path, int, Callable[[str], None] | None], int]

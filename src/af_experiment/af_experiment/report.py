@@ -802,6 +802,20 @@ def perception_line(sources: Iterable[str]) -> str:
     return " and ".join(parts) or "none"
 
 
+def _image_bags(experiment: Experiment) -> list[str]:
+    """The report's line on the bags that hold camera images (none: no line)."""
+    imaged = [stage for stage in experiment.plan.graphs if stage.image_trials and experiment.bag(stage.name).is_dir()]
+    if not imaged:
+        return []
+    where = ", ".join(f"`bags/{stage.name}`" for stage in imaged)
+    return [
+        "",
+        f"{where} also hold{'s' if len(imaged) == 1 else ''} every observer's colour and depth images of the first "
+        f"{imaged[0].image_trials} trials (`/af/observer_<k>/color/image_raw`, `depth/image_raw`): open the bag in "
+        "Foxglove with `docs/foxglove-layout.json` to see the scene, the detections and the frames.",
+    ]
+
+
 def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: float) -> dict[str, Any]:
     """Write ``results.json``, ``report.md``, ``report.html`` and the figures from ``runs`` (the model stages'
     evaluations, :func:`collect_runs`) and the test bags; returns the results. ``minutes``: the wall time of the
@@ -931,6 +945,7 @@ def write_report(experiment: Experiment, runs: list[dict[str, Any]], minutes: fl
         "(rosbag2 + mcap: world states, detections, windows, trial events), `logs/` (each graph's launcher log, "
         "node logs and parameter files), `perception/`, `figures/` (every figure as PNG, SVG and PDF). `af report DIR` "
         "rebuilds this report from `results.json` and the bags.",
+        *_image_bags(experiment),
         "",
     ]
     write_atomic(out / "report.md", "\n".join(text))
