@@ -106,14 +106,18 @@ def test_flatten_expands_nested_and_fixed_arrays_and_keeps_sequences_whole():
     assert all(isinstance(v, (bool, int, float, str)) for v in row.values())
 
 
-def test_export_parquet_without_pyarrow_says_so(bag, tmp_path, capsys):
-    try:
-        import pyarrow  # noqa: F401
-    except ImportError:
-        pass
-    else:
-        pytest.skip("pyarrow is installed here")
-    code = cli.main(["bag", "export", str(bag), "--format", "parquet", "--out", str(tmp_path / "t")])
-    assert code == 2
-    assert "needs pyarrow" in capsys.readouterr().err
-    assert not (tmp_path / "t").exists()
+def test_export_parquet_holds_the_csv_rows_with_their_types(bag, tmp_path, capsys):
+    import pyarrow.parquet as pq
+
+    topics = "/af/smoke/world_state,/tf_static"
+    for fmt in ("csv", "parquet"):
+        argv = ["bag", "export", str(bag), "--topics", topics, "--format", fmt, "--out", str(tmp_path / fmt)]
+        assert cli.main([*argv, "--no-progress"]) == 0
+    assert "2 table(s), 31 rows" in capsys.readouterr().out
+    table = pq.read_table(tmp_path / "parquet" / "af.smoke.world_state.parquet")
+    with (tmp_path / "csv" / "af.smoke.world_state.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert table.num_rows == len(rows) == ROUNDS and table.column_names == list(rows[0])
+    assert table.column("tick").to_pylist() == [int(r["tick"]) for r in rows]  # integers, not text
+    assert table.column("object_pose.position.x").to_pylist() == [float(r["object_pose.position.x"]) for r in rows]
+    assert table.column("log_time_ns").to_pylist()[0] == START_NS

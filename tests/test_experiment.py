@@ -567,6 +567,7 @@ def test_shortfalls_say_how_far_the_depth_windows_lie_from_the_simulators():
     assert "2 depth windows lie 1.8 cm (median; largest 3.0)" in line and "1 entering" in line and "11 deg" in line
 
 
+@pytest.mark.timeout(1800)  # four runs of the miniature (3-4 minutes in all on a quiet 2-core machine)
 def test_miniature_profile_through_the_graph_interrupted_and_resumed(tmp_path):
     out = tmp_path / "exp"
     argv = [AF, "experiment", "--out", str(out), *MINI]

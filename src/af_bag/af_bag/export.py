@@ -6,13 +6,12 @@ with dots (``header.stamp.sec``, ``gripper_pose.position.x``) and fixed-size arr
 transforms, image data) are one cell holding the array as JSON. The columns come from the type alone, so
 every row of a topic has the same ones and the file is written as it is read.
 
-CSV always; Parquet when ``pyarrow`` is installed (it is not one of the project's dependencies).
+CSV, or Parquet through ``pyarrow`` (typed columns).
 """
 
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 import os
 import re
@@ -78,8 +77,6 @@ def export(
     bag or when no topic matches."""
     if fmt not in FORMATS:
         raise BagError(f"unknown table format {fmt!r}: expected one of {', '.join(FORMATS)}")
-    if fmt == "parquet" and importlib.util.find_spec("pyarrow") is None:
-        raise BagError("--format parquet needs pyarrow, which is not installed here; use --format csv")
     metadata = open_bag(bag)
     wanted = topic_matcher(topics)
     chosen = sorted(t.name for t in metadata.topics if wanted(t.name))

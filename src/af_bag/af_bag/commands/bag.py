@@ -3,7 +3,7 @@
   af bag info BAG     storage, files, start and end, topics (sorted, with types, counts and QoS) and the trials
                       recorded (TrialEvent START/END); BAG is a bag directory or a single .mcap file
   af bag repair BAG   complete a bag whose recorder was killed: rebuild summaries, indexes and metadata.yaml
-  af bag export BAG   one table per topic (CSV; Parquet with pyarrow installed), one row per message, flattened
+  af bag export BAG   one table per topic (CSV or Parquet), one row per message, flattened
                       fields, for pandas: pandas.read_csv("OUT/af.observer_0.window.csv")
 
 Examples:
@@ -44,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     export.add_argument("bag", type=bag_path, help="bag directory (with metadata.yaml) or a single .mcap file")
     export.add_argument("--topics", help="comma-separated topic patterns (default: every topic)")
     export.add_argument(
-        "--format", choices=("csv", "parquet"), default="csv", help="csv, or parquet (needs pyarrow) (default csv)"
+        "--format", choices=("csv", "parquet"), default="csv", help="csv, or parquet (typed columns) (default csv)"
     )
     export.add_argument("--out", required=True, help="new directory for the tables (<topic with dots>.csv)")
     export.add_argument("--no-progress", action="store_true", help="no progress bar")
