@@ -316,7 +316,7 @@ class FakeStages(InProcess):
             self.interrupt_next = False
             raise Interrupted("SIGINT while a graph ran")
         self.recordings += 1
-        (bag / "bag_0.mcap").write_bytes(b"trials %d" % self.recordings)
+        (bag / f"{bag.name}_0.mcap").write_bytes(b"trials %d" % self.recordings)  # the recorder's file name
         if self.failures.get(self.calls[-1], 0):  # the launcher's exit code when its recorder failed (a full disk)
             self.failures[self.calls[-1]] -= 1
             return 1

@@ -113,7 +113,7 @@ def test_export_parquet_holds_the_csv_rows_with_their_types(bag, tmp_path, capsy
     for fmt in ("csv", "parquet"):
         argv = ["bag", "export", str(bag), "--topics", topics, "--format", fmt, "--out", str(tmp_path / fmt)]
         assert cli.main([*argv, "--no-progress"]) == 0
-    assert "2 table(s), 31 rows" in capsys.readouterr().out
+        assert "2 table(s), 31 rows" in capsys.readouterr().out, fmt
     table = pq.read_table(tmp_path / "parquet" / "af.smoke.world_state.parquet")
     with (tmp_path / "csv" / "af.smoke.world_state.csv").open() as handle:
         rows = list(csv.DictReader(handle))

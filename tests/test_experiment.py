@@ -304,7 +304,11 @@ def test_a_finished_stage_records_the_hashes_of_its_outputs_and_is_kept(fake_exp
     assert len(fake_experiment.fakes.calls) == 2 + 4 * 2
     marker = json.loads((fake_experiment.out / "stages" / "multi-fixed-train-000.json").read_text())
     bag = "bags/multi-fixed-train-000"
-    assert set(marker["outputs"]) == {f"{bag}/metadata.yaml", f"{bag}/bag_0.mcap"}
+    assert set(marker["outputs"]) == {f"{bag}/metadata.yaml", f"{bag}/multi-fixed-train-000_0.mcap"}
+    # The image setting is in a marker only where it is on: the markers of earlier runs still match without it.
+    assert "image_trials" not in marker["settings"]
+    test = json.loads((fake_experiment.out / "stages" / "multi-fixed-test-000.json").read_text())
+    assert test["settings"]["image_trials"] == IMAGE_TRIALS
     model = json.loads((fake_experiment.out / "stages" / "multi-fixed-sim-af.json").read_text())
     assert set(model["settings"]["bags"]) == {"multi-fixed-train-000", "multi-fixed-test-000"}
     lines = fake_experiment.run()
@@ -341,7 +345,7 @@ def test_an_interrupted_redo_is_not_taken_as_done(fake_experiment):
     assert not (fake_experiment.out / "stages" / "multi-fixed-train-000.json").exists()
     lines = fake_experiment.run()
     assert fake_experiment.fakes.calls[0] == "multi-fixed-train-000", lines
-    assert (bag / "bag_0.mcap").exists()
+    assert (bag / "multi-fixed-train-000_0.mcap").exists()
 
 
 def test_a_changed_output_is_not_trusted_and_a_re_recorded_bag_makes_its_models_stale(fake_experiment):
@@ -352,7 +356,7 @@ def test_a_changed_output_is_not_trusted_and_a_re_recorded_bag_makes_its_models_
     assert fake_experiment.fakes.calls == ["train multi-fixed-depth-ef.afm", "eval multi-fixed-depth-ef"]
     assert any("model multi-fixed-depth-ef: redoing it: its outputs differ" in line for line in lines), lines
     # The test bag is altered: recorded again, then every model is evaluated again (their training is kept).
-    mcap = fake_experiment.out / "bags" / "multi-fixed-test-000" / "bag_0.mcap"
+    mcap = fake_experiment.out / "bags" / "multi-fixed-test-000" / "multi-fixed-test-000_0.mcap"
     mcap.write_bytes(b"bit rot")
     lines = fake_experiment.run()
     assert fake_experiment.fakes.calls[0] == "multi-fixed-test-000"
@@ -360,7 +364,7 @@ def test_a_changed_output_is_not_trusted_and_a_re_recorded_bag_makes_its_models_
     assert sum(call.startswith("eval") for call in fake_experiment.fakes.calls) == 4
     assert any("redoing it: its settings or its inputs changed" in line for line in lines), lines
     # The training bag is altered: every model is trained again, the four together.
-    mcap = fake_experiment.out / "bags" / "multi-fixed-train-000" / "bag_0.mcap"
+    mcap = fake_experiment.out / "bags" / "multi-fixed-train-000" / "multi-fixed-train-000_0.mcap"
     mcap.write_bytes(b"bit rot")
     lines = fake_experiment.run()
     assert fake_experiment.fakes.calls[0] == "multi-fixed-train-000"

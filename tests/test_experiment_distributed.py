@@ -26,6 +26,8 @@ from af_core.sockets import bound_sockets, non_loopback_sockets
 from helpers import AF, MINI, recorded_windows
 
 DASK = str(Path(sys.prefix) / "bin" / "dask")
+DASK_HTTP_PORT = 8787
+"""Where Dask's scheduler serves its dashboard and health routes unless told otherwise."""
 
 
 def _experiment(out: Path, *extra: str) -> list[str]:
@@ -76,7 +78,7 @@ RUN_TIMEOUT_S = 1800
 def test_two_workers_give_the_one_worker_results_and_listen_on_loopback_only(reference, tmp_path):
     out = tmp_path / "exp"
     run = subprocess.Popen(_experiment(out, "--workers", "2"), stdout=subprocess.PIPE, text=True)
-    outside, listening = [], set()
+    outside, listening, ports = [], set(), set()
     try:
         while run.poll() is None:
             try:
@@ -85,11 +87,13 @@ def test_two_workers_give_the_one_worker_results_and_listen_on_loopback_only(ref
             except psutil.NoSuchProcess:
                 break
             listening |= {(s.kind, s.address) for s in found}
+            ports |= {s.port for s in found if s.kind == "tcp"}
             time.sleep(0.5)
     finally:
         text = _finish(run)
     assert outside == [], outside
     assert ("tcp", "127.0.0.1") in listening, listening  # the scheduler, nannies and workers were seen
+    assert DASK_HTTP_PORT not in ports, "no dashboard port without --dashboard (the health routes on a random one)"
     assert "graph multi-fixed-train-001: done on tcp://127.0.0.1:" in text, text[-3000:]
     _same_results(out, reference)
 
@@ -219,5 +223,6 @@ def test_a_worker_that_does_not_share_the_directory_returns_the_bag_as_bytes(tmp
     out.mkdir()
     elsewhere = Storage(share(out).out, "the token of a directory this worker cannot see")
     result = record_graph(GraphJob(profile, plan(profile).graphs[0], elsewhere, FakeStages().graph))
-    assert result.partial is None and set(result.files) == {"metadata.yaml", "bag_0.mcap"}
+    name = plan(profile).graphs[0].name
+    assert result.partial is None and set(result.files) == {"metadata.yaml", f"{name}_0.mcap"}
     assert list(out.iterdir()) == [out / ".af-experiment-token"], "the worker wrote nothing under DIR"

@@ -164,6 +164,8 @@ def test_a_model_that_recognises_early_turns_on_the_transformer_s_prefix_windows
     off = tmp_path / "off.yaml"
     off.write_text("af_transformer:\n  ros__parameters:\n    prefix_windows: false\n")
     assert transformer(str(early), off)["prefix_windows"] is False  # the user's word wins
+    off.write_text("/**:\n  ros__parameters:\n    prefix_windows: false\n")
+    assert transformer(str(early), off)["prefix_windows"] is False  # in a wildcard section too
     shown = _af("graph", "--observers", "0", "--model", str(early)).stdout
     assert "param prefix_windows = True" in shown
 

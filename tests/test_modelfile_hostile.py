@@ -20,14 +20,13 @@ from hypothesis import strategies as st
 from af_predictor.layout import study_layout
 from af_predictor.model import Ensemble, MinMaxScaler
 from af_predictor.modelfile import (
-    MAX_FILE_BYTES,
     ModelFileError,
     PredictorModel,
     arrays_sha256,
     load_model,
     save_model,
 )
-from af_predictor.modelheader import LEGACY_MAGIC
+from af_predictor.modelheader import LEGACY_MAGIC, MAX_FILE_BYTES, prefix_lengths
 from af_predictor.train import TrainConfig
 
 torch.set_num_threads(1)
@@ -163,7 +162,19 @@ def corpus(valid: bytes, tmp_path: Path) -> dict[str, tuple[bytes, str]]:
         "flipped_data_byte": (valid[:-1] + bytes([valid[-1] ^ 1]), "checksum"),
         "truncated_data": (valid[:-8], "corrupt tensor table"),
         "nan_weights": (nan_weights(valid), "non-finite"),
+        "extra_a_list": (with_metadata(valid, extra=[1]), "extra is not a mapping"),
+        "prefixes_of_text": (with_metadata(valid, extra={"prefixes": ["a"]}), "prefixes must be 1 to 4 integers"),
+        "prefixes_of_null": (with_metadata(valid, extra={"prefixes": [None]}), "prefixes must be"),
+        "prefixes_beyond_the_window": (with_metadata(valid, extra={"prefixes": [9]}), "prefixes must be"),
     }
+
+
+# What the header alone refuses (the launcher reads no more): the corpus's files up to their metadata.
+HEADER_CASES = {"empty", "seven_bytes", "header_of_2^64-1_bytes", "header_beyond_the_file", "header_not_utf8",
+                "header_nested_100000_deep", "header_a_list", "foreign_safetensors", "old_format", "pickle_payload",
+                "torch_save_zip", "version_99", "metadata_not_text", "metadata_not_json", "window_10^9",
+                "extra_a_list", "prefixes_of_text", "prefixes_of_null", "prefixes_beyond_the_window", "dtype_unknown",
+                "dtype_float16", "dtype_bfloat16", "dtype_float8"}  # fmt: skip
 
 
 def test_every_hostile_file_of_the_corpus_is_refused_with_a_message(valid, tmp_path, memory_limit):
@@ -173,6 +184,23 @@ def test_every_hostile_file_of_the_corpus_is_refused_with_a_message(valid, tmp_p
         with pytest.raises(ModelFileError, match=message) as caught:
             load_model(path)
         assert str(path) in str(caught.value), name
+    assert not (tmp_path / "pwned").exists(), "a pickle payload was executed"
+
+
+def test_the_header_reader_refuses_every_hostile_header_and_reads_no_weights(valid, tmp_path, memory_limit):
+    # The launcher asks a model file only for its early ensembles (prefix_lengths): every defect of the header is
+    # a ModelFileError naming the file, never a traceback; defects of the weights alone are the full reader's.
+    hostile = corpus(valid, tmp_path)
+    assert HEADER_CASES <= set(hostile)
+    for name, (content, message) in hostile.items():
+        path = tmp_path / f"{name}.afmodel"
+        path.write_bytes(content)
+        if name in HEADER_CASES:
+            with pytest.raises(ModelFileError, match=message) as caught:
+                prefix_lengths(path)
+            assert str(path) in str(caught.value), name
+        else:
+            assert prefix_lengths(path) == [], name
     assert not (tmp_path / "pwned").exists(), "a pickle payload was executed"
 
 
@@ -187,8 +215,9 @@ def test_paths_that_are_no_model_file_are_refused_unread(tmp_path, memory_limit)
         (tmp_path / "huge.afmodel", "larger than"),
         (tmp_path / "absent.afmodel", "cannot read model file"),
     ]:
-        with pytest.raises(ModelFileError, match=message):
-            load_model(path)
+        for reader in (load_model, prefix_lengths):
+            with pytest.raises(ModelFileError, match=message):
+                reader(path)
 
 
 def test_af_eval_exits_2_with_one_line_naming_a_hostile_file(valid, tmp_path, capsys):

@@ -18,6 +18,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-mcap-ros2-support</exec_depend>
+  <exec_depend>python3-pyarrow</exec_depend>
   <!-- foxglove-sdk (the Foxglove bridge) comes from PyPI: requirements.txt -->
 
   <test_depend>python3-pytest</test_depend>

@@ -22,6 +22,7 @@ from rclpy.parameter import Parameter
 
 from af_bag import qos
 from af_bag.errors import BagError
+from af_bag.info import TRIAL_EVENT_TYPE
 from af_bag.recorder_declaration import IMAGE_TYPES, RECORDER, chooser
 from af_bag.recording import Recording, RecordingSummary
 from af_bag.schema import message_class
@@ -64,6 +65,7 @@ class RecorderNode(Node):
         self.exclude = names.resolve_patterns(self.exclude, self.get_namespace())
         self.output = self.output or default_output()
         self.trial_topic = self.resolve_topic_name(af_topics.relative(af_topics.TRIAL_EVENTS), only_expand=True)
+        self._is_trial_start = trial_start_detector(self.trial_topic)
         writer = BagWriter(
             self.output,
             max_bag_size=int(max_bag_mb * 1e6),
@@ -74,13 +76,19 @@ class RecorderNode(Node):
             writer,
             max_queue_bytes=int(queue_mb * 1e6),
             flush_period=flush_period,
-            is_trial_start=trial_start_detector(self.trial_topic) if split_on_trial else None,
+            is_trial_start=self._is_trial_start if split_on_trial else None,
         )
         self.wanted = chooser(values, self.get_namespace())
         self._recorded: dict[str, Any] = {}
         self._image_topics: set[str] = set()
+        self._images_done = False  # image_trials trials are recorded: no image topic is subscribed any more
         self._trial_starts = 0
-        self._is_trial_start = trial_start_detector(self.trial_topic)
+        self._records: dict[str, Any] = {}  # topic -> its record function (the drain at the end of the images)
+        if self.image_trials and not self.wanted(self.trial_topic, TRIAL_EVENT_TYPE):
+            self.get_logger().warn(
+                f"image_trials={self.image_trials}, but {self.trial_topic} is not recorded: the trials cannot be "
+                "counted, so every trial's images are recorded"
+            )
         self._publisher_counts: dict[str, int] = {}
         self._skipped: set[str] = set()
         self._reported_drops = 0
@@ -98,6 +106,8 @@ class RecorderNode(Node):
             self._publisher_counts[name] = self.count_publishers(name)
         for name, types in self.get_topic_names_and_types():
             if name in self._recorded or name in self._skipped or not self.wanted(name, types[0]):
+                continue
+            if self._images_done and types[0] in IMAGE_TYPES:  # a camera that came (back) after image_trials
                 continue
             if len(types) != 1:
                 self._skip(name, f"it has several types {types}")
@@ -148,6 +158,8 @@ class RecorderNode(Node):
             received = clock.now().nanoseconds if sim_time else info["received_timestamp"]
             submit(topic, data, received, info["source_timestamp"], sequence)
 
+        self._records[topic] = record
+
         def callback(data: bytes, info: dict) -> None:
             if topic not in self._recorded:  # an image taken after its subscription ended (image_trials)
                 return
@@ -175,14 +187,21 @@ class RecorderNode(Node):
         except Exception:  # bad CDR: the writer thread counts it as malformed
             return
         self._trial_starts += 1
-        if self._trial_starts == self.image_trials + 1 and self._image_topics:
-            for name in sorted(self._image_topics):
-                self.destroy_subscription(self._recorded.pop(name))
-                self._skipped.add(name)
-            self.get_logger().info(
-                f"recorded the images of the first {self.image_trials} trial(s): no more images "
-                f"({len(self._image_topics)} topics)"
-            )
+        if self._trial_starts <= self.image_trials or self._images_done:
+            return
+        self._images_done = True
+        for name in sorted(self._image_topics):
+            # What already waits on the subscription is the last trial's (and at most a frame of the next): kept.
+            subscription = self._recorded.pop(name)
+            with subscription.handle:
+                while (taken := subscription.handle.take_message(subscription.msg_type, True)) is not None:
+                    self._records[name](*taken)
+            self.destroy_subscription(subscription)
+            self._skipped.add(name)
+        self.get_logger().info(
+            f"recorded the images of the first {self.image_trials} trial(s): no more images "
+            f"({len(self._image_topics)} topics)"
+        )
 
     def _events_for(self, topic: str):
         from rclpy.event_handler import SubscriptionEventCallbacks

@@ -41,6 +41,7 @@ from typing import Any
 from af_core import launcher, topics
 from af_core.files import write_atomic
 from af_core.launcher import GraphDescription
+from af_core.launcher import config as launcher_config
 from af_core.study import SAMPLE_INTERVALS, STUDY_ACTIONS, STUDY_OBJECTS
 from af_perception.names import DEFAULT_SENSOR, PERCEPTIONS, SENSORS
 
@@ -218,8 +219,9 @@ PROFILES: dict[str, Profile] = {
 
 # -- the plan -------------------------------------------------------------------------------------------------
 IMAGE_TRIALS = 2
-"""The first test bag of each study keeps the camera images of its first trials (every observer's colour and depth
-images, about 35 MB a trial with twelve observers), so that the bag shows what the detectors saw (Foxglove)."""
+"""The first test bag of each study and perception mode keeps the camera images of its first trials (every
+observer's colour and depth images, about 35 MB a trial with twelve observers), so that the bag shows what the
+detectors saw (Foxglove)."""
 
 
 @dataclass(frozen=True)
@@ -317,9 +319,8 @@ def plan(profile: Profile, sources: Sequence[str] = SOURCES, frames: Sequence[st
             ):
                 for chunk, size in enumerate(_chunks(total, profile.chunk_trials)):
                     images = IMAGE_TRIALS if (split, chunk) == ("test", 0) and "depth" in detects else 0
-                    stage = GraphStage(
-                        study, split, chunk, observers, size, next_id, detects, mode, profile.sensor, images
-                    )
+                    stage = GraphStage(study, split, chunk, observers, size, next_id, detects, mode, profile.sensor,
+                                       image_trials=images)  # fmt: skip
                     result.graphs.append(stage)
                     bags.setdefault((mode, split), []).append(stage.name)
                     next_id += size * profile.combinations(study)
@@ -396,7 +397,7 @@ def graph_description(profile: Profile, stage: GraphStage, log_dir: Path, record
     }
     sections = {"sim_node": sim, "/**": everyone}
     if stage.image_trials:
-        sections["af_recorder"] = {"images": True, "image_trials": stage.image_trials}
+        sections[launcher_config.fixed_names()["recorder"]] = {"images": True, "image_trials": stage.image_trials}
     return GraphDescription(settings, sections)
 
 

@@ -161,7 +161,10 @@ class StageRun:
         return tasks
 
     def _graph_settings(self, stage: GraphStage) -> dict[str, Any]:
-        return json.loads(json.dumps({**asdict(stage), "profile": self.experiment.profile.name}))
+        settings = {**asdict(stage), "profile": self.experiment.profile.name}
+        if not stage.image_trials:
+            del settings["image_trials"]  # absent when off, so that the bags of earlier runs are still kept
+        return json.loads(json.dumps(settings))
 
     def _model_task(self, study: Study) -> _Task | None:
         """The model work of ``study`` (its bags finished): the models without a trusted training marker, trained
@@ -253,12 +256,15 @@ class StageRun:
             raise error
         worker = _worker_of(error) or "an unknown worker"
         task.failed_on.append(worker)
-        if type(error).__name__ == "KilledWorker":  # Dask's own words are a paragraph with a link
-            what = "its worker died while running it"
-        else:
-            what = str(error).splitlines()[0] if str(error) else type(error).__name__
+        from distributed import KilledWorker
+
+        killed = isinstance(error, KilledWorker)  # Dask's own words are a paragraph with a link
+        what = "its worker died while running it" if killed else (str(error).splitlines() or [type(error).__name__])[0]
         if len(task.failed_on) > self.retries:
-            detail = str(error) if isinstance(error, ExperimentError) else f"{type(error).__name__}: {error}"
+            if isinstance(error, ExperimentError):
+                detail = str(error)
+            else:
+                detail = what if killed else f"{type(error).__name__}: {error}"
             if not isinstance(error, ExperimentError) and isinstance(task.job, GraphJob):
                 detail += f"; log: {self.experiment.out / 'logs' / task.name / 'launcher.log'}"
             raise ExperimentError(f"{task.name} failed {len(task.failed_on)} times; the last time: {detail}")

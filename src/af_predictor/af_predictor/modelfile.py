@@ -28,7 +28,6 @@ from typing import Any
 import numpy as np
 
 from af_core.files import write_atomic
-from af_core.untrusted import read_regular_file
 from af_predictor.kinds import FRAME_KINDS, VIEW_ADAPTIVE
 from af_predictor.layout import Layout
 from af_predictor.model import Ensemble, MinMaxScaler
@@ -36,18 +35,17 @@ from af_predictor.modelheader import (
     FORMAT,
     FORMAT_VERSION,
     ModelFileError,
-    decode_metadata,
-    parse_header,
+    declared_prefixes,
+    int_list,
+    layout_window,
+    read_file,
 )
 from af_predictor.train import TrainConfig, Trained
 from af_predictor.view_adaptive import ViewAdaptiveEnsemble, view_array_shapes
 
-MAX_FILE_BYTES = 16 << 20
-"""A model of the thesis is about 40 kB; anything larger than this is not one of ours."""
 MAX_SEEDS = 256
 MAX_LAYERS = 16
 MAX_WIDTH = 4096
-MAX_WINDOW = 1000
 MAX_NAMES = 1000
 """Most actions or objects a layout may name."""
 
@@ -157,14 +155,7 @@ def read_model_file(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndar
     from safetensors.numpy import load
 
     path = Path(path)
-    try:
-        raw = read_regular_file(path, MAX_FILE_BYTES)
-    except OSError as error:
-        raise ModelFileError(f"cannot read model file {path}: {error.strerror or error}") from None
-    except ValueError as error:
-        raise ModelFileError(f"model file {path} {error}") from None
-    header = parse_header(path, raw)
-    meta = decode_metadata(path, header["__metadata__"])
+    raw, meta = read_file(path)
     try:
         # safetensors checks every byte range against shape and dtype and that they tile the data section.
         arrays = load(raw)
@@ -176,27 +167,10 @@ def read_model_file(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndar
     return {"format": FORMAT, "version": FORMAT_VERSION, "metadata": meta, "arrays": table}, arrays
 
 
-def _int_list(what: str, value: Any, most: int, largest: int) -> list[int]:
-    """``value`` as a list of 1..``most`` integers in 1..``largest`` (seeds: 0..) or ValueError naming ``what``."""
-    low = 0 if what == "seeds" else 1
-    if (
-        not isinstance(value, list)
-        or not 1 <= len(value) <= most
-        or not all(type(v) is int and low <= v <= largest for v in value)
-    ):
-        found = f"{len(value)} values" if isinstance(value, list) and len(value) > 8 else str(value)[:80]
-        raise ValueError(f"{what} must be 1 to {most} integers in {low}..{largest}, got {found}")
-    return value
-
-
 def _architecture(meta: dict[str, Any]) -> tuple[Layout, TrainConfig]:
     """The layout and training settings of the metadata, within the limits; ValueError or TypeError if not."""
     layout = meta["layout"]
-    if not isinstance(layout, dict):
-        raise ValueError("the layout is not a mapping")
-    window = layout.get("window")
-    if type(window) is not int or not 1 <= window <= MAX_WINDOW:
-        raise ValueError(f"layout window must be an integer in 1..{MAX_WINDOW}, got {str(window)[:80]}")
+    layout_window(meta)
     for key in ("actions", "objects"):
         names = layout.get(key)
         if not isinstance(names, list) or len(names) > MAX_NAMES or not all(isinstance(n, str) for n in names):
@@ -204,8 +178,8 @@ def _architecture(meta: dict[str, Any]) -> tuple[Layout, TrainConfig]:
     settings = meta["train_config"]
     if not isinstance(settings, dict):
         raise ValueError("train_config is not a mapping")
-    seeds = _int_list("seeds", settings.get("seeds"), MAX_SEEDS, 2**63 - 1)
-    hidden = _int_list("hidden layer sizes", settings.get("hidden"), MAX_LAYERS, MAX_WIDTH)
+    seeds = int_list("seeds", settings.get("seeds"), MAX_SEEDS, 2**63 - 1)
+    hidden = int_list("hidden layer sizes", settings.get("hidden"), MAX_LAYERS, MAX_WIDTH)
     config = TrainConfig(**{**settings, "seeds": tuple(seeds), "hidden": tuple(hidden)})
     if meta["seeds"] != seeds:
         raise ValueError(f"metadata seeds {str(meta['seeds'])[:80]} differ from the training seeds {seeds}")
@@ -302,11 +276,7 @@ def load_model(
         layout, config = _architecture(meta)
         if meta["frame"] not in FRAME_KINDS:
             raise ValueError(f"unknown frame kind {meta['frame'][:20]!r}: expected one of {', '.join(FRAME_KINDS)}")
-        if not isinstance(meta["extra"], dict):
-            raise ValueError("extra is not a mapping")
-        prefixes = meta["extra"].get("prefixes", [])
-        if prefixes:
-            prefixes = _int_list("prefixes", prefixes, layout.window - 1, layout.window - 1)
+        prefixes = declared_prefixes(meta, layout.window)
         groups = {k: PREFIX.format(k=k) for k in prefixes}
         main = {n: a for n, a in arrays.items() if not any(n.startswith(p) for p in groups.values())}
         model = _build(layout, config, meta["frame"], main, meta)  # checks the arrays before building anything

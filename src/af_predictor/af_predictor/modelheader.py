@@ -11,12 +11,17 @@ import struct
 from pathlib import Path
 from typing import Any
 
+from af_core.untrusted import read_regular_file
+
 FORMAT = "af_predictor model"
 FORMAT_VERSION = "2"
 LEGACY_MAGIC = b"AFMODEL\0"
 """How files of format version 1 (JSON header and raw arrays of the project's own) began."""
 
+MAX_FILE_BYTES = 16 << 20
+"""A model of the thesis is about 40 kB; anything larger than this is not one of ours."""
 MAX_HEADER_BYTES = 1 << 20
+MAX_WINDOW = 1000
 
 _TEXT_KEYS = ("format", "version", "frame", "source", "study", "setting", "created", "data_sha256", "arrays_sha256")
 _JSON_KEYS = ("layout", "actions", "objects", "seeds", "train_config", "extra")
@@ -64,6 +69,8 @@ def parse_header(path: Path, raw: bytes) -> dict[str, Any]:
 
 
 def decode_metadata(path: Path, meta: dict[str, Any]) -> dict[str, Any]:
+    """The header's ``__metadata__`` (strings only) decoded: the text keys as they are, the structured ones parsed
+    from their JSON; raises :class:`ModelFileError` for a missing key or bad JSON."""
     missing = [key for key in (*_TEXT_KEYS, *_JSON_KEYS) if not isinstance(meta.get(key), str)]
     if missing:
         raise ModelFileError(f"model file {path}: metadata {missing[0]!r} is missing or not a string")
@@ -76,22 +83,60 @@ def decode_metadata(path: Path, meta: dict[str, Any]) -> dict[str, Any]:
     return decoded
 
 
-def read_header(path: str | Path) -> dict[str, Any]:
-    """The decoded metadata of the model file at ``path`` (``frame``, ``source``, ``extra``, ...), from its header
-    only; raises :class:`ModelFileError` naming the file."""
+def read_file(path: str | Path) -> tuple[bytes, dict[str, Any]]:
+    """The bytes of the model file at ``path`` (a regular file of at most ``MAX_FILE_BYTES``: a FIFO or a device
+    is refused unread) and its decoded metadata; raises :class:`ModelFileError` naming the file."""
     path = Path(path)
     try:
-        with path.open("rb") as file:
-            head = file.read(8)
-            length = struct.unpack_from("<Q", head)[0] if len(head) == 8 else 0
-            raw = head + file.read(min(length, MAX_HEADER_BYTES + 1))
+        raw = read_regular_file(path, MAX_FILE_BYTES)
     except OSError as error:
         raise ModelFileError(f"cannot read model file {path}: {error.strerror or error}") from None
-    return decode_metadata(path, parse_header(path, raw)["__metadata__"])
+    except ValueError as error:
+        raise ModelFileError(f"model file {path} {error}") from None
+    return raw, decode_metadata(path, parse_header(path, raw)["__metadata__"])
+
+
+def int_list(what: str, value: Any, most: int, largest: int) -> list[int]:
+    """``value`` as a list of 1..``most`` integers in 1..``largest`` (seeds: 0..) or ValueError naming ``what``."""
+    low = 0 if what == "seeds" else 1
+    if (
+        not isinstance(value, list)
+        or not 1 <= len(value) <= most
+        or not all(type(v) is int and low <= v <= largest for v in value)
+    ):
+        found = f"{len(value)} values" if isinstance(value, list) and len(value) > 8 else str(value)[:80]
+        raise ValueError(f"{what} must be 1 to {most} integers in {low}..{largest}, got {found}")
+    return value
+
+
+def layout_window(meta: dict[str, Any]) -> int:
+    """The window length (samples) the decoded metadata's layout declares; ValueError unless it is a mapping with an
+    integer window in 1..``MAX_WINDOW``."""
+    layout = meta["layout"]
+    if not isinstance(layout, dict):
+        raise ValueError("the layout is not a mapping")
+    window = layout.get("window")
+    if type(window) is not int or not 1 <= window <= MAX_WINDOW:
+        raise ValueError(f"layout window must be an integer in 1..{MAX_WINDOW}, got {str(window)[:80]}")
+    return window
+
+
+def declared_prefixes(meta: dict[str, Any], window: int) -> list[int]:
+    """The sample counts of the early-recognition ensembles the decoded metadata ``meta`` declares for a model of
+    ``window`` samples (1..window-1; empty: none); ValueError naming what is wrong."""
+    if not isinstance(meta["extra"], dict):
+        raise ValueError("extra is not a mapping")
+    prefixes = meta["extra"].get("prefixes", [])
+    return int_list("prefixes", prefixes, window - 1, window - 1) if prefixes else []
 
 
 def prefix_lengths(path: str | Path) -> list[int]:
     """The sample counts of the early-recognition ensembles the model file at ``path`` holds (``af train
-    --early``); empty for a model without them."""
-    prefixes = read_header(path)["extra"].get("prefixes", [])
-    return [int(k) for k in prefixes] if isinstance(prefixes, list) else []
+    --early``); empty for a model without them. Raises :class:`ModelFileError` for a file that is not a model
+    file or declares them wrongly (the weights are not checked: :func:`af_predictor.modelfile.load_model` does)."""
+    path = Path(path)
+    meta = read_file(path)[1]
+    try:
+        return declared_prefixes(meta, layout_window(meta))
+    except ValueError as error:
+        raise ModelFileError(f"model file {path} has inconsistent contents: {error}") from None
