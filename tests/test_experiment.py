@@ -391,6 +391,33 @@ def test_a_graph_whose_recording_failed_fails_the_run_and_is_recorded_again(fake
     assert not list((fake_experiment.out / "bags").glob(".*")), "partial bags are gone"
 
 
+def test_stages_are_submitted_longest_first_and_no_more_than_the_cluster_has_threads(tmp_path, monkeypatch, client):
+    # Dask queues every submitted task on a worker at once: submitted all together, a long graph could wait behind
+    # others on one worker while another worker idles. So no more are in flight than the cluster's threads (here
+    # one), the longest graph (the test chunk, two cameras) first, and a study's models as soon as its bags are in.
+    from af_experiment.stages import StageRun
+
+    monkeypatch.setattr("af_experiment.tasks.check_trials", lambda *args: None)
+    profile = with_overrides(
+        PROFILES["quick"], train_trials=2, chunk_trials=1, test_trials=1, seeds=(7,), observers=(0, 180)
+    )
+    fakes, in_flight = FakeStages(), []
+    submit = StageRun._submit
+
+    def counted(self, task):
+        in_flight.append(len(self.tasks))
+        return submit(self, task)
+
+    monkeypatch.setattr(StageRun, "_submit", counted)
+    experiment = Experiment(
+        profile, tmp_path / "exp", runner=fakes.graph, model_runner=fakes.model, study_trainer=fakes.trainer
+    )
+    run_stages(experiment, client, say=lambda line: None)
+    graphs = ["multi-fixed-test-000", "multi-fixed-train-000", "multi-fixed-train-001"]
+    assert fakes.calls[:3] == graphs and len(fakes.calls) == 3 + 4 * 2, fakes.calls
+    assert in_flight == [0] * 4, in_flight  # three graphs and the models, one at a time on one thread
+
+
 def test_a_stage_that_fails_once_is_run_again_and_the_run_completes(fake_experiment):
     fake_experiment.fakes.failures["multi-fixed-train-000"] = 1
     lines = fake_experiment.run()

@@ -106,6 +106,9 @@ class StageRun:
         self.recorded: dict[str, int] = {}
         self.lock = threading.Lock()
         self.tasks: dict[Any, _Task] = {}
+        self.waiting: list[_Task] = []
+        """Tasks not submitted yet, the next first: no more are in flight than the cluster has threads, so that a
+        task goes to the first worker that is free (Dask queues every submitted task on a worker at once)."""
         self.done_graphs: set[str] = set()
         self.waiting_studies = list(experiment.profile.studies)
 
@@ -123,6 +126,14 @@ class StageRun:
             self._recorded(message["stage"], int(message["trials"]))
 
     # -- submitting ---------------------------------------------------------------------------------------------
+    def _submit_waiting(self, queue) -> None:
+        """Submit waiting tasks, the next first, while fewer are in flight than the cluster has worker threads; add
+        their futures to the ``as_completed`` ``queue``."""
+        workers = self.client.scheduler_info()["workers"].values()
+        threads = max(1, sum(int(w.get("nthreads", 1)) for w in workers))
+        while self.waiting and len(self.tasks) < threads:
+            queue.add(self._submit(self.waiting.pop(0)))
+
     def _submit(self, task: _Task):
         """Submit ``task``'s next attempt (after a failure, on the workers it has not failed on); its future."""
         others = [w for w in self.client.scheduler_info()["workers"] if w not in task.failed_on]
@@ -159,6 +170,11 @@ class StageRun:
             self.say(f"{head}: {self.trials[stage.name]} trials, observers {list(stage.observers)}")
             tasks.append(_Task(stage.name, GraphJob(x.profile, stage, self.storage, x.runner)))
         return tasks
+
+    def _graph_size(self, stage: GraphStage) -> int:
+        """How long a graph stage runs, roughly: its trials times its cameras (one a trial without depth)."""
+        cameras = len(stage.observers) if "depth" in stage.sources else 1
+        return self.trials[stage.name] * cameras
 
     def _graph_settings(self, stage: GraphStage) -> dict[str, Any]:
         settings = {**asdict(stage), "profile": self.experiment.profile.name}
@@ -250,8 +266,9 @@ class StageRun:
         if job.train:
             self.say(f"models of {job.study}: {len(job.train)} trained together in {result.train_seconds:.1f} s")
 
-    def _failed(self, task: _Task, error: BaseException):
-        """Submit ``task`` again on another worker, or stop the run when it has failed ``retries + 1`` times."""
+    def _failed(self, task: _Task, error: BaseException) -> None:
+        """Queue ``task`` to run again, next, on another worker, or stop the run when it has failed ``retries + 1``
+        times."""
         if isinstance(error, Interrupted | KeyboardInterrupt):
             raise error
         worker = _worker_of(error) or "an unknown worker"
@@ -271,7 +288,7 @@ class StageRun:
         self.say(
             f"{task.name}: failed on {worker} ({what}); running it again ({len(task.failed_on)} of {self.retries})"
         )
-        return self._submit(task)
+        self.waiting.insert(0, task)
 
     def run(self) -> None:
         """Run every unfinished stage; raises :class:`ExperimentError` for a stage that failed too often."""
@@ -282,19 +299,23 @@ class StageRun:
         self.shared = all(self.client.run(self.storage.shared).values())
         self.client.subscribe_topic(PROGRESS_TOPIC, self._on_event)
         try:
-            queue = as_completed([self._submit(task) for task in [*self._graph_tasks(), *self._ready_studies()]])
+            # The longest graphs first (trials times observers), so that no long one is left for the end alone.
+            graphs = sorted(self._graph_tasks(), key=lambda task: -self._graph_size(task.job.stage))
+            self.waiting = [*self._ready_studies(), *graphs]
+            queue = as_completed()
+            self._submit_waiting(queue)
             for future in queue:
                 task = self.tasks.pop(future)
                 if future.status != "finished":
-                    queue.add(self._failed(task, future.exception()))
-                    continue
-                result = future.result()
-                if isinstance(result, GraphResult):
-                    self._graph_done(task, result)
-                    for each in self._ready_studies():
-                        queue.add(self._submit(each))
+                    self._failed(task, future.exception())
                 else:
-                    self._models_done(task, result)
+                    result = future.result()
+                    if isinstance(result, GraphResult):
+                        self._graph_done(task, result)
+                        self.waiting[:0] = self._ready_studies()  # a study's models before further graphs
+                    else:
+                        self._models_done(task, result)
+                self._submit_waiting(queue)
         finally:
             self.client.unsubscribe_topic(PROGRESS_TOPIC)
             for future in list(self.tasks):
