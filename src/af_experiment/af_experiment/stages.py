@@ -299,7 +299,7 @@ class StageRun:
         self.shared = all(self.client.run(self.storage.shared).values())
         self.client.subscribe_topic(PROGRESS_TOPIC, self._on_event)
         try:
-            # The longest graphs first (trials times observers), so that no long one is left for the end alone.
+            # The longest graphs first (trials times cameras), so that no long one is left for the end alone.
             graphs = sorted(self._graph_tasks(), key=lambda task: -self._graph_size(task.job.stage))
             self.waiting = [*self._ready_studies(), *graphs]
             queue = as_completed()

@@ -272,25 +272,28 @@ PATTERN_PARAMETERS = {"recorder": ("topics", "exclude"), "foxglove": ("topics",)
 relative patterns resolved, so that ``af graph`` shows and the readiness counts what they will choose."""
 
 
-def _implied(sections: Mapping[str, Mapping[str, Any]], nodes: list[tuple[str, str, int | None, dict]]):
+def _implied(
+    sections: Mapping[str, Mapping[str, Any]], nodes: list[tuple[str, str, int | None, dict]]
+) -> list[tuple[str, str, int | None, dict]]:
     """``nodes`` (as :func:`_overrides` gives them) with what their kinds imply for the others
     (:attr:`NodeKind.implies`) added to the overrides of the nodes it names, where the configuration leaves those
     parameters unset: the user's word wins."""
     kinds = node_kinds()
+    configured = {name: _configured(sections, name) for name, _, _, _ in nodes}
     implied: dict[str, dict[str, Any]] = defaultdict(dict)
     for name, kind, _, overrides in nodes:
         if kinds[kind].implies is not None:
             try:
-                values = kinds[kind].resolve({**_configured(sections, name), **overrides})
+                values = kinds[kind].resolve({**configured[name], **overrides})
             except ParameterError:
                 continue  # refused with its name when the node's spec is made
             for other, parameters in kinds[kind].implies(values).items():
                 implied[other].update(parameters)
-    return [
-        (name, kind, viewpoint, {**{k: v for k, v in implied[kind].items() if k not in _configured(sections, name)},
-                                 **overrides})
-        for name, kind, viewpoint, overrides in nodes
-    ]  # fmt: skip
+    result = []
+    for name, kind, viewpoint, overrides in nodes:
+        unset = {key: value for key, value in implied[kind].items() if key not in configured[name]}
+        result.append((name, kind, viewpoint, {**unset, **overrides}))
+    return result
 
 
 def _placed(spec: NodeSpec, settings: Mapping[str, Any]) -> NodeSpec:
